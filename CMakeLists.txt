@@ -1,0 +1,71 @@
+# shearstudy: parameter studies of sheared granular flow with DEM.
+# sim/ is the serial DEM kernel, engine/ the study engine and CLI, tests/ GoogleTest, bench/ Google Benchmark.
+cmake_minimum_required(VERSION 3.22)
+project(shearstudy VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# -O3 without -march=native: results must be bitwise identical on every x86-64 machine a study resumes on.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+option(SHEARSTUDY_MPI "Build the MPI study driver (needs OpenMPI)" OFF)
+
+find_package(TBB REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(SQLite3 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(fmt REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+find_package(Python3 COMPONENTS Interpreter)
+
+set(SHEARSTUDY_WARNINGS -Wall -Wextra)
+
+# The serial DEM kernel: knows nothing of TBB, SQLite or JSON.
+file(GLOB SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/sim/*.cpp)
+add_library(shearstudy_sim STATIC ${SIM_SOURCES})
+target_include_directories(shearstudy_sim PUBLIC ${CMAKE_SOURCE_DIR})
+target_compile_options(shearstudy_sim PRIVATE ${SHEARSTUDY_WARNINGS})
+target_link_libraries(shearstudy_sim PUBLIC fmt::fmt)
+
+# The study engine: study files, statistics, results store, scheduling, analysis.
+file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
+list(REMOVE_ITEM ENGINE_SOURCES ${CMAKE_SOURCE_DIR}/engine/main.cpp)
+add_library(shearstudy_engine STATIC ${ENGINE_SOURCES})
+target_include_directories(shearstudy_engine PUBLIC ${CMAKE_SOURCE_DIR})
+target_compile_definitions(shearstudy_engine PUBLIC
+  SHEARSTUDY_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  SHEARSTUDY_VERSION="${PROJECT_VERSION}")
+target_link_libraries(shearstudy_engine PUBLIC shearstudy_sim TBB::tbb Eigen3::Eigen SQLite::SQLite3
+  nlohmann_json::nlohmann_json fmt::fmt CLI11::CLI11)
+target_compile_options(shearstudy_engine PRIVATE ${SHEARSTUDY_WARNINGS})
+
+add_executable(shearstudy engine/main.cpp)
+target_link_libraries(shearstudy PRIVATE shearstudy_engine)
+target_compile_options(shearstudy PRIVATE ${SHEARSTUDY_WARNINGS})
+set_target_properties(shearstudy PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+enable_testing()
+file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/*.cpp)
+add_executable(shearstudy_tests ${TEST_SOURCES})
+target_link_libraries(shearstudy_tests PRIVATE shearstudy_engine GTest::gtest GTest::gtest_main)
+target_compile_options(shearstudy_tests PRIVATE ${SHEARSTUDY_WARNINGS})
+target_compile_definitions(shearstudy_tests PRIVATE
+  SHEARSTUDY_BINARY="$<TARGET_FILE:shearstudy>"
+  SHEARSTUDY_TEST_DATA="${CMAKE_SOURCE_DIR}/tests")
+include(GoogleTest)
+# Tests labelled "long" (name prefix Long) are left out of the default run; see README.
+gtest_discover_tests(shearstudy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1200)
+
+file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/*.cpp)
+if(BENCH_SOURCES)
+  add_executable(shearstudy_bench ${BENCH_SOURCES})
+  target_link_libraries(shearstudy_bench PRIVATE shearstudy_engine benchmark::benchmark)
+  target_compile_options(shearstudy_bench PRIVATE ${SHEARSTUDY_WARNINGS})
+endif()

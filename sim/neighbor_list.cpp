@@ -1,0 +1,180 @@
+// Verlet list construction: bin particles into cells at least one list range wide, then search, for each
+// particle, the 27 neighbouring cells; the rows across the y boundary are searched at the x position shifted by
+// the Lees-Edwards offset, so sheared images are found at any strain.
+#include "sim/neighbor_list.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace shearstudy {
+
+namespace {
+
+struct CellGrid {
+  int nx, ny, nz;
+  double size_x, size_y, size_z;
+  std::vector<std::uint32_t> start;      // start[c] .. start[c+1] index into members
+  std::vector<std::uint32_t> members;    // particle indices grouped by cell
+
+  int cell_x(double x) const { return std::clamp(static_cast<int>(x / size_x), 0, nx - 1); }
+  int cell_y(double y) const { return std::clamp(static_cast<int>(y / size_y), 0, ny - 1); }
+  int cell_z(double z) const { return std::clamp(static_cast<int>(z / size_z), 0, nz - 1); }
+  int index(int ix, int iy, int iz) const { return (iy * nz + iz) * nx + ix; }
+};
+
+int wrap_index(int i, int n) { return ((i % n) + n) % n; }
+
+CellGrid bin_particles(const Particles& p, const LeesEdwardsBox& box, double range) {
+  CellGrid g;
+  g.nx = std::max(1, static_cast<int>(box.a / range));
+  g.ny = std::max(1, static_cast<int>(box.b / range));
+  g.nz = std::max(1, static_cast<int>(box.c / range));
+  g.size_x = box.a / g.nx;
+  g.size_y = box.b / g.ny;
+  g.size_z = box.c / g.nz;
+  const std::size_t cells = static_cast<std::size_t>(g.nx) * g.ny * g.nz;
+  std::vector<std::uint32_t> cell_of(p.size());
+  g.start.assign(cells + 1, 0);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    cell_of[i] = g.index(g.cell_x(p.x[i]), g.cell_y(p.y[i]), g.cell_z(p.z[i]));
+    ++g.start[cell_of[i] + 1];
+  }
+  for (std::size_t c = 0; c < cells; ++c) g.start[c + 1] += g.start[c];
+  g.members.resize(p.size());
+  std::vector<std::uint32_t> fill(g.start.begin(), g.start.end() - 1);
+  for (std::size_t i = 0; i < p.size(); ++i) g.members[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+  return g;
+}
+
+}  // namespace
+
+void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tangential_history, bool keep_damping,
+                         double kn, double zeta) {
+  const std::size_t n = p.size();
+  double largest_radius = 0.0;
+  for (double r : p.radius) largest_radius = std::max(largest_radius, r);
+  max_contact_distance = 2.0 * largest_radius;
+  const double range = max_contact_distance + skin;
+  CellGrid grid = bin_particles(p, box, range);
+
+  // The springs of the current contacts, to carry over; indexed by the particles' new positions below.
+  struct History {
+    std::uint32_t first, second;
+    double x, y, z;
+  };
+  std::vector<History> history;
+  if (keep_tangential_history) {
+    for (std::size_t k = 0; k < first.size(); ++k) {
+      if (tangential_spring_x[k] == 0.0 && tangential_spring_y[k] == 0.0 && tangential_spring_z[k] == 0.0) continue;
+      history.push_back({first[k], second[k], tangential_spring_x[k], tangential_spring_y[k], tangential_spring_z[k]});
+    }
+  }
+
+  if (reorder_particles) {
+    // grid.members lists the particles in cell order: make that the storage order.
+    std::vector<std::uint32_t> new_index(n);
+    for (std::size_t k = 0; k < n; ++k) new_index[grid.members[k]] = static_cast<std::uint32_t>(k);
+    std::vector<double> scratch(n);
+    for (std::vector<double>* v : p.arrays()) {
+      for (std::size_t k = 0; k < n; ++k) scratch[k] = (*v)[grid.members[k]];
+      v->swap(scratch);
+    }
+    std::vector<std::uint32_t> ids(n);
+    for (std::size_t k = 0; k < n; ++k) ids[k] = p.id[grid.members[k]];
+    p.id.swap(ids);
+    for (History& h : history) {
+      h.first = new_index[h.first];
+      h.second = new_index[h.second];
+      // The spring is the displacement of first relative to second: it changes sign with the order.
+      if (h.first > h.second) {
+        std::swap(h.first, h.second);
+        h.x = -h.x;
+        h.y = -h.y;
+        h.z = -h.z;
+      }
+    }
+    for (std::size_t k = 0; k < n; ++k) grid.members[k] = static_cast<std::uint32_t>(k);
+  }
+
+  std::vector<std::uint32_t> new_first, new_second;
+  new_first.reserve(first.size() + n);
+  new_second.reserve(second.size() + n);
+  std::vector<std::uint32_t> candidates;
+  for (std::size_t i = 0; i < n; ++i) {
+    candidates.clear();
+    const int iy = grid.cell_y(p.y[i]);
+    const int iz = grid.cell_z(p.z[i]);
+    for (int dy = -1; dy <= 1; ++dy) {
+      // The row above the top is the bottom row seen through the image shifted by +offset: a particle j there
+      // sits at x_j + offset, so search it at x_i - offset. Symmetrically below the bottom.
+      const int row = iy + dy;
+      double shift = 0.0;
+      if (row >= grid.ny) shift = box.offset;
+      if (row < 0) shift = -box.offset;
+      const int jy = wrap_index(row, grid.ny);
+      const double xs = p.x[i] - shift;
+      const int x_lo = static_cast<int>(std::floor((xs - range) / grid.size_x));
+      const int x_hi = static_cast<int>(std::floor((xs + range) / grid.size_x));
+      const int x_count = std::min(x_hi - x_lo + 1, grid.nx);
+      for (int dz = -1; dz <= 1; ++dz) {
+        const int jz = wrap_index(iz + dz, grid.nz);
+        for (int k = 0; k < x_count; ++k) {
+          const int cell = grid.index(wrap_index(x_lo + k, grid.nx), jy, jz);
+          for (std::uint32_t m = grid.start[cell]; m < grid.start[cell + 1]; ++m) {
+            const std::uint32_t j = grid.members[m];
+            if (j <= i) continue;
+            double rx = p.x[i] - p.x[j], ry = p.y[i] - p.y[j], rz = p.z[i] - p.z[j];
+            box.minimum_image_in_box(rx, ry, rz);
+            const double cutoff = p.radius[i] + p.radius[j] + skin;
+            if (rx * rx + ry * ry + rz * rz < cutoff * cutoff) candidates.push_back(j);
+          }
+        }
+      }
+    }
+    // Small boxes visit a cell through more than one image: keep each pair once.
+    std::sort(candidates.begin(), candidates.end());
+    candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+    for (std::uint32_t j : candidates) {
+      new_first.push_back(static_cast<std::uint32_t>(i));
+      new_second.push_back(j);
+    }
+  }
+  first = std::move(new_first);
+  second = std::move(new_second);
+
+  tangential_spring_x.assign(keep_tangential_history ? first.size() : 0, 0.0);
+  tangential_spring_y.assign(keep_tangential_history ? first.size() : 0, 0.0);
+  tangential_spring_z.assign(keep_tangential_history ? first.size() : 0, 0.0);
+  if (keep_tangential_history && !history.empty()) {
+    // Row start of each first particle in the new list, then a short scan of that row per surviving contact.
+    std::vector<std::uint32_t> row_start(n + 1, 0);
+    for (std::uint32_t i : first) ++row_start[i + 1];
+    for (std::size_t i = 0; i < n; ++i) row_start[i + 1] += row_start[i];
+    for (const History& h : history) {
+      for (std::uint32_t k = row_start[h.first]; k < row_start[h.first + 1]; ++k) {
+        if (second[k] != h.second) continue;
+        tangential_spring_x[k] = h.x;
+        tangential_spring_y[k] = h.y;
+        tangential_spring_z[k] = h.z;
+        break;
+      }
+    }
+  }
+
+  damping.clear();
+  if (keep_damping) {
+    damping.resize(first.size());
+    for (std::size_t k = 0; k < first.size(); ++k) {
+      const double mi = p.mass[first[k]], mj = p.mass[second[k]];
+      damping[k] = 2.0 * zeta * std::sqrt(kn * mi * mj / (mi + mj));
+    }
+  }
+
+  std::fill(p.drift_x.begin(), p.drift_x.end(), 0.0);
+  std::fill(p.drift_y.begin(), p.drift_y.end(), 0.0);
+  std::fill(p.drift_z.begin(), p.drift_z.end(), 0.0);
+  time_since_build = 0.0;
+  ++builds;
+}
+
+}  // namespace shearstudy

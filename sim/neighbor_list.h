@@ -1,0 +1,46 @@
+// Verlet list of candidate contact pairs, built from a cell list that sees the Lees-Edwards images, and the
+// per-pair contact history (the tangential spring) carried across rebuilds.
+// A pair (i, j), i < j, is listed while |r_ij| < r_i + r_j + skin. The list stays valid while no unlisted pair
+// can have come into contact: twice the largest peculiar displacement plus the affine stretch of a pair,
+// gammadot * t * (largest contact distance + skin), stays below the skin. Lab-frame displacement is not the test:
+// the mean shear flow moves particles far without bringing any pair much closer.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "sim/lees_edwards.h"
+#include "sim/particles.h"
+
+namespace shearstudy {
+
+struct NeighborList {
+  double skin = 0.3;  // in mean diameters
+  bool reorder_particles = true;  // sort the particle arrays along the cells at every build (cache locality)
+  // Pairs sorted by (first, second), first < second.
+  std::vector<std::uint32_t> first, second;
+  // Tangential spring x_s of each pair (zero when the pair is not in contact); kept only when mu > 0.
+  std::vector<double> tangential_spring_x, tangential_spring_y, tangential_spring_z;
+  // Dashpot coefficient C_n of each pair, 2 zeta sqrt(m_eff K_n); kept only when e < 1.
+  std::vector<double> damping;
+  double time_since_build = 0.0;  // gammadot * (time since build) is the strain the affine stretch is bounded by
+  double max_contact_distance = 0.0;  // 2 * largest radius
+  std::int64_t builds = 0;
+
+  std::size_t size() const { return first.size(); }
+
+  // True when the list may miss a contact: see the header comment.
+  // max_peculiar_displacement: the largest |drift| of any particle since the build.
+  bool needs_rebuild(double max_peculiar_displacement, const LeesEdwardsBox& box) const {
+    const double affine_stretch = box.shear_rate * time_since_build * (max_contact_distance + skin);
+    return 2.0 * max_peculiar_displacement + affine_stretch >= skin;
+  }
+
+  // Rebuilds the pair list from positions; keeps the tangential spring of every pair listed before and after.
+  // With reorder_particles the particle arrays are permuted into cell order first (ids follow).
+  // With keep_damping, C_n = 2 zeta sqrt(m_eff kn) is stored for every pair. Resets the drift of every particle.
+  void build(Particles& particles, const LeesEdwardsBox& box, bool keep_tangential_history, bool keep_damping,
+             double kn, double zeta);
+};
+
+}  // namespace shearstudy

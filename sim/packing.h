@@ -1,0 +1,38 @@
+// The packing builder: N polydisperse spheres at exactly the volume fraction C, relaxed before shear starts.
+// Method: stratified diameters (so the size distribution is exactly uniform and the mean diameter exactly D),
+// rescaled by a common factor so that the solid volume is exactly C V; random centres; then the radii grow in
+// stages, each relaxed by FIRE energy minimisation (Bitzek et al., PRL 97, 170201, 2006) of frictionless
+// linear springs. Below jamming the final minimisation removes the overlaps; above it (C = 0.65) it stops at a
+// mechanically relaxed (force-balanced) packing whose overlaps carry load, and reports them.
+#pragma once
+
+#include <stdexcept>
+
+#include "sim/particles.h"
+#include "sim/scene.h"
+#include "sim/simulation.h"
+
+namespace shearstudy {
+
+class PackingError : public std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct PackingResult {
+  Particles particles;  // positions and radii; velocities zero
+  PackingReport report;
+};
+
+// Largest overlap (in D) a packing below jamming may keep when shear starts.
+inline constexpr double kUnjammedOverlapTolerance = 0.002;
+// Largest overlap any relaxed packing may keep; beyond it the volume fraction is out of reach.
+inline constexpr double kMaxRelaxedOverlap = 0.05;
+
+// Deterministic for a scene's seed, C, box and polydispersity; independent of K*, e and mu (for linear
+// springs the relaxed positions do not depend on the stiffness). Throws PackingError for an unreachable C.
+PackingResult build_packing(const SceneParams& scene);
+
+// Number of particles at volume fraction C for a box and polydispersity.
+std::size_t particle_count(const SceneParams& scene);
+
+}  // namespace shearstudy

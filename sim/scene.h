@@ -1,0 +1,27 @@
+// The parameters of one DEM scene: what physics.md calls C, K*, e, mu and the numerical settings.
+// Internal units: mean diameter D = 1, density rho = 1, shear rate gammadot = 1. Then K_n = K*, and every
+// stress, energy and rate the kernel computes is already the paper's dimensionless X*.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+namespace shearstudy {
+
+struct SceneParams {
+  double volume_fraction = 0.60;  // C: sum of particle volumes / box volume
+  double kstar = 1.0e4;           // K* = K_n / (rho D^3 gammadot^2)
+  double restitution = 0.7;       // e, 0 < e <= 1; e = 1 means no dashpot
+  double friction = 0.5;          // mu >= 0; mu = 0 means no tangential force and no spins
+  double stiffness_ratio = 0.8;   // alpha = K_s / K_n
+  std::array<double, 3> box{10.0, 10.0, 10.0};  // a x b x c in mean diameters (x flow, y gradient, z vorticity)
+  double polydispersity = 0.2;    // diameters uniform in [1 - w/2, 1 + w/2] D; 0 is monodisperse
+  int steps_per_contact = 50;     // n_dt: dt = t_c / n_dt, t_c of two mean-size particles
+  std::uint64_t seed = 1;         // packing seed; a scene is fully determined by these fields
+};
+
+// The smallest n_dt that the kernel accepts: below it the explicit scheme loses the restitution by more than
+// a few per cent and dense scenes can blow up (see the hard-cases tests).
+inline constexpr int kMinStepsPerContact = 10;
+
+}  // namespace shearstudy

@@ -1,0 +1,398 @@
+// The integrator, sampling and checkpoints of one DEM simulation. See simulation.h for the equations.
+#include "sim/simulation.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <numbers>
+#include <stdexcept>
+
+#include "sim/packing.h"
+
+namespace shearstudy {
+
+SceneConstants SceneConstants::of(const SceneParams& scene) {
+  SceneConstants c;
+  c.contact.kn = scene.kstar;
+  c.contact.ks = scene.stiffness_ratio * scene.kstar;
+  c.contact.friction = scene.friction;
+  const double log_e = std::log(scene.restitution);
+  c.contact.zeta = scene.restitution < 1.0 ? -log_e / std::sqrt(std::numbers::pi * std::numbers::pi + log_e * log_e)
+                                           : 0.0;
+  // Two mean-size particles (d = D = 1, rho = 1): m_eff = m / 2 = pi / 12.
+  const double effective_mass = std::numbers::pi / 12.0;
+  c.mean_pair_contact_time = std::numbers::pi / (std::sqrt(c.contact.kn / effective_mass) *
+                                                 std::sqrt(1.0 - c.contact.zeta * c.contact.zeta));
+  c.contact.dt = c.mean_pair_contact_time / scene.steps_per_contact;
+  return c;
+}
+
+Simulation::Simulation(const SceneParams& scene) : scene_(scene) {
+  const auto start = std::chrono::steady_clock::now();
+  PackingResult packed = build_packing(scene);
+  packing_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  packing_ = packed.report;
+  *this = Simulation(scene, std::move(packed.particles), 1.0);
+  packing_ = packed.report;
+  packing_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+Simulation::Simulation(const SceneParams& scene, Particles particles, double shear_rate)
+    : scene_(scene), constants_(SceneConstants::of(scene)), effects_(Effects::of(scene)),
+      particles_(std::move(particles)) {
+  box_.a = scene.box[0];
+  box_.b = scene.box[1];
+  box_.c = scene.box[2];
+  box_.shear_rate = shear_rate;
+  if (particles_.id.size() != particles_.size()) {
+    particles_.id.resize(particles_.size());
+    for (std::size_t i = 0; i < particles_.size(); ++i) particles_.id[i] = static_cast<std::uint32_t>(i);
+  }
+  for (std::size_t i = 0; i < particles_.size(); ++i) {
+    const double d = 2.0 * particles_.radius[i];
+    particles_.mass[i] = std::numbers::pi * d * d * d / 6.0;
+    particles_.inv_mass[i] = 1.0 / particles_.mass[i];
+    particles_.inv_inertia[i] = 1.0 / (particles_.mass[i] * d * d / 10.0);
+    box_.wrap(particles_.x[i], particles_.y[i], particles_.z[i]);
+  }
+  packing_.particles = particles_.size();
+  rebuild_neighbors();
+  initialise_forces();
+}
+
+void Simulation::rebuild_neighbors() {
+  neighbors_.build(particles_, box_, effects_.friction, effects_.dashpot, constants_.contact.kn,
+                   constants_.contact.zeta);
+  max_drift_ = 0.0;
+}
+
+// Forces at t = 0 with the velocities themselves as the prediction, and the ledger's starting point.
+void Simulation::initialise_forces() {
+  Particles& p = particles_;
+  p.predicted_ux = p.ux;
+  p.predicted_uy = p.uy;
+  p.predicted_uz = p.uz;
+  for (auto* f : {&p.fx, &p.fy, &p.fz, &p.tx, &p.ty, &p.tz}) std::fill(f->begin(), f->end(), 0.0);
+  ContactConstants no_step = constants_.contact;
+  no_step.dt = 0.0;
+  const Sample s = with_contact_model(effects_, [&](auto model) {
+    using Model = decltype(model);
+    const ContactSums sums = compute_contact_forces<Model, true>(p, neighbors_, box_, no_step);
+    return make_sample<Model>(sums);
+  });
+  ledger_ = EnergyLedger{};
+  ledger_.initial_energy = s[Quantity::E];
+  last_power_ = s[Quantity::W];
+  last_collision_rate_ = s[Quantity::Gamma_c];
+}
+
+std::int64_t Simulation::steps_per_unit_strain() const {
+  return std::llround(1.0 / (dt() * box_.shear_rate));
+}
+
+template <class Model, bool SampleNow>
+void Simulation::step(ContactSums& sums) {
+  Particles& p = particles_;
+  const std::size_t n = p.size();
+  const double dt = constants_.contact.dt;
+  const double h = 0.5 * dt;
+  const double gd = box_.shear_rate;
+  box_.advance(dt);
+
+  // First half kick, prediction for the dashpot, drift, wrap. The kick solves du'/dt = a - gammadot u'_y x_hat
+  // exactly for a constant a; the drift integrates the mean flow at the mid-point height.
+  double max_drift2 = max_drift_ * max_drift_;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double ax = p.fx[i] * p.inv_mass[i], ay = p.fy[i] * p.inv_mass[i], az = p.fz[i] * p.inv_mass[i];
+    const double ux = p.ux[i] + h * (ax - gd * (p.uy[i] + ay * (0.5 * h)));
+    const double uy = p.uy[i] + h * ay;
+    const double uz = p.uz[i] + h * az;
+    if constexpr (Model::needs_dashpot) {
+      p.predicted_ux[i] = ux + h * (ax - gd * (uy + ay * (0.5 * h)));
+      p.predicted_uy[i] = uy + h * ay;
+      p.predicted_uz[i] = uz + h * az;
+    }
+    p.ux[i] = ux;
+    p.uy[i] = uy;
+    p.uz[i] = uz;
+    p.x[i] += dt * (ux + gd * (p.y[i] + h * uy));
+    p.y[i] += dt * uy;
+    p.z[i] += dt * uz;
+    box_.wrap(p.x[i], p.y[i], p.z[i]);
+    const double ddx = p.drift_x[i] + dt * ux, ddy = p.drift_y[i] + dt * uy, ddz = p.drift_z[i] + dt * uz;
+    p.drift_x[i] = ddx;
+    p.drift_y[i] = ddy;
+    p.drift_z[i] = ddz;
+    max_drift2 = std::max(max_drift2, ddx * ddx + ddy * ddy + ddz * ddz);
+    p.fx[i] = 0.0;
+    p.fy[i] = 0.0;
+    p.fz[i] = 0.0;
+    if constexpr (Model::needs_spin) {
+      p.wx[i] += h * p.tx[i] * p.inv_inertia[i];
+      p.wy[i] += h * p.ty[i] * p.inv_inertia[i];
+      p.wz[i] += h * p.tz[i] * p.inv_inertia[i];
+      p.tx[i] = 0.0;
+      p.ty[i] = 0.0;
+      p.tz[i] = 0.0;
+    }
+  }
+  max_drift_ = std::sqrt(max_drift2);
+  neighbors_.time_since_build += dt;
+  if (neighbors_.needs_rebuild(max_drift_, box_)) rebuild_neighbors();
+
+  sums = compute_contact_forces<Model, SampleNow>(p, neighbors_, box_, constants_.contact);
+
+  // Second half kick, and the kinetic part of the power: -gammadot sum m u'_x u'_y.
+  double streaming = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double ax = p.fx[i] * p.inv_mass[i], ay = p.fy[i] * p.inv_mass[i], az = p.fz[i] * p.inv_mass[i];
+    const double ux = p.ux[i] + h * (ax - gd * (p.uy[i] + ay * (0.5 * h)));
+    const double uy = p.uy[i] + h * ay;
+    p.ux[i] = ux;
+    p.uy[i] = uy;
+    p.uz[i] += h * az;
+    streaming += p.mass[i] * ux * uy;
+    if constexpr (Model::needs_spin) {
+      p.wx[i] += h * p.tx[i] * p.inv_inertia[i];
+      p.wy[i] += h * p.ty[i] * p.inv_inertia[i];
+      p.wz[i] += h * p.tz[i] * p.inv_inertia[i];
+    }
+  }
+
+  const double inv_volume = 1.0 / box_.volume();
+  const double power = gd * (sums.power_contact - streaming) * inv_volume;
+  const double collision_rate = sums.collision_dissipation_rate * inv_volume;
+  ledger_.work_input += h * (last_power_ + power);
+  ledger_.dissipated_collision += h * (last_collision_rate_ + collision_rate);
+  ledger_.dissipated_friction += sums.friction_dissipation * inv_volume;
+  last_power_ = power;
+  last_collision_rate_ = collision_rate;
+  ++steps_;
+}
+
+template <class Model>
+Sample Simulation::make_sample(const ContactSums& sums) const {
+  const Particles& p = particles_;
+  const double inv_volume = 1.0 / box_.volume();
+  double kinetic[3][3] = {};  // sum m u'_a u'_b
+  double translational = 0.0, rotational = 0.0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double u[3] = {p.ux[i], p.uy[i], p.uz[i]};
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) kinetic[a][b] += p.mass[i] * u[a] * u[b];
+    if constexpr (Model::needs_spin)
+      rotational += 0.5 * (p.wx[i] * p.wx[i] + p.wy[i] * p.wy[i] + p.wz[i] * p.wz[i]) / p.inv_inertia[i];
+  }
+  translational = 0.5 * (kinetic[0][0] + kinetic[1][1] + kinetic[2][2]);
+
+  Sample s;
+  s.strain = strain();
+  // Normal components positive in compression (-Cauchy), shear components the Cauchy shear stress.
+  auto set_stress = [&](Quantity total, Quantity contact, Quantity kinetic_part, int a, int b) {
+    const double sign = a == b ? 1.0 : -1.0;
+    s[contact] = sign * sums.stress[a][b] * inv_volume;
+    s[kinetic_part] = sign * kinetic[a][b] * inv_volume;
+    s[total] = s[contact] + s[kinetic_part];
+  };
+  using Q = Quantity;
+  set_stress(Q::sigma_xx, Q::sigma_xx_contact, Q::sigma_xx_kinetic, 0, 0);
+  set_stress(Q::sigma_yy, Q::sigma_yy_contact, Q::sigma_yy_kinetic, 1, 1);
+  set_stress(Q::sigma_zz, Q::sigma_zz_contact, Q::sigma_zz_kinetic, 2, 2);
+  set_stress(Q::sigma_xy, Q::sigma_xy_contact, Q::sigma_xy_kinetic, 0, 1);
+  set_stress(Q::sigma_yx, Q::sigma_yx_contact, Q::sigma_yx_kinetic, 1, 0);
+  set_stress(Q::sigma_xz, Q::sigma_xz_contact, Q::sigma_xz_kinetic, 0, 2);
+  set_stress(Q::sigma_yz, Q::sigma_yz_contact, Q::sigma_yz_kinetic, 1, 2);
+  s[Q::T_t] = translational * inv_volume;
+  s[Q::T_r] = rotational * inv_volume;
+  s[Q::T] = s[Q::T_t] + s[Q::T_r];
+  s[Q::P_n] = sums.normal_elastic_energy * inv_volume;
+  s[Q::P_s] = sums.tangential_elastic_energy * inv_volume;
+  s[Q::P] = s[Q::P_n] + s[Q::P_s];
+  s[Q::E] = s[Q::T] + s[Q::P];
+  s[Q::Gamma_c] = sums.collision_dissipation_rate * inv_volume;
+  const double dt = constants_.contact.dt;
+  s[Q::Gamma_f] = dt > 0.0 ? sums.friction_dissipation * inv_volume / dt : 0.0;
+  s[Q::Gamma] = s[Q::Gamma_c] + s[Q::Gamma_f];
+  s[Q::W] = box_.shear_rate * s[Q::sigma_yx];
+  s[Q::coordination] = p.size() ? 2.0 * static_cast<double>(sums.contacts) / static_cast<double>(p.size()) : 0.0;
+  s[Q::sliding_fraction] =
+      sums.contacts ? static_cast<double>(sums.sliding_contacts) / static_cast<double>(sums.contacts) : 0.0;
+  s[Q::mu_eff] = s[Q::sigma_yy] != 0.0 ? s[Q::sigma_xy] / s[Q::sigma_yy] : 0.0;
+  return s;
+}
+
+template <class Model>
+Sample Simulation::advance_with(std::int64_t steps, bool sample) {
+  ContactSums sums;
+  for (std::int64_t k = 0; k + 1 < steps; ++k) step<Model, false>(sums);
+  if (steps <= 0) return measure();
+  if (!sample) {
+    step<Model, false>(sums);
+    return Sample{};
+  }
+  step<Model, true>(sums);
+  return make_sample<Model>(sums);
+}
+
+template Sample Simulation::advance_with<LinearContact<true, true>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<true, false>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<false, true>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<false, false>>(std::int64_t, bool);
+
+void Simulation::advance(std::int64_t steps) {
+  with_contact_model(effects_, [&](auto model) { advance_with<decltype(model)>(steps, false); });
+}
+
+Sample Simulation::advance_and_sample(std::int64_t steps) {
+  return with_contact_model(effects_, [&](auto model) { return advance_with<decltype(model)>(steps, true); });
+}
+
+Sample Simulation::measure() {
+  // Evaluate the contact sums on copies with a zero step, so no spring moves and the state is untouched.
+  Particles p = particles_;
+  NeighborList list = neighbors_;
+  p.predicted_ux = p.ux;
+  p.predicted_uy = p.uy;
+  p.predicted_uz = p.uz;
+  for (auto* f : {&p.fx, &p.fy, &p.fz, &p.tx, &p.ty, &p.tz}) std::fill(f->begin(), f->end(), 0.0);
+  ContactConstants no_step = constants_.contact;
+  no_step.dt = 0.0;
+  return with_contact_model(effects_, [&](auto model) {
+    using Model = decltype(model);
+    const ContactSums sums = compute_contact_forces<Model, true>(p, list, box_, no_step);
+    Sample s = make_sample<Model>(sums);
+    return s;
+  });
+}
+
+// ---- Checkpoints: a flat binary image of every field that the future of the run depends on. ----
+
+namespace {
+
+constexpr char kStateMagic[8] = {'S', 'H', 'S', 'T', 'A', 'T', 'E', '1'};
+
+class Writer {
+ public:
+  template <class T>
+  void put(const T& value) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    bytes_.append(reinterpret_cast<const char*>(&value), sizeof(T));
+  }
+  template <class T>
+  void put_vector(const std::vector<T>& v) {
+    put<std::uint64_t>(v.size());
+    bytes_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+  }
+  std::string take() { return std::move(bytes_); }
+
+ private:
+  std::string bytes_;
+};
+
+class Reader {
+ public:
+  explicit Reader(const std::string& bytes) : bytes_(bytes) {}
+  template <class T>
+  T get() {
+    T value;
+    need(sizeof(T));
+    std::memcpy(&value, bytes_.data() + at_, sizeof(T));
+    at_ += sizeof(T);
+    return value;
+  }
+  template <class T>
+  void get_vector(std::vector<T>& v) {
+    const auto n = get<std::uint64_t>();
+    need(n * sizeof(T));
+    v.resize(n);
+    std::memcpy(v.data(), bytes_.data() + at_, n * sizeof(T));
+    at_ += n * sizeof(T);
+  }
+  bool done() const { return at_ == bytes_.size(); }
+
+ private:
+  void need(std::size_t n) const {
+    if (at_ + n > bytes_.size()) throw std::runtime_error("checkpoint is truncated");
+  }
+  const std::string& bytes_;
+  std::size_t at_ = 0;
+};
+
+}  // namespace
+
+std::string Simulation::save_state() const {
+  Writer w;
+  w.put(kStateMagic);
+  w.put(scene_.volume_fraction);
+  w.put(scene_.kstar);
+  w.put(scene_.restitution);
+  w.put(scene_.friction);
+  w.put(scene_.stiffness_ratio);
+  w.put(scene_.box);
+  w.put(scene_.polydispersity);
+  w.put(scene_.steps_per_contact);
+  w.put(scene_.seed);
+  w.put(box_);
+  w.put(ledger_);
+  w.put(packing_);
+  w.put(packing_seconds_);
+  w.put(steps_);
+  w.put(last_power_);
+  w.put(last_collision_rate_);
+  w.put(max_drift_);
+  w.put(neighbors_.skin);
+  w.put(neighbors_.time_since_build);
+  w.put(neighbors_.max_contact_distance);
+  w.put(neighbors_.builds);
+  w.put_vector(neighbors_.first);
+  w.put_vector(neighbors_.second);
+  w.put_vector(neighbors_.tangential_spring_x);
+  w.put_vector(neighbors_.tangential_spring_y);
+  w.put_vector(neighbors_.tangential_spring_z);
+  w.put_vector(neighbors_.damping);
+  for (const std::vector<double>* v : const_cast<Particles&>(particles_).arrays()) w.put_vector(*v);
+  w.put_vector(particles_.id);
+  return w.take();
+}
+
+Simulation Simulation::restore_state(const std::string& bytes) {
+  Reader r(bytes);
+  const auto magic = r.get<std::array<char, 8>>();
+  if (std::memcmp(magic.data(), kStateMagic, 8) != 0) throw std::runtime_error("not a shearstudy checkpoint");
+  Simulation s;
+  s.scene_.volume_fraction = r.get<double>();
+  s.scene_.kstar = r.get<double>();
+  s.scene_.restitution = r.get<double>();
+  s.scene_.friction = r.get<double>();
+  s.scene_.stiffness_ratio = r.get<double>();
+  s.scene_.box = r.get<std::array<double, 3>>();
+  s.scene_.polydispersity = r.get<double>();
+  s.scene_.steps_per_contact = r.get<int>();
+  s.scene_.seed = r.get<std::uint64_t>();
+  s.constants_ = SceneConstants::of(s.scene_);
+  s.effects_ = Effects::of(s.scene_);
+  s.box_ = r.get<LeesEdwardsBox>();
+  s.ledger_ = r.get<EnergyLedger>();
+  s.packing_ = r.get<PackingReport>();
+  s.packing_seconds_ = r.get<double>();
+  s.steps_ = r.get<std::int64_t>();
+  s.last_power_ = r.get<double>();
+  s.last_collision_rate_ = r.get<double>();
+  s.max_drift_ = r.get<double>();
+  s.neighbors_.skin = r.get<double>();
+  s.neighbors_.time_since_build = r.get<double>();
+  s.neighbors_.max_contact_distance = r.get<double>();
+  s.neighbors_.builds = r.get<std::int64_t>();
+  r.get_vector(s.neighbors_.first);
+  r.get_vector(s.neighbors_.second);
+  r.get_vector(s.neighbors_.tangential_spring_x);
+  r.get_vector(s.neighbors_.tangential_spring_y);
+  r.get_vector(s.neighbors_.tangential_spring_z);
+  r.get_vector(s.neighbors_.damping);
+  for (std::vector<double>* v : s.particles_.arrays()) r.get_vector(*v);
+  r.get_vector(s.particles_.id);
+  if (!r.done()) throw std::runtime_error("checkpoint has trailing bytes");
+  return s;
+}
+
+}  // namespace shearstudy

@@ -1,0 +1,130 @@
+// One DEM simulation of a sheared scene: the state, the integrator (velocity Verlet on peculiar velocities),
+// the energy ledger, sampling of every quantity, and checkpoints of the full state.
+// Equations of motion in the peculiar frame (u' = u - gammadot y x_hat), exact for simple shear:
+//   dr/dt = u' + gammadot y x_hat,   m du'/dt = F - m gammadot u'_y x_hat,   I dw/dt = torque.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "sim/contact.h"
+#include "sim/lees_edwards.h"
+#include "sim/neighbor_list.h"
+#include "sim/particles.h"
+#include "sim/quantities.h"
+#include "sim/scene.h"
+
+namespace shearstudy {
+
+// Energies per volume accumulated step by step (kernel units, i.e. dimensionless): E(t) - E(0) should equal
+// work_input - dissipated_collision - dissipated_friction up to the integration error.
+struct EnergyLedger {
+  double initial_energy = 0.0;        // E(0) = T + P per volume when shearing started
+  double work_input = 0.0;            // integral of W dt (trapezoidal)
+  double dissipated_collision = 0.0;  // integral of Gamma_c dt (trapezoidal)
+  double dissipated_friction = 0.0;   // sum of mu F_n^e |slip| per step
+  double dissipated() const { return dissipated_collision + dissipated_friction; }
+};
+
+// What the packing builder did before shear started.
+struct PackingReport {
+  std::size_t particles = 0;
+  double volume_fraction = 0.0;  // reached, sum of particle volumes / box volume
+  double max_overlap = 0.0;      // largest overlap when shear starts, in mean diameters
+  double mean_overlap = 0.0;     // over contacts
+  double coordination = 0.0;     // Z of the relaxed packing
+  bool jammed = false;           // the relaxed packing kept overlaps that carry load (above jamming)
+  std::int64_t iterations = 0;   // relaxation iterations
+};
+
+// Which contact-law instantiation a scene needs; decided once per run (see with_contact_model).
+struct Effects {
+  bool friction = true;  // mu > 0: tangential history, torques, spins
+  bool dashpot = true;   // e < 1: normal dashpot
+  static Effects of(const SceneParams& scene) { return {scene.friction > 0.0, scene.restitution < 1.0}; }
+  bool operator==(const Effects&) const = default;
+};
+
+// The one dispatch from a scene's effects to the kernel instantiation: calls f(LinearContact<...>{}).
+template <class F>
+decltype(auto) with_contact_model(Effects effects, F&& f) {
+  if (effects.friction && effects.dashpot) return f(LinearContact<true, true>{});
+  if (effects.friction) return f(LinearContact<true, false>{});
+  if (effects.dashpot) return f(LinearContact<false, true>{});
+  return f(LinearContact<false, false>{});
+}
+
+// Derived constants of a scene: the contact law and the time step.
+struct SceneConstants {
+  ContactConstants contact;
+  double mean_pair_contact_time = 0.0;  // t_c of two mean-size particles, the dt reference
+  static SceneConstants of(const SceneParams& scene);
+};
+
+class Simulation {
+ public:
+  // Packs the scene (throws PackingError when C cannot be reached) and prepares it for shear.
+  explicit Simulation(const SceneParams& scene);
+  // Starts from given particles (for tests: binary collisions, hand-built scenes). Velocities are peculiar.
+  Simulation(const SceneParams& scene, Particles particles, double shear_rate);
+
+  // Advances n steps; with sample, measures every quantity at the end of the last step.
+  void advance(std::int64_t steps);
+  Sample advance_and_sample(std::int64_t steps);
+  // The same with a chosen instantiation instead of the scene's own (tests compare them).
+  template <class Model>
+  Sample advance_with(std::int64_t steps, bool sample);
+
+  const SceneParams& scene() const { return scene_; }
+  const SceneConstants& constants() const { return constants_; }
+  Effects effects() const { return effects_; }
+  double dt() const { return constants_.contact.dt; }
+  double strain() const { return static_cast<double>(steps_) * dt() * box_.shear_rate; }
+  std::int64_t steps() const { return steps_; }
+  std::int64_t steps_per_unit_strain() const;
+  const Particles& particles() const { return particles_; }
+  Particles& particles() { return particles_; }
+  const LeesEdwardsBox& box() const { return box_; }
+  const NeighborList& neighbors() const { return neighbors_; }
+  const EnergyLedger& ledger() const { return ledger_; }
+  const PackingReport& packing() const { return packing_; }
+  double packing_seconds() const { return packing_seconds_; }
+  // Energy per volume now (T + P): measured, so it costs a pass over the pairs.
+  double energy() { return measure()[Quantity::E]; }
+  // Measures every quantity of the current state without advancing (no spring is changed).
+  Sample measure();
+
+  // The full state, bitwise: restoring it and advancing gives the same results as never stopping.
+  std::string save_state() const;
+  static Simulation restore_state(const std::string& bytes);
+
+  void set_neighbor_skin(double skin) { neighbors_.skin = skin; rebuild_neighbors(); }
+
+ private:
+  Simulation() = default;
+  void initialise_forces();
+  void rebuild_neighbors();
+  template <class Model, bool SampleNow>
+  void step(ContactSums& sums);
+  template <class Model>
+  Sample make_sample(const ContactSums& sums) const;
+
+  SceneParams scene_;
+  SceneConstants constants_;
+  Effects effects_;
+  LeesEdwardsBox box_;
+  Particles particles_;
+  NeighborList neighbors_;
+  EnergyLedger ledger_;
+  PackingReport packing_;
+  double packing_seconds_ = 0.0;
+  std::int64_t steps_ = 0;
+  // Ledger rates at the last force evaluation, for the trapezoidal rule.
+  double last_power_ = 0.0;
+  double last_collision_rate_ = 0.0;
+  double max_drift_ = 0.0;  // largest peculiar displacement since the list was built
+};
+
+}  // namespace shearstudy
