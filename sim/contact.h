@@ -68,23 +68,64 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   double* fy = p.fy.data();
   double* fz = p.fz.data();
   const double gd = box.shear_rate;
+  const double* predicted_ux = p.predicted_ux.data();
+  const double* predicted_uy = p.predicted_uy.data();
+  const double* predicted_uz = p.predicted_uz.data();
+  const double* ux = p.ux.data();
+  const double* uy = p.uy.data();
+  const double* uz = p.uz.data();
+  const double* wx = p.wx.data();
+  const double* wy = p.wy.data();
+  const double* wz = p.wz.data();
+  double* tx = p.tx.data();
+  double* ty = p.ty.data();
+  double* tz = p.tz.data();
+  double* spring_x = list.tangential_spring_x.data();
+  double* spring_y = list.tangential_spring_y.data();
+  double* spring_z = list.tangential_spring_z.data();
+  const double* pair_damping = list.damping.data();
 
+  // Pass 1 over every listed pair: branch vector (minimum image across the sheared images) and whether the
+  // pair touches, compacted without a branch into the scratch arrays. Roughly half the listed pairs touch, so a
+  // branch here would be mispredicted often.
+  // Raw pointers, hoisted: the byte stores below may alias anything, so members would be reloaded each pair.
+  std::uint32_t* touching_pair = list.touching_pair.data();
+  double* touching_rx = list.touching_rx.data();
+  double* touching_ry = list.touching_ry.data();
+  double* touching_rz = list.touching_rz.data();
+  double* touching_r2 = list.touching_r2.data();
+  std::uint8_t* touching_fresh = list.touching_fresh.data();
+  std::uint8_t* in_contact = list.in_contact.data();
+  const LeesEdwardsBox image = box;
+  std::size_t touching = 0;
   for (std::size_t pair = 0; pair < pairs; ++pair) {
     const std::uint32_t i = first[pair];
     const std::uint32_t j = second[pair];
-    // Branch vector r_ij = r_i - r_j, minimum image across the sheared images.
     double rx = x[i] - x[j], ry = y[i] - y[j], rz = z[i] - z[j];
-    box.minimum_image_in_box(rx, ry, rz);
+    image.minimum_image_in_box(rx, ry, rz);
     const double r2 = rx * rx + ry * ry + rz * rz;
     const double contact_distance = radius[i] + radius[j];
-    if (r2 >= contact_distance * contact_distance) {
-      if constexpr (Model::needs_tangential_history) {
-        list.tangential_spring_x[pair] = 0.0;
-        list.tangential_spring_y[pair] = 0.0;
-        list.tangential_spring_z[pair] = 0.0;
-      }
-      continue;
+    const bool is_touching = r2 < contact_distance * contact_distance;
+    touching_pair[touching] = static_cast<std::uint32_t>(pair);
+    touching_rx[touching] = rx;
+    touching_ry[touching] = ry;
+    touching_rz[touching] = rz;
+    touching_r2[touching] = r2;
+    if constexpr (Model::needs_tangential_history) {
+      touching_fresh[touching] = !in_contact[pair];
+      in_contact[pair] = is_touching;
     }
+    touching += is_touching;
+  }
+
+  // Pass 2 over the touching pairs: the contact law.
+  for (std::size_t c = 0; c < touching; ++c) {
+    const std::uint32_t pair = touching_pair[c];
+    const std::uint32_t i = first[pair];
+    const std::uint32_t j = second[pair];
+    const double rx = touching_rx[c], ry = touching_ry[c], rz = touching_rz[c];
+    const double r2 = touching_r2[c];
+    const double contact_distance = radius[i] + radius[j];
     const double distance = std::sqrt(r2);
     const double inv_distance = 1.0 / distance;
     const double nx = rx * inv_distance, ny = ry * inv_distance, nz = rz * inv_distance;
@@ -96,9 +137,9 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     if constexpr (Model::needs_dashpot) {
       // Dashpot: F_n^v = C_n xdot_n, with the relative normal velocity at the force time (lab frame: the mean
       // flow adds gammadot r_y along x). Spins do not change the normal velocity.
-      const double vn = (p.predicted_ux[i] - p.predicted_ux[j] + gd * ry) * nx +
-                        (p.predicted_uy[i] - p.predicted_uy[j]) * ny + (p.predicted_uz[i] - p.predicted_uz[j]) * nz;
-      const double damping = list.damping[pair];
+      const double vn = (predicted_ux[i] - predicted_ux[j] + gd * ry) * nx +
+                        (predicted_uy[i] - predicted_uy[j]) * ny + (predicted_uz[i] - predicted_uz[j]) * nz;
+      const double damping = pair_damping[pair];
       normal_force -= damping * vn;
       sums.collision_dissipation_rate += damping * vn * vn;
     }
@@ -107,12 +148,12 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     if constexpr (Model::needs_tangential_history) {
       // Relative velocity of i against j at the contact point (half-step velocities): translation, mean flow,
       // and spins with lever arms r_i, r_j along -n and +n.
-      const double spin_x = radius[i] * p.wx[i] + radius[j] * p.wx[j];
-      const double spin_y = radius[i] * p.wy[i] + radius[j] * p.wy[j];
-      const double spin_z = radius[i] * p.wz[i] + radius[j] * p.wz[j];
-      double vx = p.ux[i] - p.ux[j] + gd * ry - (spin_y * nz - spin_z * ny);
-      double vy = p.uy[i] - p.uy[j] - (spin_z * nx - spin_x * nz);
-      double vz = p.uz[i] - p.uz[j] - (spin_x * ny - spin_y * nx);
+      const double spin_x = radius[i] * wx[i] + radius[j] * wx[j];
+      const double spin_y = radius[i] * wy[i] + radius[j] * wy[j];
+      const double spin_z = radius[i] * wz[i] + radius[j] * wz[j];
+      double vx = ux[i] - ux[j] + gd * ry - (spin_y * nz - spin_z * ny);
+      double vy = uy[i] - uy[j] - (spin_z * nx - spin_x * nz);
+      double vz = uz[i] - uz[j] - (spin_x * ny - spin_y * nx);
       const double vn = vx * nx + vy * ny + vz * nz;
       vx -= vn * nx;
       vy -= vn * ny;
@@ -120,21 +161,25 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
 
       // Tangential spring: turn the stored x_s into the current tangent plane, keeping its length, then add
       // the tangential displacement of this step.
-      double sx = list.tangential_spring_x[pair], sy = list.tangential_spring_y[pair],
-             sz = list.tangential_spring_z[pair];
+      double sx = 0.0, sy = 0.0, sz = 0.0;
+      if (!touching_fresh[c]) {
+        sx = spring_x[pair];
+        sy = spring_y[pair];
+        sz = spring_z[pair];
+      }
       const double length2 = sx * sx + sy * sy + sz * sz;
       if (length2 > 0.0) {
         const double sn = sx * nx + sy * ny + sz * nz;
         sx -= sn * nx;
         sy -= sn * ny;
         sz -= sn * nz;
-        const double projected2 = length2 - sn * sn;
-        if (projected2 > 0.0) {
-          const double keep_length = std::sqrt(length2 / projected2);
-          sx *= keep_length;
-          sy *= keep_length;
-          sz *= keep_length;
-        }
+        // Restore the length: 1 / sqrt(1 - q) with q = sn^2 / |x_s|^2, which the pair's rotation in one step
+        // keeps tiny (q ~ (omega dt)^2); the series to q^2 is exact to ~q^3 and saves a square root.
+        const double q = sn * sn / length2;
+        const double keep_length = 1.0 + q * (0.5 + 0.375 * q);
+        sx *= keep_length;
+        sy *= keep_length;
+        sz *= keep_length;
       }
       sx += vx * k.dt;
       sy += vy * k.dt;
@@ -159,9 +204,9 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
         spring_force_z *= scale;
         if constexpr (Sample) ++sums.sliding_contacts;
       }
-      list.tangential_spring_x[pair] = sx;
-      list.tangential_spring_y[pair] = sy;
-      list.tangential_spring_z[pair] = sz;
+      spring_x[pair] = sx;
+      spring_y[pair] = sy;
+      spring_z[pair] = sz;
       force_x += spring_force_x;
       force_y += spring_force_y;
       force_z += spring_force_z;
@@ -170,12 +215,12 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
       const double torque_x = -(ny * spring_force_z - nz * spring_force_y);
       const double torque_y = -(nz * spring_force_x - nx * spring_force_z);
       const double torque_z = -(nx * spring_force_y - ny * spring_force_x);
-      p.tx[i] += radius[i] * torque_x;
-      p.ty[i] += radius[i] * torque_y;
-      p.tz[i] += radius[i] * torque_z;
-      p.tx[j] += radius[j] * torque_x;
-      p.ty[j] += radius[j] * torque_y;
-      p.tz[j] += radius[j] * torque_z;
+      tx[i] += radius[i] * torque_x;
+      ty[i] += radius[i] * torque_y;
+      tz[i] += radius[i] * torque_z;
+      tx[j] += radius[j] * torque_x;
+      ty[j] += radius[j] * torque_y;
+      tz[j] += radius[j] * torque_z;
       if constexpr (Sample) sums.tangential_elastic_energy += 0.5 * k.ks * (sx * sx + sy * sy + sz * sz);
     }
 

@@ -65,7 +65,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
   std::vector<History> history;
   if (keep_tangential_history) {
     for (std::size_t k = 0; k < first.size(); ++k) {
-      if (tangential_spring_x[k] == 0.0 && tangential_spring_y[k] == 0.0 && tangential_spring_z[k] == 0.0) continue;
+      if (!in_contact[k]) continue;
       history.push_back({first[k], second[k], tangential_spring_x[k], tangential_spring_y[k], tangential_spring_z[k]});
     }
   }
@@ -145,6 +145,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
   tangential_spring_x.assign(keep_tangential_history ? first.size() : 0, 0.0);
   tangential_spring_y.assign(keep_tangential_history ? first.size() : 0, 0.0);
   tangential_spring_z.assign(keep_tangential_history ? first.size() : 0, 0.0);
+  in_contact.assign(keep_tangential_history ? first.size() : 0, 0);
   if (keep_tangential_history && !history.empty()) {
     // Row start of each first particle in the new list, then a short scan of that row per surviving contact.
     std::vector<std::uint32_t> row_start(n + 1, 0);
@@ -156,6 +157,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
         tangential_spring_x[k] = h.x;
         tangential_spring_y[k] = h.y;
         tangential_spring_z[k] = h.z;
+        in_contact[k] = 1;
         break;
       }
     }
@@ -169,6 +171,8 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
       damping[k] = 2.0 * zeta * std::sqrt(kn * mi * mj / (mi + mj));
     }
   }
+
+  size_scratch();
 
   std::fill(p.drift_x.begin(), p.drift_x.end(), 0.0);
   std::fill(p.drift_y.begin(), p.drift_y.end(), 0.0);

@@ -21,13 +21,27 @@ struct NeighborList {
   std::vector<std::uint32_t> first, second;
   // Tangential spring x_s of each pair (zero when the pair is not in contact); kept only when mu > 0.
   std::vector<double> tangential_spring_x, tangential_spring_y, tangential_spring_z;
+  // Whether each pair was in contact at the last force evaluation: a pair entering contact starts its spring
+  // at zero. Kept only when mu > 0.
+  std::vector<std::uint8_t> in_contact;
   // Dashpot coefficient C_n of each pair, 2 zeta sqrt(m_eff K_n); kept only when e < 1.
   std::vector<double> damping;
+  // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step,
+  // their branch vectors, and whether each has just come into contact.
+  std::vector<std::uint32_t> touching_pair;
+  std::vector<double> touching_rx, touching_ry, touching_rz, touching_r2;
+  std::vector<std::uint8_t> touching_fresh;
   double time_since_build = 0.0;  // gammadot * (time since build) is the strain the affine stretch is bounded by
   double max_contact_distance = 0.0;  // 2 * largest radius
   std::int64_t builds = 0;
 
   std::size_t size() const { return first.size(); }
+  // Sizes the force loop's scratch arrays to the pair list (after a build or a restore).
+  void size_scratch() {
+    for (auto* v : {&touching_rx, &touching_ry, &touching_rz, &touching_r2}) v->resize(first.size());
+    touching_pair.resize(first.size());
+    touching_fresh.resize(first.size());
+  }
 
   // True when the list may miss a contact: see the header comment.
   // max_peculiar_displacement: the largest |drift| of any particle since the build.

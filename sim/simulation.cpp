@@ -349,6 +349,7 @@ std::string Simulation::save_state() const {
   w.put_vector(neighbors_.tangential_spring_x);
   w.put_vector(neighbors_.tangential_spring_y);
   w.put_vector(neighbors_.tangential_spring_z);
+  w.put_vector(neighbors_.in_contact);
   w.put_vector(neighbors_.damping);
   for (const std::vector<double>* v : const_cast<Particles&>(particles_).arrays()) w.put_vector(*v);
   w.put_vector(particles_.id);
@@ -388,7 +389,9 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   r.get_vector(s.neighbors_.tangential_spring_x);
   r.get_vector(s.neighbors_.tangential_spring_y);
   r.get_vector(s.neighbors_.tangential_spring_z);
+  r.get_vector(s.neighbors_.in_contact);
   r.get_vector(s.neighbors_.damping);
+  s.neighbors_.size_scratch();
   for (std::vector<double>* v : s.particles_.arrays()) r.get_vector(*v);
   r.get_vector(s.particles_.id);
   if (!r.done()) throw std::runtime_error("checkpoint has trailing bytes");
