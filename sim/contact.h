@@ -181,13 +181,16 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
         sy *= keep_length;
         sz *= keep_length;
       }
+      const double turned_x = sx, turned_y = sy, turned_z = sz;
       sx += vx * k.dt;
       sy += vy * k.dt;
       sz += vz * k.dt;
 
       // Coulomb cap on the elastic normal force (paper Eq. 4): beyond it the contact slides, the force is
-      // mu F_n^e along the trial force, and the spring shortens to |x_s| = mu F_n^e / K_s. The energy the
-      // shortening removes, mu F_n^e |slip|, is the friction dissipation of this step.
+      // mu F_n^e along the trial force, and the spring shortens to |x_s| = mu F_n^e / K_s. The friction
+      // dissipation of the step is the slip times the mean of the old and new spring forces along it: the
+      // trapezoidal form of mu F_n^e |slip| that the Verlet work sum matches exactly. (Taking the new force alone
+      // leaves an error of first order in dt while F_n^e changes during a collision.)
       double spring_force_x = -k.ks * sx, spring_force_y = -k.ks * sy, spring_force_z = -k.ks * sz;
       const double trial2 = spring_force_x * spring_force_x + spring_force_y * spring_force_y +
                             spring_force_z * spring_force_z;
@@ -195,7 +198,9 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
       if (trial2 > coulomb_limit * coulomb_limit) {
         const double trial = std::sqrt(trial2);
         const double scale = coulomb_limit / trial;
-        sums.friction_dissipation += coulomb_limit * (trial - coulomb_limit) / k.ks;
+        const double trial_spring2 = trial2 / (k.ks * k.ks);
+        sums.friction_dissipation += 0.5 * k.ks * (1.0 - scale) *
+                                     (turned_x * sx + turned_y * sy + turned_z * sz + scale * trial_spring2);
         sx *= scale;
         sy *= scale;
         sz *= scale;
