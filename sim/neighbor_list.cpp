@@ -63,7 +63,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     double x, y, z;
   };
   std::vector<History> history;
-  if (keep_tangential_history) {
+  if (keep_tangential_history && in_contact.size() == first.size()) {
     for (std::size_t k = 0; k < first.size(); ++k) {
       if (!in_contact[k]) continue;
       history.push_back({first[k], second[k], tangential_spring_x[k], tangential_spring_y[k], tangential_spring_z[k]});

@@ -86,6 +86,12 @@ void Simulation::initialise_forces() {
   last_collision_rate_ = s[Quantity::Gamma_c];
 }
 
+void Simulation::use_general_kernel() {
+  effects_ = Effects{true, true};
+  rebuild_neighbors();
+  initialise_forces();
+}
+
 std::int64_t Simulation::steps_per_unit_strain() const {
   return std::llround(1.0 / (dt() * box_.shear_rate));
 }
@@ -179,10 +185,12 @@ Sample Simulation::make_sample(const ContactSums& sums) const {
   for (std::size_t i = 0; i < p.size(); ++i) {
     const double u[3] = {p.ux[i], p.uy[i], p.uz[i]};
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) kinetic[a][b] += p.mass[i] * u[a] * u[b];
+      for (int b = a; b < 3; ++b) kinetic[a][b] += p.mass[i] * u[a] * u[b];
     if constexpr (Model::needs_spin)
       rotational += 0.5 * (p.wx[i] * p.wx[i] + p.wy[i] * p.wy[i] + p.wz[i] * p.wz[i]) / p.inv_inertia[i];
   }
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < a; ++b) kinetic[a][b] = kinetic[b][a];  // symmetric by definition, so exactly
   translational = 0.5 * (kinetic[0][0] + kinetic[1][1] + kinetic[2][2]);
 
   Sample s;
@@ -335,7 +343,6 @@ std::string Simulation::save_state() const {
   w.put(box_);
   w.put(ledger_);
   w.put(packing_);
-  w.put(packing_seconds_);
   w.put(steps_);
   w.put(last_power_);
   w.put(last_collision_rate_);
@@ -375,7 +382,6 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   s.box_ = r.get<LeesEdwardsBox>();
   s.ledger_ = r.get<EnergyLedger>();
   s.packing_ = r.get<PackingReport>();
-  s.packing_seconds_ = r.get<double>();
   s.steps_ = r.get<std::int64_t>();
   s.last_power_ = r.get<double>();
   s.last_collision_rate_ = r.get<double>();

@@ -101,6 +101,9 @@ class Simulation {
   static Simulation restore_state(const std::string& bytes);
 
   void set_neighbor_skin(double skin) { neighbors_.skin = skin; rebuild_neighbors(); }
+  // Runs every effect whatever the scene (mu = 0 and e = 1 then cost what mu > 0 and e < 1 do): the general
+  // kernel, for tests and for measuring what the specialisation saves. Call before advancing.
+  void use_general_kernel();
 
  private:
   Simulation() = default;
