@@ -217,10 +217,21 @@ TEST(Stress, SignsFollowTheConventions) {
   EXPECT_GT(s[Quantity::sigma_yy], 0.0);
   EXPECT_GT(s[Quantity::sigma_xx_kinetic], 0.0);
   EXPECT_GT(s[Quantity::sigma_xy], 0.0);
-  EXPECT_GT(s[Quantity::sigma_yx_kinetic], 0.0);
   // W is the power component, exactly.
   EXPECT_DOUBLE_EQ(s[Quantity::W], s[Quantity::sigma_yx]);
   EXPECT_DOUBLE_EQ(s[Quantity::sigma_xy_kinetic], s[Quantity::sigma_yx_kinetic]);
+}
+
+TEST(Stress, KineticShearStressIsPositiveInADiluteFlow) {
+  // Where streaming carries the momentum (a dilute flow), particles moving up come from slower layers:
+  // -<u'_x u'_y> > 0. (In dense flows the kinetic part is tiny and its sign is not fixed.)
+  SceneParams scene = small_reference_scene(8.0);
+  scene.volume_fraction = 0.1;
+  Simulation sim(scene);
+  sim.advance(5 * sim.steps_per_unit_strain());
+  double sum = 0.0;
+  for (int k = 0; k < 100; ++k) sum += sim.advance_and_sample(sim.steps_per_unit_strain() / 20)[Quantity::sigma_yx_kinetic];
+  EXPECT_GT(sum, 0.0);
 }
 
 // ---- Packing ----

@@ -1,0 +1,806 @@
+// Study files: validation (every rule of schemas/study.schema.json, plus the cross-key rule the schema cannot
+// state), grid expansion into RunSpecs, and the RunSpec <-> JSON mapping. One table, key_rules(), says for
+// every study key its type, range, whether it may be gridded and which RunSpec field it sets; everything
+// else here is driven by that table.
+#include "engine/study.h"
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iterator>
+#include <limits>
+#include <numbers>
+#include <stdexcept>
+#include <string_view>
+#include <tuple>
+#include <type_traits>
+#include <unordered_set>
+#include <utility>
+
+#include <fmt/format.h>
+
+namespace shearstudy {
+namespace {
+
+using json = nlohmann::json;
+
+// Every field of a RunSpec, for equality and hashing. If RunSpec or SceneParams gains a field, these asserts
+// fire: add it here, to key_rules() and to the schema.
+static_assert(sizeof(SceneParams) == 88 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 176,
+              "RunSpec changed: update run_spec_fields, key_rules and schemas/study.schema.json");
+auto run_spec_fields(const RunSpec& r) {
+  const SceneParams& s = r.scene;
+  const SteadyStateSettings& st = r.steady;
+  return std::tie(s.volume_fraction, s.kstar, s.restitution, s.friction, s.stiffness_ratio, s.box,
+                  s.polydispersity, s.steps_per_contact, s.seed, r.sample_interval_strain, r.checkpoint_interval_s,
+                  st.target_relative_error, st.min_independent_samples, st.min_strain, st.max_strain,
+                  st.check_interval_strain, r.replica, r.density, r.diameter, r.shear_rate);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Number formatting for messages and describe_run: the shorter of the shortest round-trip fixed and
+// scientific forms, so that 10000 reads "1e4" and 31.62 reads "31.62".
+
+std::string compact_number(double v) {
+  std::string plain = fmt::format("{}", v);
+  if (!std::isfinite(v) || v == 0.0) return plain;
+  std::string sci;
+  for (int precision = 0; precision <= 17; ++precision) {
+    sci = fmt::format("{:.{}e}", v, precision);
+    if (std::stod(sci) == v) break;
+  }
+  // "1.50e+04" -> "1.5e4"
+  const auto e_pos = sci.find('e');
+  std::string mantissa = sci.substr(0, e_pos);
+  if (mantissa.find('.') != std::string::npos) {
+    while (mantissa.back() == '0') mantissa.pop_back();
+    if (mantissa.back() == '.') mantissa.pop_back();
+  }
+  const int exponent = std::stoi(sci.substr(e_pos + 1));
+  sci = mantissa + "e" + std::to_string(exponent);
+  return sci.size() < plain.size() ? sci : plain;
+}
+
+std::string shown(const json& value) {
+  constexpr std::size_t kMaxShown = 60;
+  std::string text = value.is_number_float() ? compact_number(value.get<double>()) : value.dump();
+  if (text.size() > kMaxShown) text = text.substr(0, kMaxShown - 3) + "...";
+  return text;
+}
+
+std::string pointer(const std::string& parent, std::string_view key) {
+  std::string escaped;
+  for (char c : key) {
+    if (c == '~') escaped += "~0";
+    else if (c == '/') escaped += "~1";
+    else escaped += c;
+  }
+  return parent + "/" + escaped;
+}
+std::string pointer(const std::string& parent, std::size_t index) { return parent + "/" + std::to_string(index); }
+
+// ---------------------------------------------------------------------------------------------------------
+// The key table.
+
+enum class ValueKind { Number, Integer, Seed, Box };
+
+struct Bound {
+  double value;
+  bool inclusive;
+};
+
+struct KeyRule {
+  std::string_view key{};
+  ValueKind kind = ValueKind::Number;
+  std::optional<Bound> lower{};
+  std::optional<Bound> upper{};
+  bool gridded = true;
+  std::string_view not_gridded_reason{};  // when !gridded
+  std::string_view low_hint{};            // why the lower bound, appended to errors below it
+  std::string_view high_hint{};           // why the upper bound, appended to errors above it
+  double& (*number)(RunSpec&) = nullptr;  // the field a Number key sets
+};
+
+constexpr double kIntMax = static_cast<double>(std::numeric_limits<int>::max());
+
+// In the fixed key order of the expansion: physics first, then the scene's numerics, then the run's.
+const std::vector<KeyRule>& key_rules() {
+  constexpr const char* kUnitReason =
+      "it is a physical unit that the dimensionless results do not depend on; set it in base";
+  static const std::vector<KeyRule> rules = {
+      {.key = "C", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{kMaxVolumeFraction, true},
+       .high_hint = "the densest packing the packer reaches",
+       .number = [](RunSpec& r) -> double& { return r.scene.volume_fraction; }},
+      {.key = "kstar", .kind = ValueKind::Number, .lower = Bound{0, false},
+       .number = [](RunSpec& r) -> double& { return r.scene.kstar; }},
+      {.key = "e", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, true},
+       .number = [](RunSpec& r) -> double& { return r.scene.restitution; }},
+      {.key = "mu", .kind = ValueKind::Number, .lower = Bound{0, true},
+       .number = [](RunSpec& r) -> double& { return r.scene.friction; }},
+      {.key = "stiffness_ratio", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, true},
+       .high_hint = "a stiffer tangential spring would oscillate faster than n_dt resolves",
+       .number = [](RunSpec& r) -> double& { return r.scene.stiffness_ratio; }},
+      {.key = "box", .kind = ValueKind::Box, .lower = Bound{kMinBoxSide, true},
+       .low_hint = "a smaller box lets a particle touch its own periodic image"},
+      {.key = "polydispersity", .kind = ValueKind::Number, .lower = Bound{0, true},
+       .upper = Bound{kMaxPolydispersity, false},
+       .high_hint = "the smallest pairs' contacts would get too few time steps",
+       .number = [](RunSpec& r) -> double& { return r.scene.polydispersity; }},
+      {.key = "n_dt", .kind = ValueKind::Integer, .lower = Bound{static_cast<double>(kMinStepsPerContact), true},
+       .upper = Bound{kIntMax, true},
+       .low_hint = "fewer steps per contact lose the restitution and can blow up dense scenes"},
+      {.key = "sample_interval", .kind = ValueKind::Number, .lower = Bound{0, false},
+       .number = [](RunSpec& r) -> double& { return r.sample_interval_strain; }},
+      {.key = "target_error", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, false},
+       .number = [](RunSpec& r) -> double& { return r.steady.target_relative_error; }},
+      {.key = "min_samples", .kind = ValueKind::Number, .lower = Bound{2, true},
+       .number = [](RunSpec& r) -> double& { return r.steady.min_independent_samples; }},
+      {.key = "min_strain", .kind = ValueKind::Number, .lower = Bound{0, false},
+       .number = [](RunSpec& r) -> double& { return r.steady.min_strain; }},
+      {.key = "max_strain", .kind = ValueKind::Number, .lower = Bound{0, false},
+       .number = [](RunSpec& r) -> double& { return r.steady.max_strain; }},
+      {.key = "check_interval", .kind = ValueKind::Number, .lower = Bound{0, false},
+       .number = [](RunSpec& r) -> double& { return r.steady.check_interval_strain; }},
+      {.key = "checkpoint_interval_s", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
+       .not_gridded_reason = "it is wall-clock bookkeeping that does not change a run's results; set it in base",
+       .number = [](RunSpec& r) -> double& { return r.checkpoint_interval_s; }},
+      {.key = "seed", .kind = ValueKind::Seed, .lower = Bound{0, true}, .gridded = false,
+       .not_gridded_reason = "replicas derive their seeds from it (see \"replicas\"); set it in base"},
+      {.key = "density", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
+       .not_gridded_reason = kUnitReason, .number = [](RunSpec& r) -> double& { return r.density; }},
+      {.key = "diameter", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
+       .not_gridded_reason = kUnitReason, .number = [](RunSpec& r) -> double& { return r.diameter; }},
+      {.key = "shear_rate", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
+       .not_gridded_reason = kUnitReason, .number = [](RunSpec& r) -> double& { return r.shear_rate; }},
+  };
+  return rules;
+}
+
+const KeyRule* find_rule(std::string_view key) {
+  for (const KeyRule& rule : key_rules())
+    if (rule.key == key) return &rule;
+  return nullptr;
+}
+
+const std::vector<std::string_view> kTopLevelKeys = {"$schema", "name", "description", "base", "grids", "replicas"};
+
+// Names a researcher may reach for: the RunSpec field names and the paper's symbols.
+const std::vector<std::pair<std::string_view, std::string_view>> kAliases = {
+    {"volume_fraction", "C"},       {"concentration", "C"},
+    {"k*", "kstar"},                {"k_star", "kstar"},
+    {"restitution", "e"},           {"coefficient_of_restitution", "e"},
+    {"friction", "mu"},             {"alpha", "stiffness_ratio"},
+    {"steps_per_contact", "n_dt"},  {"ndt", "n_dt"},
+    {"sample_interval_strain", "sample_interval"},
+    {"check_interval_strain", "check_interval"},
+    {"target_relative_error", "target_error"},
+    {"min_independent_samples", "min_samples"},
+    {"rho", "density"},             {"gammadot", "shear_rate"},
+    {"replica", "replicas"},        {"grid", "grids"},
+};
+
+std::string lower(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+// Optimal string alignment distance: insertions, deletions, substitutions and adjacent transpositions.
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::vector<std::size_t>> d(a.size() + 1, std::vector<std::size_t>(b.size() + 1));
+  for (std::size_t i = 0; i <= a.size(); ++i) d[i][0] = i;
+  for (std::size_t j = 0; j <= b.size(); ++j) d[0][j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i)
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t cost = a[i - 1] == b[j - 1] ? 0 : 1;
+      d[i][j] = std::min({d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + cost});
+      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1])
+        d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
+    }
+  return d[a.size()][b.size()];
+}
+
+// The known key an unknown one obviously meant, if any: an alias, a difference of case only, or a small
+// edit distance (none for keys of one or two letters, where every key is near every other).
+std::optional<std::string_view> closest_key(std::string_view unknown, const std::vector<std::string_view>& known) {
+  const std::string u = lower(unknown);
+  for (const auto& [alias, key] : kAliases)
+    if (u == alias && std::find(known.begin(), known.end(), key) != known.end()) return key;
+  for (std::string_view key : known)
+    if (lower(key) == u) return key;
+  const std::size_t allowed = u.size() <= 2 ? 0 : u.size() <= 5 ? 1 : 2;
+  std::optional<std::string_view> best;
+  std::size_t best_distance = allowed + 1;
+  for (std::string_view key : known) {
+    const std::size_t distance = edit_distance(u, lower(key));
+    if (distance < best_distance) {
+      best = key;
+      best_distance = distance;
+    }
+  }
+  return best;
+}
+
+std::string join(const std::vector<std::string_view>& keys) {
+  std::string out;
+  for (std::string_view key : keys) out += (out.empty() ? "" : ", ") + std::string(key);
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Value checks. Each appends its errors and returns whether the value was valid.
+
+class Checker {
+ public:
+  void error(std::string path, std::string message) { errors_.push_back({std::move(path), std::move(message)}); }
+  std::vector<StudyError>& errors() { return errors_; }
+
+  static std::string describe_range(const KeyRule& rule) {
+    const auto& lo = rule.lower;
+    const auto& hi = rule.upper;
+    // Bounds in full ("in [1, 1000]"), not compacted as values are.
+    if (lo && hi)
+      return fmt::format("in {}{}, {}{}", lo->inclusive ? "[" : "(", lo->value, hi->value, hi->inclusive ? "]" : ")");
+    if (lo) return fmt::format("{} {}", lo->inclusive ? ">=" : ">", lo->value);
+    if (hi) return fmt::format("{} {}", hi->inclusive ? "<=" : "<", hi->value);
+    return "";
+  }
+
+  static bool in_range(const KeyRule& rule, double v) {
+    if (rule.lower && (rule.lower->inclusive ? v < rule.lower->value : v <= rule.lower->value)) return false;
+    if (rule.upper && (rule.upper->inclusive ? v > rule.upper->value : v >= rule.upper->value)) return false;
+    return true;
+  }
+
+  static std::string expected(const KeyRule& rule) {
+    switch (rule.kind) {
+      case ValueKind::Number: return "a number " + describe_range(rule);
+      case ValueKind::Integer: return "an integer " + describe_range(rule);
+      case ValueKind::Seed: return "a non-negative integer below 2^64";
+      case ValueKind::Box:
+        return fmt::format("a number {0} (a cube, in mean diameters) or an array [a, b, c] of numbers {0}",
+                           describe_range(rule));
+    }
+    return "";
+  }
+
+  // JSON Schema's "integer": any number with a zero fractional part, so 50.0 and 5e1 are integers too.
+  static bool is_integral(const json& v) {
+    if (v.is_number_integer()) return true;
+    if (!v.is_number_float()) return false;
+    const double d = v.get<double>();
+    return std::isfinite(d) && d == std::floor(d);
+  }
+
+  bool check_number(const KeyRule& rule, const json& v, const std::string& path, std::string_view what) {
+    const bool type_ok = rule.kind == ValueKind::Integer ? is_integral(v) : v.is_number();
+    if (!type_ok || !std::isfinite(v.get<double>()) || !in_range(rule, v.get<double>())) {
+      std::string message = fmt::format("expected {}, got {}", what, shown(v));
+      const double d = type_ok ? v.get<double>() : 0.0;
+      const bool too_low = rule.lower && (rule.lower->inclusive ? d < rule.lower->value : d <= rule.lower->value);
+      const std::string_view hint = !type_ok ? "" : too_low ? rule.low_hint : rule.high_hint;
+      if (!hint.empty()) message += fmt::format(" ({})", hint);
+      error(path, std::move(message));
+      return false;
+    }
+    return true;
+  }
+
+  bool check_value(const KeyRule& rule, const json& v, const std::string& path) {
+    switch (rule.kind) {
+      case ValueKind::Number:
+      case ValueKind::Integer: return check_number(rule, v, path, expected(rule));
+      case ValueKind::Seed: {
+        bool ok = v.is_number_unsigned() || (v.is_number_integer() && v.get<std::int64_t>() >= 0);
+        if (!ok && is_integral(v)) {
+          const double d = v.get<double>();
+          ok = d >= 0 && d < 18446744073709551616.0;  // 2^64
+        }
+        if (!ok) error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
+        return ok;
+      }
+      case ValueKind::Box: {
+        if (v.is_number()) return check_number(rule, v, path, expected(rule));
+        if (v.is_array() && v.size() == 3) {
+          bool ok = true;
+          for (std::size_t i = 0; i < 3; ++i)
+            ok = check_number(rule, v[i], pointer(path, i), "a box side: a number " + describe_range(rule)) && ok;
+          return ok;
+        }
+        error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
+        return false;
+      }
+    }
+    return false;
+  }
+
+ private:
+  std::vector<StudyError> errors_;
+};
+
+double as_double(const json& v) { return v.get<double>() + 0.0; }  // + 0.0 turns -0.0 into 0.0
+
+// Sets the field of a RunSpec that a (validated) study value names.
+void apply_value(RunSpec& run, const KeyRule& rule, const json& v) {
+  switch (rule.kind) {
+    case ValueKind::Number: rule.number(run) = as_double(v); return;
+    case ValueKind::Integer: run.scene.steps_per_contact = static_cast<int>(v.get<double>()); return;
+    case ValueKind::Seed:
+      run.scene.seed = v.is_number_float() ? static_cast<std::uint64_t>(v.get<double>()) : v.get<std::uint64_t>();
+      return;
+    case ValueKind::Box:
+      if (v.is_number()) run.scene.box = {as_double(v), as_double(v), as_double(v)};
+      else run.scene.box = {as_double(v[0]), as_double(v[1]), as_double(v[2])};
+      return;
+  }
+}
+
+json value_of(const RunSpec& run, const KeyRule& rule) {
+  switch (rule.kind) {
+    case ValueKind::Number: {
+      RunSpec copy = run;
+      return rule.number(copy);
+    }
+    case ValueKind::Integer: return run.scene.steps_per_contact;
+    case ValueKind::Seed: return run.scene.seed;
+    case ValueKind::Box: return run.scene.box;
+  }
+  return nullptr;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// The document.
+
+struct Grid {
+  std::size_t index = 0;  // in "grids"
+  std::vector<std::pair<const KeyRule*, std::vector<json>>> lists;  // in key order
+  bool valid = true;
+};
+
+enum class Level { Top, Base, Grid };
+
+std::string unknown_key_message(std::string_view key, Level level, const std::vector<std::string_view>& known) {
+  if (auto suggestion = closest_key(key, known))
+    return fmt::format("unknown key; did you mean \"{}\"?", *suggestion);
+  const bool is_top = std::find(kTopLevelKeys.begin(), kTopLevelKeys.end(), key) != kTopLevelKeys.end();
+  if (level != Level::Top && is_top)
+    return fmt::format("unknown key; \"{}\" belongs at the top level of the file", key);
+  if (level == Level::Top && find_rule(key))
+    return fmt::format("unknown key; \"{}\" belongs in \"base\" (or in a grid)", key);
+  return fmt::format("unknown key; expected one of: {}", join(known));
+}
+
+std::vector<std::string_view> base_key_views() {
+  std::vector<std::string_view> keys;
+  for (const KeyRule& rule : key_rules()) keys.push_back(rule.key);
+  return keys;
+}
+std::vector<std::string_view> grid_key_views() {
+  std::vector<std::string_view> keys;
+  for (const KeyRule& rule : key_rules())
+    if (rule.gridded) keys.push_back(rule.key);
+  return keys;
+}
+
+bool valid_name(const std::string& name) {
+  constexpr std::size_t kMaxNameLength = 128;
+  if (name.empty() || name.size() > kMaxNameLength) return false;
+  auto word = [](char c) { return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_'; };
+  if (!word(name.front())) return false;
+  return std::all_of(name.begin(), name.end(), [&](char c) { return word(c) || c == '.' || c == '-'; });
+}
+
+void check_grid(Checker& checker, const json& grid, std::size_t g, Grid& out) {
+  const std::string path = pointer("/grids", g);
+  out.index = g;
+  if (!grid.is_object()) {
+    checker.error(path, "expected an object mapping keys to value lists, e.g. {\"C\": [0.5, 0.6]}, got " + shown(grid));
+    out.valid = false;
+    return;
+  }
+  if (grid.empty()) {
+    checker.error(path, "expected at least one key (to run the base point alone, leave \"grids\" out)");
+    out.valid = false;
+    return;
+  }
+  for (const auto& [key, list] : grid.items()) {
+    const std::string key_path = pointer(path, key);
+    const KeyRule* rule = find_rule(key);
+    if (rule && !rule->gridded) {
+      checker.error(key_path, fmt::format("\"{}\" cannot be gridded: {}", key, rule->not_gridded_reason));
+      out.valid = false;
+      continue;
+    }
+    if (!rule) {
+      checker.error(key_path, unknown_key_message(key, Level::Grid, grid_key_views()));
+      out.valid = false;
+      continue;
+    }
+    if (!list.is_array() || list.empty()) {
+      std::string message = "expected a non-empty array of values, got " + shown(list);
+      Checker quiet;
+      if (!list.is_array() && quiet.check_value(*rule, list, key_path))
+        message += fmt::format("; write [{}] for a single value", shown(list));
+      checker.error(key_path, std::move(message));
+      out.valid = false;
+      continue;
+    }
+    bool list_ok = true;
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      list_ok = checker.check_value(*rule, list[i], pointer(key_path, i)) && list_ok;
+      for (std::size_t k = 0; k < i; ++k)
+        if (list[k] == list[i]) {
+          std::string message = fmt::format("expected values that are all different; {} repeats {}", shown(list[i]),
+                                            pointer(key_path, k));
+          if (rule->kind == ValueKind::Box && list.size() == 3 && list[0].is_number() && list[1].is_number() &&
+              list[2].is_number())
+            message += fmt::format(" (for one box of sides {} x {} x {}, write [[{}, {}, {}]])", shown(list[0]),
+                                   shown(list[1]), shown(list[2]), shown(list[0]), shown(list[1]), shown(list[2]));
+          checker.error(pointer(key_path, i), std::move(message));
+          list_ok = false;
+          break;
+        }
+    }
+    out.valid = out.valid && list_ok;
+    out.lists.emplace_back(rule, std::vector<json>(list.begin(), list.end()));
+  }
+  const auto& keys = key_rules();
+  auto rank = [&](const KeyRule* r) { return r - keys.data(); };
+  std::sort(out.lists.begin(), out.lists.end(), [&](const auto& a, const auto& b) { return rank(a.first) < rank(b.first); });
+}
+
+// The rule the schema cannot state: at every point max_strain >= min_strain. Within one grid the two vary
+// independently, so some point breaks it exactly when the smallest max_strain is below the largest min_strain.
+void check_strain_range(Checker& checker, const std::vector<Grid>& grids, const json& base_max, const json& base_min) {
+  auto gridded = [](const Grid& grid, std::string_view key) -> const std::vector<json>* {
+    for (const auto& [rule, list] : grid.lists)
+      if (rule->key == key) return &list;
+    return nullptr;
+  };
+  auto by_value = [](const json& a, const json& b) { return a.get<double>() < b.get<double>(); };
+  if (grids.empty()) {
+    if (base_max.get<double>() < base_min.get<double>())
+      checker.error("/base/max_strain", fmt::format("expected a number >= min_strain ({}), got {}",
+                                                    shown(base_min), shown(base_max)));
+    return;
+  }
+  bool base_reported = false;
+  for (const Grid& grid : grids) {
+    if (!grid.valid) continue;
+    const std::vector<json>* max_list = gridded(grid, "max_strain");
+    const std::vector<json>* min_list = gridded(grid, "min_strain");
+    const std::vector<json> maxs = max_list ? *max_list : std::vector<json>{base_max};
+    const std::vector<json> mins = min_list ? *min_list : std::vector<json>{base_min};
+    const auto lowest_max = std::min_element(maxs.begin(), maxs.end(), by_value);
+    const auto highest_min = std::max_element(mins.begin(), mins.end(), by_value);
+    if (lowest_max->get<double>() >= highest_min->get<double>()) continue;
+    if (!max_list && !min_list) {
+      if (!base_reported)
+        checker.error("/base/max_strain", fmt::format("expected a number >= min_strain ({}), got {}",
+                                                      shown(base_min), shown(base_max)));
+      base_reported = true;
+      continue;
+    }
+    // Point at the grid value that makes the bad point.
+    const std::string grid_path = pointer("/grids", grid.index);
+    const std::string path =
+        max_list   ? pointer(pointer(grid_path, "max_strain"), static_cast<std::size_t>(lowest_max - maxs.begin()))
+                   : pointer(pointer(grid_path, "min_strain"), static_cast<std::size_t>(highest_min - mins.begin()));
+    checker.error(path, fmt::format("max_strain {} is below min_strain {} at a point of this grid; every run needs "
+                                    "max_strain >= min_strain",
+                                    shown(*lowest_max), shown(*highest_min)));
+  }
+}
+
+std::size_t saturating_mul(std::size_t a, std::size_t b) {
+  if (a != 0 && b > std::numeric_limits<std::size_t>::max() / a) return std::numeric_limits<std::size_t>::max();
+  return a * b;
+}
+std::size_t saturating_add(std::size_t a, std::size_t b) {
+  return b > std::numeric_limits<std::size_t>::max() - a ? std::numeric_limits<std::size_t>::max() : a + b;
+}
+
+struct RunSpecHash {
+  const std::vector<RunSpec>* points;
+  std::size_t operator()(std::size_t i) const {
+    std::size_t h = 0;
+    auto mix = [&h](std::size_t x) { h ^= x + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2); };
+    std::apply([&](const auto&... field) { (mix(hash_field(field)), ...); }, run_spec_fields((*points)[i]));
+    return h;
+  }
+  template <class T>
+  static std::size_t hash_field(const T& value) {
+    if constexpr (std::is_same_v<T, std::array<double, 3>>) {
+      std::hash<double> hd;
+      return hd(value[0]) ^ (hd(value[1]) << 1) ^ (hd(value[2]) << 2);
+    } else {
+      return std::hash<T>{}(value);
+    }
+  }
+};
+struct RunSpecEqual {
+  const std::vector<RunSpec>* points;
+  bool operator()(std::size_t a, std::size_t b) const { return same_run_spec((*points)[a], (*points)[b]); }
+};
+
+}  // namespace
+
+// -----------------------------------------------------------------------------------------------------------
+
+std::string StudyError::to_string() const { return (path.empty() ? "(document)" : path) + ": " + message; }
+
+const std::vector<std::string>& study_base_keys() {
+  static const std::vector<std::string> keys = [] {
+    std::vector<std::string> out;
+    for (std::string_view key : base_key_views()) out.emplace_back(key);
+    return out;
+  }();
+  return keys;
+}
+
+const std::vector<std::string>& study_grid_keys() {
+  static const std::vector<std::string> keys = [] {
+    std::vector<std::string> out;
+    for (std::string_view key : grid_key_views()) out.emplace_back(key);
+    return out;
+  }();
+  return keys;
+}
+
+bool same_run_spec(const RunSpec& a, const RunSpec& b) { return run_spec_fields(a) == run_spec_fields(b); }
+
+StudyParseResult parse_study(const json& document) {
+  StudyParseResult result;
+  Checker checker;
+  if (!document.is_object()) {
+    result.errors.push_back({"", "expected a JSON object with at least a \"name\", got " + shown(document)});
+    return result;
+  }
+
+  Study study;
+  RunSpec base_point;
+  const RunSpec defaults;
+  json base_max = value_of(defaults, *find_rule("max_strain"));
+  json base_min = value_of(defaults, *find_rule("min_strain"));
+  bool strains_valid = true;
+  std::vector<Grid> grids;
+  bool replicas_valid = true;
+
+  for (const auto& [key, value] : document.items()) {
+    const std::string path = pointer("", key);
+    if (key == "$schema") {
+      if (!value.is_string()) checker.error(path, "expected a string (the schema's URI), got " + shown(value));
+    } else if (key == "name") {
+      if (!value.is_string() || !valid_name(value.get<std::string>()))
+        checker.error(path, "expected a non-empty string of at most 128 characters from [A-Za-z0-9_.-], "
+                            "starting with a letter, digit or underscore, got " + shown(value));
+      else
+        study.name = value.get<std::string>();
+    } else if (key == "description") {
+      if (!value.is_string()) checker.error(path, "expected a string, got " + shown(value));
+      else study.description = value.get<std::string>();
+    } else if (key == "replicas") {
+      const KeyRule rule{.key = "replicas", .kind = ValueKind::Integer, .lower = Bound{1, true},
+                         .upper = Bound{kMaxReplicas, true}, .gridded = false};
+      if (checker.check_number(rule, value, path, Checker::expected(rule)))
+        study.replicas = static_cast<int>(value.get<double>());
+      else
+        replicas_valid = false;
+    } else if (key == "base") {
+      if (!value.is_object()) {
+        checker.error(path, "expected an object of base settings, e.g. {\"C\": 0.6}, got " + shown(value));
+        strains_valid = false;
+        continue;
+      }
+      for (const auto& [base_key, base_value] : value.items()) {
+        const std::string base_path = pointer(path, base_key);
+        const KeyRule* rule = find_rule(base_key);
+        if (!rule) {
+          checker.error(base_path, unknown_key_message(base_key, Level::Base, base_key_views()));
+          continue;
+        }
+        if (!checker.check_value(*rule, base_value, base_path)) {
+          if (rule->key == "max_strain" || rule->key == "min_strain") strains_valid = false;
+          continue;
+        }
+        apply_value(base_point, *rule, base_value);
+        if (rule->key == "max_strain") base_max = base_value;
+        if (rule->key == "min_strain") base_min = base_value;
+      }
+    } else if (key == "grids") {
+      if (!value.is_array()) {
+        checker.error(path, "expected an array of grids, e.g. [{\"C\": [0.5, 0.6]}], got " + shown(value));
+        continue;
+      }
+      for (std::size_t g = 0; g < value.size(); ++g) {
+        Grid grid;
+        check_grid(checker, value[g], g, grid);
+        grids.push_back(std::move(grid));
+      }
+    } else {
+      checker.error(path, unknown_key_message(key, Level::Top, kTopLevelKeys));
+    }
+  }
+  if (!document.contains("name"))
+    checker.error("/name", "required key is missing: the study's name, from [A-Za-z0-9_.-]");
+  if (strains_valid) check_strain_range(checker, grids, base_max, base_min);
+
+  // Count before expanding, so that a runaway grid is refused rather than expanded.
+  std::size_t point_bound = grids.empty() ? 1 : 0;
+  for (const Grid& grid : grids) {
+    std::size_t product = 1;
+    for (const auto& [rule, list] : grid.lists) product = saturating_mul(product, list.size());
+    if (!grid.lists.empty()) point_bound = saturating_add(point_bound, product);
+  }
+  const std::size_t run_bound = saturating_mul(point_bound, replicas_valid ? study.replicas : 1);
+  if (run_bound > kMaxStudyRuns)
+    checker.error("/grids", fmt::format("the study expands to {} runs before duplicates are removed; at most {} "
+                                        "are supported: split it into several studies",
+                                        run_bound == std::numeric_limits<std::size_t>::max() ? std::string("over 2^64")
+                                                                                             : std::to_string(run_bound),
+                                        kMaxStudyRuns));
+
+  result.errors = std::move(checker.errors());
+  if (!result.errors.empty()) return result;
+
+  // Points: the base alone, or each grid's Cartesian product in odometer order (last key fastest).
+  std::vector<RunSpec> points;
+  std::unordered_set<std::size_t, RunSpecHash, RunSpecEqual> seen(16, RunSpecHash{&points}, RunSpecEqual{&points});
+  auto add_point = [&](RunSpec point) {
+    points.push_back(point);
+    if (!seen.insert(points.size() - 1).second) points.pop_back();
+  };
+  if (grids.empty()) add_point(base_point);
+  for (const Grid& grid : grids) {
+    std::vector<std::size_t> index(grid.lists.size(), 0);
+    while (true) {
+      RunSpec point = base_point;
+      for (std::size_t k = 0; k < grid.lists.size(); ++k)
+        apply_value(point, *grid.lists[k].first, grid.lists[k].second[index[k]]);
+      add_point(point);
+      std::size_t k = grid.lists.size();
+      while (k > 0 && ++index[k - 1] == grid.lists[k - 1].second.size()) index[--k] = 0;
+      if (k == 0) break;
+    }
+  }
+  study.point_count = points.size();
+  study.runs.reserve(points.size() * static_cast<std::size_t>(study.replicas));
+  for (const RunSpec& point : points)
+    for (int r = 0; r < study.replicas; ++r) {
+      RunSpec run = point;
+      run.replica = r;
+      run.scene.seed = base_point.scene.seed + static_cast<std::uint64_t>(r);  // wraps mod 2^64
+      study.runs.push_back(run);
+    }
+
+  study.base = run_spec_to_json(base_point);
+  study.base.erase("replica");
+  study.spec = json::object();
+  study.spec["name"] = study.name;
+  study.spec["description"] = study.description;
+  study.spec["base"] = document.value("base", json::object());
+  study.spec["grids"] = document.value("grids", json::array());
+  study.spec["replicas"] = study.replicas;
+  result.study = std::move(study);
+  return result;
+}
+
+StudyParseResult load_study_file(const std::string& path) {
+  StudyParseResult result;
+  std::error_code ec;
+  const std::filesystem::file_status status = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(status)) {
+    result.errors.push_back({"", fmt::format("cannot read study file \"{}\": no such file", path)});
+    return result;
+  }
+  if (std::filesystem::is_directory(status)) {
+    result.errors.push_back({"", fmt::format("cannot read study file \"{}\": it is a directory", path)});
+    return result;
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    result.errors.push_back({"", fmt::format("cannot read study file \"{}\": it cannot be opened", path)});
+    return result;
+  }
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  json document;
+  try {
+    document = json::parse(text);
+  } catch (const json::exception& e) {
+    // Drop nlohmann's "[json.exception.parse_error.101] " tag; keep "parse error at line L, column C: ...".
+    std::string what = e.what();
+    if (const auto tag_end = what.find("] "); what.starts_with("[json.exception.") && tag_end != std::string::npos)
+      what = what.substr(tag_end + 2);
+    result.errors.push_back({"", fmt::format("invalid JSON in \"{}\": {}", path, what)});
+    return result;
+  }
+  return parse_study(document);
+}
+
+double estimated_particle_count(const SceneParams& scene) {
+  const double w = scene.polydispersity;
+  const double mean_d3 = 1.0 + w * w / 4.0;  // <d^3> for d uniform in [1 - w/2, 1 + w/2]
+  const double volume = scene.box[0] * scene.box[1] * scene.box[2];
+  return scene.volume_fraction * volume / (std::numbers::pi / 6.0 * mean_d3);
+}
+
+double steps_per_unit_strain(const SceneParams& scene) {
+  const double ln_e = std::log(scene.restitution);
+  const double zeta = -ln_e / std::sqrt(std::numbers::pi * std::numbers::pi + ln_e * ln_e);
+  const double contact_strain =
+      std::numbers::pi * std::sqrt(std::numbers::pi / (12.0 * scene.kstar)) / std::sqrt(1.0 - zeta * zeta);
+  return scene.steps_per_contact / contact_strain;
+}
+
+double estimated_cost(const RunSpec& run) {
+  return estimated_particle_count(run.scene) * steps_per_unit_strain(run.scene) * run.steady.max_strain;
+}
+
+std::string describe_run(const RunSpec& run) {
+  const SceneParams& s = run.scene;
+  const std::string box = s.box[0] == s.box[1] && s.box[1] == s.box[2]
+                              ? compact_number(s.box[0])
+                              : fmt::format("{}x{}x{}", compact_number(s.box[0]), compact_number(s.box[1]),
+                                            compact_number(s.box[2]));
+  std::string line = fmt::format("C={} K*={} e={} mu={} n_dt={} box={} seed={}", compact_number(s.volume_fraction),
+                                 compact_number(s.kstar), compact_number(s.restitution), compact_number(s.friction),
+                                 s.steps_per_contact, box, s.seed);
+  const RunSpec defaults;
+  for (const KeyRule& rule : key_rules()) {
+    if (rule.kind != ValueKind::Number || rule.key == "C" || rule.key == "kstar" || rule.key == "e" || rule.key == "mu")
+      continue;
+    const json value = value_of(run, rule);
+    if (value != value_of(defaults, rule)) line += fmt::format(" {}={}", rule.key, compact_number(value.get<double>()));
+  }
+  if (run.replica != 0) line += fmt::format(" replica={}", run.replica);
+  return line;
+}
+
+json run_spec_to_json(const RunSpec& run) {
+  json out = json::object();
+  for (const KeyRule& rule : key_rules()) out[std::string(rule.key)] = value_of(run, rule);
+  out["replica"] = run.replica;
+  return out;
+}
+
+RunSpec run_spec_from_json(const json& in) {
+  if (!in.is_object()) throw std::invalid_argument("run spec: expected a JSON object, got " + shown(in));
+  RunSpec run;
+  std::vector<std::string> problems;
+  for (const auto& [key, value] : in.items()) {
+    if (key == "replica") {
+      if (Checker::is_integral(value) && value.get<double>() >= 0 && value.get<double>() <= kIntMax)
+        run.replica = static_cast<int>(value.get<double>());
+      else
+        problems.push_back("/replica: expected a non-negative integer, got " + shown(value));
+      continue;
+    }
+    const KeyRule* rule = find_rule(key);
+    if (!rule) {
+      problems.push_back(pointer("", key) + ": unknown key");
+      continue;
+    }
+    // Types only: a RunSpec built in code may lie outside the ranges a study file allows.
+    KeyRule unbounded = *rule;
+    unbounded.lower.reset();
+    unbounded.upper.reset();
+    if (rule->kind == ValueKind::Integer) unbounded.lower = Bound{-kIntMax, true}, unbounded.upper = Bound{kIntMax, true};
+    Checker checker;
+    if (checker.check_value(unbounded, value, pointer("", key))) apply_value(run, *rule, value);
+    for (const StudyError& e : checker.errors()) problems.push_back(e.to_string());
+  }
+  if (!problems.empty()) {
+    std::string message = "run spec:";
+    for (const std::string& p : problems) message += " " + p + ";";
+    message.pop_back();
+    throw std::invalid_argument(message);
+  }
+  return run;
+}
+
+}  // namespace shearstudy

@@ -1,0 +1,481 @@
+-- The results database of shearstudy: the ONE definition of its tables and views.
+-- engine/store.cpp reads this file at run time and applies it in one transaction at every open; it also works
+-- by hand: `sqlite3 new.sqlite < schemas/results.sql` makes an empty store. It must stay idempotent (if not
+-- exists, views dropped and recreated) and must not contain begin/commit: the caller owns the transaction.
+-- WAL mode and foreign keys are connection settings, set by the code at open, not here.
+--
+-- Units: every physical number is dimensionless as in shared/physics.md (D = rho = gammadot = 1), except
+-- density, diameter and shear_rate (SI, kept for reference) and the wall times (seconds).
+-- Timestamps are UTC ISO 8601 text, e.g. 2024-05-01T12:00:00.000Z.
+--
+-- Column names are case-insensitive in SQL: the restitution coefficient is the column `restitution`, not `e`,
+-- because `e` would be the same name as the quantity column E (total energy) of the summary views.
+--
+-- Schema version: the `pragma user_version` at the end. Bump it for any change to a table, and teach
+-- engine/store.cpp to migrate the older version (the code refuses databases newer than this file).
+-- Adding a measured quantity (append it to sim/quantities.h) adds a column to `samples` and two to each
+-- summary view: rerun the generator below, bump the version and migrate with
+-- `alter table samples add column <q> real`.
+
+-- One study file registered under one name. A study of that name may grow (more grid points, more replicas)
+-- but not change its base settings: those would make its runs incomparable.
+create table if not exists studies (
+  id           integer primary key,
+  name         text not null unique,
+  spec         text not null,  -- canonical JSON of the whole study file, as last registered
+  base         text not null,  -- canonical JSON of the base settings, compared at every registration
+  code_version text not null,  -- shearstudy version that created the study
+  created      text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+  updated      text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+
+-- The measured quantities, filled by the code from kQuantities (sim/quantities.h) at every open, so that
+-- `results.quantity` can only name a known quantity and the descriptions travel with the data.
+create table if not exists quantities (
+  name        text primary key,
+  position    integer not null,  -- index in kQuantities: the column order of `samples` and the summaries
+  description text not null
+);
+
+-- One run: one grid point and one replica. Every numerical setting of RunSpec / SceneParams is a column, so
+-- plain SQL can select and group by it; `spec` is the canonical JSON of the RunSpec and identifies the run.
+create table if not exists runs (
+  id       integer primary key,
+  study_id integer not null references studies(id) on delete cascade,
+  spec     text not null,
+  -- the scene (SceneParams)
+  C               real not null,     -- volume fraction
+  kstar           real not null,     -- K* = K_n / (rho D^3 gammadot^2)
+  restitution     real not null,     -- e, normal coefficient of restitution
+  mu              real not null,     -- Coulomb friction coefficient
+  stiffness_ratio real not null,     -- alpha = K_s / K_n
+  box_a           real not null,     -- box along x (flow), in mean diameters
+  box_b           real not null,     -- box along y (gradient)
+  box_c           real not null,     -- box along z (vorticity)
+  polydispersity  real not null,     -- diameters uniform in [1 - w/2, 1 + w/2]
+  n_dt            integer not null,  -- time steps per contact duration
+  seed            integer not null,  -- packing seed; a uint64 seed >= 2^63 is stored as its negative bit twin
+  replica         integer not null,  -- 0-based replica index
+  -- the run settings (RunSpec, SteadyStateSettings)
+  sample_interval     real not null,  -- strain between samples
+  checkpoint_interval real not null,  -- wall-clock seconds between checkpoints; no effect on results
+  target_error        real not null,  -- stderr / |mean| required of every key quantity
+  min_samples         real not null,  -- n_eff required of every key quantity
+  min_strain          real not null,
+  max_strain          real not null,
+  check_interval      real not null,  -- strain between evaluations of the stopping rule
+  density             real not null,  -- rho, kg/m^3 (reference only)
+  diameter            real not null,  -- D, m (reference only)
+  shear_rate          real not null,  -- gammadot, 1/s (reference only)
+  -- progress and outcome
+  status text not null default 'pending'
+    check (status in ('pending', 'running', 'interrupted', 'done', 'not_converged', 'failed')),
+  error                     text,     -- why a run failed
+  N                         integer,  -- particle count
+  steps                     integer,  -- time steps done (while running: at the last checkpoint)
+  total_strain              real,     -- strain reached (while running: at the last checkpoint)
+  steady_state_start_strain real,     -- where the start-up transient was cut off
+  wall_packing_s            real,     -- wall-clock seconds spent building the packing
+  wall_shearing_s           real,     -- wall-clock seconds spent shearing
+  energy_balance            real,     -- the run's energy-balance check as the engine reports it
+  energy_balance_err        real,     -- its standard error
+  code_version              text,     -- shearstudy version that finished the run
+  created  text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+  started  text,  -- first time the run was started
+  finished text,  -- when it was stored as done, not_converged or failed
+  unique (study_id, spec)
+);
+create index if not exists runs_by_status on runs(study_id, status);
+
+-- Steady-state statistics of one quantity of one finished run (engine/statistics.h). NaN is stored as NULL.
+create table if not exists results (
+  run_id   integer not null references runs(id) on delete cascade,
+  quantity text not null references quantities(name),
+  mean     real,
+  stderr   real,  -- standard error of the mean, from the autocorrelation of the samples
+  n_eff    real,  -- effectively independent samples behind the mean
+  stddev   real,  -- standard deviation of the samples
+  primary key (run_id, quantity)
+) without rowid;
+
+-- The full simulation state of a running run, replaced at every checkpoint and deleted when the run is
+-- stored as finished, so that a long run resumes mid-run.
+create table if not exists checkpoints (
+  run_id  integer primary key references runs(id) on delete cascade,
+  strain  real not null,
+  steps   integer not null,
+  state   blob not null,
+  updated text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+
+-- Student's t quantiles for the 95% confidence half-width across replicas: t_{0.975, dof}. Computed with
+-- mpmath (root of the regularized incomplete beta function, 30 digits) and rounded to 7 significant digits.
+-- The last row is the normal limit: a lookup takes the smallest tabulated dof >= n - 1, so beyond 100
+-- degrees of freedom the half-width is up to 1.2% too small (t_{0.975,101} = 1.984).
+create table if not exists t_quantiles (
+  dof  integer primary key,  -- degrees of freedom: replicas - 1
+  t975 real not null
+);
+insert or replace into t_quantiles (dof, t975) values
+  (1, 12.7062), (2, 4.302653), (3, 3.182446), (4, 2.776445), (5, 2.570582), (6, 2.446912), (7, 2.364624),
+  (8, 2.306004), (9, 2.262157), (10, 2.228139), (11, 2.200985), (12, 2.178813), (13, 2.160369),
+  (14, 2.144787), (15, 2.13145), (16, 2.119905), (17, 2.109816), (18, 2.100922), (19, 2.093024),
+  (20, 2.085963), (21, 2.079614), (22, 2.073873), (23, 2.068658), (24, 2.063899), (25, 2.059539),
+  (26, 2.055529), (27, 2.051831), (28, 2.048407), (29, 2.04523), (30, 2.042272), (31, 2.039513),
+  (32, 2.036933), (33, 2.034515), (34, 2.032245), (35, 2.030108), (36, 2.028094), (37, 2.026192),
+  (38, 2.024394), (39, 2.022691), (40, 2.021075), (41, 2.019541), (42, 2.018082), (43, 2.016692),
+  (44, 2.015368), (45, 2.014103), (46, 2.012896), (47, 2.011741), (48, 2.010635), (49, 2.009575),
+  (50, 2.008559), (51, 2.007584), (52, 2.006647), (53, 2.005746), (54, 2.004879), (55, 2.004045),
+  (56, 2.003241), (57, 2.002465), (58, 2.001717), (59, 2.000995), (60, 2.000298), (61, 1.999624),
+  (62, 1.998972), (63, 1.998341), (64, 1.99773), (65, 1.997138), (66, 1.996564), (67, 1.996008),
+  (68, 1.995469), (69, 1.994945), (70, 1.994437), (71, 1.993943), (72, 1.993464), (73, 1.992997),
+  (74, 1.992543), (75, 1.992102), (76, 1.991673), (77, 1.991254), (78, 1.990847), (79, 1.99045),
+  (80, 1.990063), (81, 1.989686), (82, 1.989319), (83, 1.98896), (84, 1.98861), (85, 1.988268),
+  (86, 1.987934), (87, 1.987608), (88, 1.98729), (89, 1.986979), (90, 1.986675), (91, 1.986377),
+  (92, 1.986086), (93, 1.985802), (94, 1.985523), (95, 1.985251), (96, 1.984984), (97, 1.984723),
+  (98, 1.984467), (99, 1.984217), (100, 1.983972), (1000000000, 1.959964);
+
+-- Everything between the GENERATED markers is written by the Python script in the `--py` lines below, from
+-- the quantity list of sim/quantities.h (two columns per quantity and view are too many to keep in step by hand;
+-- tests/test_store.cpp checks that the columns match kQuantities). Regenerate from the repository root with
+--   sed -n 's/^--py \?//p' schemas/results.sql | python3 - sim/quantities.h schemas/results.sql
+--
+-- samples: the downsampled time series of a run (at most ~1000 rows), one row per sample time and one column
+-- per quantity. Wide rather than one row per (time, quantity) because that is what a plot wants: `select
+-- strain, W, Gamma from samples where run_id = 7` gives the curves directly, with no pivot and no self-join,
+-- and it has one row where the other layout has one per quantity.
+--
+-- summary: one row per run (every status; a run without results has NULL quantities) with its parameters,
+-- outcome, and per quantity `<q>` (the mean) and `<q>_err` (its standard error).
+--
+-- summary_replicas: the finished runs (done or not_converged) of one grid point combined: same study and same
+-- parameters except seed and replica. `<q>` is the mean of the replica means; `<q>_err` is the Student-t 95%
+-- half-width t_{0.975, n-1} s / sqrt(n) of the n replica means (s their sample standard deviation) when n >= 2,
+-- and the single run's stderr when n = 1. `replicas` counts the runs, `not_converged` those among them that hit
+-- max_strain. The spread is computed about the mean (window function), not as sum x^2 - n xbar^2, which
+-- cancels catastrophically when replicas agree to many digits. Needs sqrt(): SQLite's math functions
+-- (SQLITE_ENABLE_MATH_FUNCTIONS, on in Debian's 3.40.1 and in its sqlite3 shell; a test checks it).
+--
+--py import re, sys
+--py header, schema = sys.argv[1], sys.argv[2]
+--py names = re.findall(r"^\s*X\((\w+),", open(header).read(), re.M)
+--py point = ["C", "kstar", "restitution", "mu", "stiffness_ratio", "box_a", "box_b", "box_c",
+--py          "polydispersity", "n_dt", "sample_interval", "target_error", "min_samples", "min_strain",
+--py          "max_strain", "check_interval", "density", "diameter", "shear_rate"]
+--py params = point[:10] + ["seed", "replica"] + point[10:]
+--py outcome = ["status", "error", "N", "steps", "total_strain", "steady_state_start_strain",
+--py            "wall_packing_s", "wall_shearing_s", "energy_balance", "energy_balance_err", "started",
+--py            "finished"]
+--py def pivot(mean, err, source):
+--py     return [f"  max(case when {source}quantity = '{q}' then {source}{col} end) as {q}{suffix}"
+--py             for q in names for col, suffix in ((mean, ""), (err, "_err"))]
+--py def lines(items, indent="  ", width=110):
+--py     rows = [indent + items[0]]
+--py     for item in items[1:]:
+--py         if len(rows[-1]) + len(item) + 3 > width: rows[-1] += ","; rows.append(indent + item)
+--py         else: rows[-1] += ", " + item
+--py     return "\n".join(rows)
+--py out = ["create table if not exists samples (",
+--py        "  run_id       integer not null references runs(id) on delete cascade,",
+--py        "  sample_index integer not null,  -- 0-based position in the downsampled series",
+--py        "  strain       real not null,"]
+--py out += [f"  {q} real," for q in names]
+--py out += ["  primary key (run_id, sample_index)", ") without rowid;", "",
+--py         "drop view if exists summary;", "create view summary as", "select",
+--py         "  r.id as run_id, r.study_id as study_id, s.name as study,"]
+--py out += [lines([f"r.{c} as {c}" for c in params + outcome]) + ","]
+--py out += [",\n".join(pivot("mean", "stderr", "q."))]
+--py out += ["from runs r", "join studies s on s.id = r.study_id",
+--py         "left join results q on q.run_id = r.id", "group by r.id;", "",
+--py         "drop view if exists summary_replicas;", "create view summary_replicas as",
+--py         "with finished as (", "  select", "    r.study_id as study_id, r.status as status,"]
+--py out += [lines([f"r.{c} as {c}" for c in point], "    ") + ","]
+--py out += ["    q.quantity as quantity, q.mean as run_mean, q.stderr as run_stderr,",
+--py         "    avg(q.mean) over point as point_mean, count(q.mean) over point as n",
+--py         "  from runs r join results q on q.run_id = r.id",
+--py         "  where r.status in ('done', 'not_converged')", "  window point as (partition by r.study_id,"]
+--py out += [lines([f"r.{c}" for c in point], "    ") + ", q.quantity)", "),", "combined as (", "  select study_id,"]
+--py out += [lines(point, "    ") + ", quantity,"]
+--py out += ["    count(*) as replicas, sum(status = 'not_converged') as not_converged, max(n) as n,",
+--py         "    max(point_mean) as mean,",
+--py         "    case when max(n) >= 2",
+--py         "      then sqrt(sum((run_mean - point_mean) * (run_mean - point_mean)) / (max(n) - 1)) end as spread,",
+--py         "    max(case when run_mean is not null then run_stderr end) as single_stderr",
+--py         "  from finished", "  group by study_id,"]
+--py out += [lines(point, "    ") + ", quantity", "),", "estimates as (",
+--py         "  select c.*,",
+--py         "    case when c.n >= 2",
+--py         "      then (select t975 from t_quantiles t where t.dof >= c.n - 1 order by t.dof limit 1)",
+--py         "           * c.spread / sqrt(c.n)",
+--py         "      else c.single_stderr end as err",
+--py         "  from combined c", ")", "select",
+--py         "  p.study_id as study_id, (select name from studies where id = p.study_id) as study,"]
+--py out += [lines([f"p.{c} as {c}" for c in point]) + ","]
+--py out += ["  max(p.replicas) as replicas, max(p.not_converged) as not_converged,"]
+--py out += [",\n".join(pivot("mean", "err", "p."))]
+--py out += ["from estimates p", "group by p.study_id,"]
+--py out += [lines([f"p.{c}" for c in point]) + ";"]
+--py text = open(schema).read()
+--py begin, end = "-- BEGIN GENERATED\n", "-- END GENERATED\n"
+--py head, rest = text.split(begin)
+--py open(schema, "w").write(head + begin + "\n".join(out) + "\n" + end + rest.split(end)[1])
+-- BEGIN GENERATED
+create table if not exists samples (
+  run_id       integer not null references runs(id) on delete cascade,
+  sample_index integer not null,  -- 0-based position in the downsampled series
+  strain       real not null,
+  sigma_xx real,
+  sigma_yy real,
+  sigma_zz real,
+  sigma_xy real,
+  sigma_yx real,
+  sigma_xz real,
+  sigma_yz real,
+  sigma_xx_contact real,
+  sigma_yy_contact real,
+  sigma_zz_contact real,
+  sigma_xy_contact real,
+  sigma_yx_contact real,
+  sigma_xz_contact real,
+  sigma_yz_contact real,
+  sigma_xx_kinetic real,
+  sigma_yy_kinetic real,
+  sigma_zz_kinetic real,
+  sigma_xy_kinetic real,
+  sigma_yx_kinetic real,
+  sigma_xz_kinetic real,
+  sigma_yz_kinetic real,
+  T_t real,
+  T_r real,
+  T real,
+  P_n real,
+  P_s real,
+  P real,
+  E real,
+  Gamma_c real,
+  Gamma_f real,
+  Gamma real,
+  W real,
+  coordination real,
+  sliding_fraction real,
+  mu_eff real,
+  primary key (run_id, sample_index)
+) without rowid;
+
+drop view if exists summary;
+create view summary as
+select
+  r.id as run_id, r.study_id as study_id, s.name as study,
+  r.C as C, r.kstar as kstar, r.restitution as restitution, r.mu as mu, r.stiffness_ratio as stiffness_ratio,
+  r.box_a as box_a, r.box_b as box_b, r.box_c as box_c, r.polydispersity as polydispersity, r.n_dt as n_dt,
+  r.seed as seed, r.replica as replica, r.sample_interval as sample_interval, r.target_error as target_error,
+  r.min_samples as min_samples, r.min_strain as min_strain, r.max_strain as max_strain,
+  r.check_interval as check_interval, r.density as density, r.diameter as diameter,
+  r.shear_rate as shear_rate, r.status as status, r.error as error, r.N as N, r.steps as steps,
+  r.total_strain as total_strain, r.steady_state_start_strain as steady_state_start_strain,
+  r.wall_packing_s as wall_packing_s, r.wall_shearing_s as wall_shearing_s,
+  r.energy_balance as energy_balance, r.energy_balance_err as energy_balance_err, r.started as started,
+  r.finished as finished,
+  max(case when q.quantity = 'sigma_xx' then q.mean end) as sigma_xx,
+  max(case when q.quantity = 'sigma_xx' then q.stderr end) as sigma_xx_err,
+  max(case when q.quantity = 'sigma_yy' then q.mean end) as sigma_yy,
+  max(case when q.quantity = 'sigma_yy' then q.stderr end) as sigma_yy_err,
+  max(case when q.quantity = 'sigma_zz' then q.mean end) as sigma_zz,
+  max(case when q.quantity = 'sigma_zz' then q.stderr end) as sigma_zz_err,
+  max(case when q.quantity = 'sigma_xy' then q.mean end) as sigma_xy,
+  max(case when q.quantity = 'sigma_xy' then q.stderr end) as sigma_xy_err,
+  max(case when q.quantity = 'sigma_yx' then q.mean end) as sigma_yx,
+  max(case when q.quantity = 'sigma_yx' then q.stderr end) as sigma_yx_err,
+  max(case when q.quantity = 'sigma_xz' then q.mean end) as sigma_xz,
+  max(case when q.quantity = 'sigma_xz' then q.stderr end) as sigma_xz_err,
+  max(case when q.quantity = 'sigma_yz' then q.mean end) as sigma_yz,
+  max(case when q.quantity = 'sigma_yz' then q.stderr end) as sigma_yz_err,
+  max(case when q.quantity = 'sigma_xx_contact' then q.mean end) as sigma_xx_contact,
+  max(case when q.quantity = 'sigma_xx_contact' then q.stderr end) as sigma_xx_contact_err,
+  max(case when q.quantity = 'sigma_yy_contact' then q.mean end) as sigma_yy_contact,
+  max(case when q.quantity = 'sigma_yy_contact' then q.stderr end) as sigma_yy_contact_err,
+  max(case when q.quantity = 'sigma_zz_contact' then q.mean end) as sigma_zz_contact,
+  max(case when q.quantity = 'sigma_zz_contact' then q.stderr end) as sigma_zz_contact_err,
+  max(case when q.quantity = 'sigma_xy_contact' then q.mean end) as sigma_xy_contact,
+  max(case when q.quantity = 'sigma_xy_contact' then q.stderr end) as sigma_xy_contact_err,
+  max(case when q.quantity = 'sigma_yx_contact' then q.mean end) as sigma_yx_contact,
+  max(case when q.quantity = 'sigma_yx_contact' then q.stderr end) as sigma_yx_contact_err,
+  max(case when q.quantity = 'sigma_xz_contact' then q.mean end) as sigma_xz_contact,
+  max(case when q.quantity = 'sigma_xz_contact' then q.stderr end) as sigma_xz_contact_err,
+  max(case when q.quantity = 'sigma_yz_contact' then q.mean end) as sigma_yz_contact,
+  max(case when q.quantity = 'sigma_yz_contact' then q.stderr end) as sigma_yz_contact_err,
+  max(case when q.quantity = 'sigma_xx_kinetic' then q.mean end) as sigma_xx_kinetic,
+  max(case when q.quantity = 'sigma_xx_kinetic' then q.stderr end) as sigma_xx_kinetic_err,
+  max(case when q.quantity = 'sigma_yy_kinetic' then q.mean end) as sigma_yy_kinetic,
+  max(case when q.quantity = 'sigma_yy_kinetic' then q.stderr end) as sigma_yy_kinetic_err,
+  max(case when q.quantity = 'sigma_zz_kinetic' then q.mean end) as sigma_zz_kinetic,
+  max(case when q.quantity = 'sigma_zz_kinetic' then q.stderr end) as sigma_zz_kinetic_err,
+  max(case when q.quantity = 'sigma_xy_kinetic' then q.mean end) as sigma_xy_kinetic,
+  max(case when q.quantity = 'sigma_xy_kinetic' then q.stderr end) as sigma_xy_kinetic_err,
+  max(case when q.quantity = 'sigma_yx_kinetic' then q.mean end) as sigma_yx_kinetic,
+  max(case when q.quantity = 'sigma_yx_kinetic' then q.stderr end) as sigma_yx_kinetic_err,
+  max(case when q.quantity = 'sigma_xz_kinetic' then q.mean end) as sigma_xz_kinetic,
+  max(case when q.quantity = 'sigma_xz_kinetic' then q.stderr end) as sigma_xz_kinetic_err,
+  max(case when q.quantity = 'sigma_yz_kinetic' then q.mean end) as sigma_yz_kinetic,
+  max(case when q.quantity = 'sigma_yz_kinetic' then q.stderr end) as sigma_yz_kinetic_err,
+  max(case when q.quantity = 'T_t' then q.mean end) as T_t,
+  max(case when q.quantity = 'T_t' then q.stderr end) as T_t_err,
+  max(case when q.quantity = 'T_r' then q.mean end) as T_r,
+  max(case when q.quantity = 'T_r' then q.stderr end) as T_r_err,
+  max(case when q.quantity = 'T' then q.mean end) as T,
+  max(case when q.quantity = 'T' then q.stderr end) as T_err,
+  max(case when q.quantity = 'P_n' then q.mean end) as P_n,
+  max(case when q.quantity = 'P_n' then q.stderr end) as P_n_err,
+  max(case when q.quantity = 'P_s' then q.mean end) as P_s,
+  max(case when q.quantity = 'P_s' then q.stderr end) as P_s_err,
+  max(case when q.quantity = 'P' then q.mean end) as P,
+  max(case when q.quantity = 'P' then q.stderr end) as P_err,
+  max(case when q.quantity = 'E' then q.mean end) as E,
+  max(case when q.quantity = 'E' then q.stderr end) as E_err,
+  max(case when q.quantity = 'Gamma_c' then q.mean end) as Gamma_c,
+  max(case when q.quantity = 'Gamma_c' then q.stderr end) as Gamma_c_err,
+  max(case when q.quantity = 'Gamma_f' then q.mean end) as Gamma_f,
+  max(case when q.quantity = 'Gamma_f' then q.stderr end) as Gamma_f_err,
+  max(case when q.quantity = 'Gamma' then q.mean end) as Gamma,
+  max(case when q.quantity = 'Gamma' then q.stderr end) as Gamma_err,
+  max(case when q.quantity = 'W' then q.mean end) as W,
+  max(case when q.quantity = 'W' then q.stderr end) as W_err,
+  max(case when q.quantity = 'coordination' then q.mean end) as coordination,
+  max(case when q.quantity = 'coordination' then q.stderr end) as coordination_err,
+  max(case when q.quantity = 'sliding_fraction' then q.mean end) as sliding_fraction,
+  max(case when q.quantity = 'sliding_fraction' then q.stderr end) as sliding_fraction_err,
+  max(case when q.quantity = 'mu_eff' then q.mean end) as mu_eff,
+  max(case when q.quantity = 'mu_eff' then q.stderr end) as mu_eff_err
+from runs r
+join studies s on s.id = r.study_id
+left join results q on q.run_id = r.id
+group by r.id;
+
+drop view if exists summary_replicas;
+create view summary_replicas as
+with finished as (
+  select
+    r.study_id as study_id, r.status as status,
+    r.C as C, r.kstar as kstar, r.restitution as restitution, r.mu as mu,
+    r.stiffness_ratio as stiffness_ratio, r.box_a as box_a, r.box_b as box_b, r.box_c as box_c,
+    r.polydispersity as polydispersity, r.n_dt as n_dt, r.sample_interval as sample_interval,
+    r.target_error as target_error, r.min_samples as min_samples, r.min_strain as min_strain,
+    r.max_strain as max_strain, r.check_interval as check_interval, r.density as density,
+    r.diameter as diameter, r.shear_rate as shear_rate,
+    q.quantity as quantity, q.mean as run_mean, q.stderr as run_stderr,
+    avg(q.mean) over point as point_mean, count(q.mean) over point as n
+  from runs r join results q on q.run_id = r.id
+  where r.status in ('done', 'not_converged')
+  window point as (partition by r.study_id,
+    r.C, r.kstar, r.restitution, r.mu, r.stiffness_ratio, r.box_a, r.box_b, r.box_c, r.polydispersity, r.n_dt,
+    r.sample_interval, r.target_error, r.min_samples, r.min_strain, r.max_strain, r.check_interval, r.density,
+    r.diameter, r.shear_rate, q.quantity)
+),
+combined as (
+  select study_id,
+    C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, sample_interval,
+    target_error, min_samples, min_strain, max_strain, check_interval, density, diameter, shear_rate, quantity,
+    count(*) as replicas, sum(status = 'not_converged') as not_converged, max(n) as n,
+    max(point_mean) as mean,
+    case when max(n) >= 2
+      then sqrt(sum((run_mean - point_mean) * (run_mean - point_mean)) / (max(n) - 1)) end as spread,
+    max(case when run_mean is not null then run_stderr end) as single_stderr
+  from finished
+  group by study_id,
+    C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, sample_interval,
+    target_error, min_samples, min_strain, max_strain, check_interval, density, diameter, shear_rate, quantity
+),
+estimates as (
+  select c.*,
+    case when c.n >= 2
+      then (select t975 from t_quantiles t where t.dof >= c.n - 1 order by t.dof limit 1)
+           * c.spread / sqrt(c.n)
+      else c.single_stderr end as err
+  from combined c
+)
+select
+  p.study_id as study_id, (select name from studies where id = p.study_id) as study,
+  p.C as C, p.kstar as kstar, p.restitution as restitution, p.mu as mu, p.stiffness_ratio as stiffness_ratio,
+  p.box_a as box_a, p.box_b as box_b, p.box_c as box_c, p.polydispersity as polydispersity, p.n_dt as n_dt,
+  p.sample_interval as sample_interval, p.target_error as target_error, p.min_samples as min_samples,
+  p.min_strain as min_strain, p.max_strain as max_strain, p.check_interval as check_interval,
+  p.density as density, p.diameter as diameter, p.shear_rate as shear_rate,
+  max(p.replicas) as replicas, max(p.not_converged) as not_converged,
+  max(case when p.quantity = 'sigma_xx' then p.mean end) as sigma_xx,
+  max(case when p.quantity = 'sigma_xx' then p.err end) as sigma_xx_err,
+  max(case when p.quantity = 'sigma_yy' then p.mean end) as sigma_yy,
+  max(case when p.quantity = 'sigma_yy' then p.err end) as sigma_yy_err,
+  max(case when p.quantity = 'sigma_zz' then p.mean end) as sigma_zz,
+  max(case when p.quantity = 'sigma_zz' then p.err end) as sigma_zz_err,
+  max(case when p.quantity = 'sigma_xy' then p.mean end) as sigma_xy,
+  max(case when p.quantity = 'sigma_xy' then p.err end) as sigma_xy_err,
+  max(case when p.quantity = 'sigma_yx' then p.mean end) as sigma_yx,
+  max(case when p.quantity = 'sigma_yx' then p.err end) as sigma_yx_err,
+  max(case when p.quantity = 'sigma_xz' then p.mean end) as sigma_xz,
+  max(case when p.quantity = 'sigma_xz' then p.err end) as sigma_xz_err,
+  max(case when p.quantity = 'sigma_yz' then p.mean end) as sigma_yz,
+  max(case when p.quantity = 'sigma_yz' then p.err end) as sigma_yz_err,
+  max(case when p.quantity = 'sigma_xx_contact' then p.mean end) as sigma_xx_contact,
+  max(case when p.quantity = 'sigma_xx_contact' then p.err end) as sigma_xx_contact_err,
+  max(case when p.quantity = 'sigma_yy_contact' then p.mean end) as sigma_yy_contact,
+  max(case when p.quantity = 'sigma_yy_contact' then p.err end) as sigma_yy_contact_err,
+  max(case when p.quantity = 'sigma_zz_contact' then p.mean end) as sigma_zz_contact,
+  max(case when p.quantity = 'sigma_zz_contact' then p.err end) as sigma_zz_contact_err,
+  max(case when p.quantity = 'sigma_xy_contact' then p.mean end) as sigma_xy_contact,
+  max(case when p.quantity = 'sigma_xy_contact' then p.err end) as sigma_xy_contact_err,
+  max(case when p.quantity = 'sigma_yx_contact' then p.mean end) as sigma_yx_contact,
+  max(case when p.quantity = 'sigma_yx_contact' then p.err end) as sigma_yx_contact_err,
+  max(case when p.quantity = 'sigma_xz_contact' then p.mean end) as sigma_xz_contact,
+  max(case when p.quantity = 'sigma_xz_contact' then p.err end) as sigma_xz_contact_err,
+  max(case when p.quantity = 'sigma_yz_contact' then p.mean end) as sigma_yz_contact,
+  max(case when p.quantity = 'sigma_yz_contact' then p.err end) as sigma_yz_contact_err,
+  max(case when p.quantity = 'sigma_xx_kinetic' then p.mean end) as sigma_xx_kinetic,
+  max(case when p.quantity = 'sigma_xx_kinetic' then p.err end) as sigma_xx_kinetic_err,
+  max(case when p.quantity = 'sigma_yy_kinetic' then p.mean end) as sigma_yy_kinetic,
+  max(case when p.quantity = 'sigma_yy_kinetic' then p.err end) as sigma_yy_kinetic_err,
+  max(case when p.quantity = 'sigma_zz_kinetic' then p.mean end) as sigma_zz_kinetic,
+  max(case when p.quantity = 'sigma_zz_kinetic' then p.err end) as sigma_zz_kinetic_err,
+  max(case when p.quantity = 'sigma_xy_kinetic' then p.mean end) as sigma_xy_kinetic,
+  max(case when p.quantity = 'sigma_xy_kinetic' then p.err end) as sigma_xy_kinetic_err,
+  max(case when p.quantity = 'sigma_yx_kinetic' then p.mean end) as sigma_yx_kinetic,
+  max(case when p.quantity = 'sigma_yx_kinetic' then p.err end) as sigma_yx_kinetic_err,
+  max(case when p.quantity = 'sigma_xz_kinetic' then p.mean end) as sigma_xz_kinetic,
+  max(case when p.quantity = 'sigma_xz_kinetic' then p.err end) as sigma_xz_kinetic_err,
+  max(case when p.quantity = 'sigma_yz_kinetic' then p.mean end) as sigma_yz_kinetic,
+  max(case when p.quantity = 'sigma_yz_kinetic' then p.err end) as sigma_yz_kinetic_err,
+  max(case when p.quantity = 'T_t' then p.mean end) as T_t,
+  max(case when p.quantity = 'T_t' then p.err end) as T_t_err,
+  max(case when p.quantity = 'T_r' then p.mean end) as T_r,
+  max(case when p.quantity = 'T_r' then p.err end) as T_r_err,
+  max(case when p.quantity = 'T' then p.mean end) as T,
+  max(case when p.quantity = 'T' then p.err end) as T_err,
+  max(case when p.quantity = 'P_n' then p.mean end) as P_n,
+  max(case when p.quantity = 'P_n' then p.err end) as P_n_err,
+  max(case when p.quantity = 'P_s' then p.mean end) as P_s,
+  max(case when p.quantity = 'P_s' then p.err end) as P_s_err,
+  max(case when p.quantity = 'P' then p.mean end) as P,
+  max(case when p.quantity = 'P' then p.err end) as P_err,
+  max(case when p.quantity = 'E' then p.mean end) as E,
+  max(case when p.quantity = 'E' then p.err end) as E_err,
+  max(case when p.quantity = 'Gamma_c' then p.mean end) as Gamma_c,
+  max(case when p.quantity = 'Gamma_c' then p.err end) as Gamma_c_err,
+  max(case when p.quantity = 'Gamma_f' then p.mean end) as Gamma_f,
+  max(case when p.quantity = 'Gamma_f' then p.err end) as Gamma_f_err,
+  max(case when p.quantity = 'Gamma' then p.mean end) as Gamma,
+  max(case when p.quantity = 'Gamma' then p.err end) as Gamma_err,
+  max(case when p.quantity = 'W' then p.mean end) as W,
+  max(case when p.quantity = 'W' then p.err end) as W_err,
+  max(case when p.quantity = 'coordination' then p.mean end) as coordination,
+  max(case when p.quantity = 'coordination' then p.err end) as coordination_err,
+  max(case when p.quantity = 'sliding_fraction' then p.mean end) as sliding_fraction,
+  max(case when p.quantity = 'sliding_fraction' then p.err end) as sliding_fraction_err,
+  max(case when p.quantity = 'mu_eff' then p.mean end) as mu_eff,
+  max(case when p.quantity = 'mu_eff' then p.err end) as mu_eff_err
+from estimates p
+group by p.study_id,
+  p.C, p.kstar, p.restitution, p.mu, p.stiffness_ratio, p.box_a, p.box_b, p.box_c, p.polydispersity, p.n_dt,
+  p.sample_interval, p.target_error, p.min_samples, p.min_strain, p.max_strain, p.check_interval, p.density,
+  p.diameter, p.shear_rate;
+-- END GENERATED
+
+pragma user_version = 1;

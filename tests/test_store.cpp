@@ -1,0 +1,639 @@
+// Tests of the SQLite results store: schema application, round trips through the summary views, the
+// atomicity of a finished run, checkpoints, refusals with useful messages, and readers beside a writer (WAL).
+// Every test works in its own temporary directory and takes milliseconds.
+#include "engine/store.h"
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace shearstudy {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ResultsStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    static int counter = 0;
+    dir_ = fs::temp_directory_path() /
+           ("shearstudy_store_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::string db_path() const { return (dir_ / "results.sqlite").string(); }
+
+  fs::path dir_;
+};
+
+std::string lower(std::string text) {
+  std::transform(text.begin(), text.end(), text.begin(), [](unsigned char c) { return std::tolower(c); });
+  return text;
+}
+
+// A run of the reference scene with a chosen point and replica; its JSON is what identifies it.
+struct TestRun {
+  std::string json;
+  RunColumns columns;
+};
+
+TestRun test_run(double C, double kstar, int replica) {
+  RunSpec spec;
+  spec.scene.volume_fraction = C;
+  spec.scene.kstar = kstar;
+  spec.replica = replica;
+  spec.scene.seed = 1000 + static_cast<std::uint64_t>(replica);
+  const std::string json = "{\"C\": " + std::to_string(C) + ", \"kstar\": " + std::to_string(kstar) +
+                           ", \"replica\": " + std::to_string(replica) + "}";
+  return {json, columns_of(spec)};
+}
+
+std::vector<ResultsStore::RunRow> sync(ResultsStore& store, std::int64_t study, const std::vector<TestRun>& runs) {
+  std::vector<std::string> jsons;
+  std::vector<RunColumns> columns;
+  for (const auto& run : runs) {
+    jsons.push_back(run.json);
+    columns.push_back(run.columns);
+  }
+  return store.sync_runs(study, jsons, columns);
+}
+
+// A finished run whose every number is distinct, so that a value in the wrong column shows.
+FinishedRun finished_run(std::int64_t run_id) {
+  FinishedRun run;
+  run.run_id = run_id;
+  run.steady_state_start_strain = 12.5;
+  run.total_strain = 80.0;
+  run.steps = 250000;
+  run.particle_count = 1135;
+  run.wall_packing_s = 3.25;
+  run.wall_shearing_s = 421.5;
+  run.energy_balance = 1.5e-4;
+  run.energy_balance_err = 2.5e-5;
+  for (std::size_t i = 0; i < kQuantityCount; ++i)
+    run.quantities[i] = {1.0 + static_cast<double>(i), 0.01 * static_cast<double>(i + 1), 40.0 + static_cast<double>(i),
+                         0.5 + static_cast<double>(i)};
+  for (int k = 0; k < 5; ++k) {
+    Sample sample;
+    sample.strain = 0.02 * (k + 1);
+    for (std::size_t i = 0; i < kQuantityCount; ++i) sample.values[i] = 100.0 * k + static_cast<double>(i);
+    run.samples.push_back(sample);
+  }
+  return run;
+}
+
+std::int64_t count(Database& db, const std::string& sql) {
+  auto statement = db.prepare(sql);
+  EXPECT_TRUE(statement.step());
+  return statement.column_int64(0);
+}
+
+std::vector<std::string> column_names(Database& db, const std::string& relation) {
+  auto statement = db.prepare("select * from " + relation);
+  std::vector<std::string> names;
+  for (int i = 0; i < statement.column_count(); ++i) names.push_back(statement.column_name(i));
+  return names;
+}
+
+// The version in the schema file, read here independently of the store's parser.
+int schema_file_version() {
+  std::ifstream file(results_schema_path());
+  std::string line;
+  while (std::getline(file, line))
+    if (line.rfind("pragma user_version = ", 0) == 0) return std::stoi(line.substr(22));
+  ADD_FAILURE() << "no pragma user_version line in " << results_schema_path();
+  return -1;
+}
+
+TEST(Sqlite, LinkedLibraryHasMathFunctions) {
+  // summary_replicas needs sqrt(); SQLite has it only when built with SQLITE_ENABLE_MATH_FUNCTIONS.
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(":memory:", &db), SQLITE_OK);
+  sqlite3_stmt* statement = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "select sqrt(16.0)", -1, &statement, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+  ASSERT_EQ(sqlite3_step(statement), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_double(statement, 0), 4.0);
+  sqlite3_finalize(statement);
+  sqlite3_close(db);
+}
+
+TEST_F(ResultsStoreTest, NewDatabaseGetsSchemaVersionWalAndForeignKeys) {
+  ResultsStore store(db_path());
+  Database& db = store.database();
+  EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
+  EXPECT_EQ(count(db, "pragma foreign_keys"), 1);
+  for (const char* table : {"studies", "runs", "results", "samples", "checkpoints", "quantities", "t_quantiles"})
+    EXPECT_EQ(count(db, std::string("select count(*) from sqlite_master where type = 'table' and name = '") + table +
+                            "'"),
+              1)
+        << table;
+  for (const char* view : {"summary", "summary_replicas"})
+    EXPECT_EQ(count(db, std::string("select count(*) from sqlite_master where type = 'view' and name = '") + view + "'"),
+              1)
+        << view;
+  // The journal mode is stored in the file: a connection of its own sees WAL too.
+  Database other(db_path(), std::chrono::milliseconds(0));
+  auto mode = other.prepare("pragma journal_mode");
+  ASSERT_TRUE(mode.step());
+  EXPECT_EQ(mode.column_text(0), "wal");
+}
+
+TEST_F(ResultsStoreTest, ReopeningIsIdempotentAndKeepsData) {
+  std::int64_t run_id = 0;
+  {
+    ResultsStore store(db_path());
+    const auto study = store.register_study("s", "{}", "{}");
+    run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+    store.store_finished_run(finished_run(run_id));
+  }
+  for (int reopen = 0; reopen < 2; ++reopen) {
+    ResultsStore store(db_path());
+    Database& db = store.database();
+    EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
+    EXPECT_EQ(count(db, "select count(*) from studies"), 1);
+    EXPECT_EQ(count(db, "select count(*) from runs"), 1);
+    EXPECT_EQ(count(db, "select count(*) from results"), static_cast<std::int64_t>(kQuantityCount));
+    EXPECT_EQ(count(db, "select count(*) from quantities"), static_cast<std::int64_t>(kQuantityCount));
+    EXPECT_EQ(count(db, "select count(*) from t_quantiles"), 101);
+    EXPECT_EQ(count(db, "select count(*) from summary where status = 'done'"), 1);
+  }
+}
+
+TEST_F(ResultsStoreTest, FinishedRunRoundTripsThroughSummaryView) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+  store.mark_running(run_id);
+  store.save_checkpoint(run_id, 40.0, 120000, std::vector<std::byte>(16, std::byte{7}));
+  FinishedRun run = finished_run(run_id);
+  run.status = std::string(run_status::not_converged);
+  run.quantities[static_cast<std::size_t>(Quantity::mu_eff)].standard_error = std::nan("");
+  store.store_finished_run(run);
+
+  Database& db = store.database();
+  auto row = db.prepare(
+      "select C, kstar, restitution, mu, status, N, steps, steady_state_start_strain, total_strain, "
+      "wall_packing_s, wall_shearing_s, energy_balance, energy_balance_err, P, P_err, mu_eff_err "
+      "from summary where run_id = ?");
+  row.bind(run_id);
+  ASSERT_TRUE(row.step());
+  EXPECT_EQ(row.column_double(0), 0.6);
+  EXPECT_EQ(row.column_double(1), 1e4);
+  EXPECT_EQ(row.column_double(2), RunSpec{}.scene.restitution);
+  EXPECT_EQ(row.column_double(3), RunSpec{}.scene.friction);
+  EXPECT_EQ(row.column_text(4), "not_converged");
+  EXPECT_EQ(row.column_int64(5), 1135);
+  EXPECT_EQ(row.column_int64(6), 250000);
+  EXPECT_EQ(row.column_double(7), 12.5);
+  EXPECT_EQ(row.column_double(8), 80.0);
+  EXPECT_EQ(row.column_double(9), 3.25);
+  EXPECT_EQ(row.column_double(10), 421.5);
+  EXPECT_EQ(row.column_double(11), 1.5e-4);
+  EXPECT_EQ(row.column_double(12), 2.5e-5);
+  EXPECT_EQ(row.column_double(13), run.quantities[static_cast<std::size_t>(Quantity::P)].mean);
+  EXPECT_EQ(row.column_double(14), run.quantities[static_cast<std::size_t>(Quantity::P)].standard_error);
+  EXPECT_TRUE(row.column_is_null(15)) << "NaN is stored as NULL";
+
+  // Every quantity, by its own column name, and the results table's n_eff and stddev.
+  for (std::size_t i = 0; i < kQuantityCount; ++i) {
+    const std::string name(kQuantities[i].name);
+    auto q = db.prepare("select " + name + ", " + name + "_err from summary where run_id = ?");
+    q.bind(run_id);
+    ASSERT_TRUE(q.step());
+    EXPECT_EQ(q.column_double(0), run.quantities[i].mean) << name;
+    if (i != static_cast<std::size_t>(Quantity::mu_eff)) {
+      EXPECT_EQ(q.column_double(1), run.quantities[i].standard_error) << name;
+    }
+    auto stats = db.prepare("select n_eff, stddev from results where run_id = ? and quantity = ?");
+    stats.bind(run_id).bind(name);
+    ASSERT_TRUE(stats.step());
+    EXPECT_EQ(stats.column_double(0), run.quantities[i].n_eff) << name;
+    EXPECT_EQ(stats.column_double(1), run.quantities[i].stddev) << name;
+  }
+
+  auto samples = db.prepare("select strain, W, sigma_xx from samples where run_id = ? order by sample_index");
+  samples.bind(run_id);
+  for (const Sample& expected : run.samples) {
+    ASSERT_TRUE(samples.step());
+    EXPECT_EQ(samples.column_double(0), expected.strain);
+    EXPECT_EQ(samples.column_double(1), expected[Quantity::W]);
+    EXPECT_EQ(samples.column_double(2), expected[Quantity::sigma_xx]);
+  }
+  EXPECT_FALSE(samples.step());
+  EXPECT_FALSE(store.load_checkpoint(run_id)) << "a finished run needs no checkpoint";
+}
+
+TEST_F(ResultsStoreTest, ColumnsOfRunSpecLandInTheirNamedColumns) {
+  RunSpec spec;  // every field distinct from the others and from its default
+  spec.scene = {0.55, 2.0e5, 0.85, 0.3, 0.75, {11.0, 12.0, 13.0}, 0.15, 70, (1ull << 63) + 5};
+  spec.sample_interval_strain = 0.03;
+  spec.checkpoint_interval_s = 45.0;
+  spec.steady = {0.015, 35.0, 12.0, 150.0, 2.5};
+  spec.replica = 4;
+  spec.density = 2500.0;
+  spec.diameter = 0.002;
+  spec.shear_rate = 7.5;
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto id = store.sync_runs(study, {"{\"r\": 1}"}, {columns_of(spec)})[0].id;
+  auto row = store.database().prepare(
+      "select C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, seed, "
+      "replica, sample_interval, checkpoint_interval, target_error, min_samples, min_strain, max_strain, "
+      "check_interval, density, diameter, shear_rate from runs where id = ?");
+  row.bind(id);
+  ASSERT_TRUE(row.step());
+  const double expected[] = {spec.scene.volume_fraction, spec.scene.kstar, spec.scene.restitution,
+                             spec.scene.friction, spec.scene.stiffness_ratio, spec.scene.box[0], spec.scene.box[1],
+                             spec.scene.box[2], spec.scene.polydispersity};
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(row.column_double(i), expected[i]) << row.column_name(i);
+  EXPECT_EQ(row.column_int64(9), spec.scene.steps_per_contact);
+  EXPECT_EQ(static_cast<std::uint64_t>(row.column_int64(10)), spec.scene.seed) << "seed bits survive";
+  EXPECT_EQ(row.column_int64(11), spec.replica);
+  const double settings[] = {spec.sample_interval_strain, spec.checkpoint_interval_s,
+                             spec.steady.target_relative_error, spec.steady.min_independent_samples,
+                             spec.steady.min_strain, spec.steady.max_strain, spec.steady.check_interval_strain,
+                             spec.density, spec.diameter, spec.shear_rate};
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(row.column_double(12 + i), settings[i]) << row.column_name(12 + i);
+}
+
+// The relation's columns end with exactly the per-quantity columns in kQuantities order, and no column
+// before them has a quantity's name (SQL names are case-insensitive: `e` would be `E`).
+void expect_quantity_columns(Database& db, const std::string& relation, bool with_err) {
+  const auto names = column_names(db, relation);
+  std::vector<std::string> expected;
+  for (const auto& info : kQuantities) {
+    expected.emplace_back(info.name);
+    if (with_err) expected.push_back(std::string(info.name) + "_err");
+  }
+  ASSERT_GE(names.size(), expected.size()) << relation;
+  const std::vector<std::string> tail(names.end() - static_cast<std::ptrdiff_t>(expected.size()), names.end());
+  EXPECT_EQ(tail, expected) << relation;
+  for (auto it = names.begin(); it != names.end() - static_cast<std::ptrdiff_t>(expected.size()); ++it)
+    for (const auto& q : expected) EXPECT_NE(lower(*it), lower(q)) << relation << " has a parameter column named like a quantity";
+  std::vector<std::string> folded;
+  for (const auto& name : names) folded.push_back(lower(name));
+  std::sort(folded.begin(), folded.end());
+  EXPECT_EQ(std::adjacent_find(folded.begin(), folded.end()), folded.end()) << relation << " repeats a column name";
+}
+
+TEST_F(ResultsStoreTest, SummaryViewsHaveMeanAndErrColumnsForExactlyTheQuantities) {
+  ResultsStore store(db_path());
+  expect_quantity_columns(store.database(), "summary", true);
+  expect_quantity_columns(store.database(), "summary_replicas", true);
+  expect_quantity_columns(store.database(), "samples", false);
+  const auto summary = column_names(store.database(), "summary");
+  for (const char* parameter : {"run_id", "C", "kstar", "restitution", "mu", "n_dt", "box_a", "seed", "replica", "status"})
+    EXPECT_NE(std::find(summary.begin(), summary.end(), parameter), summary.end()) << parameter;
+}
+
+TEST_F(ResultsStoreTest, SummaryReplicasGivesStudentTHalfWidthOfThreeReplicas) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto rows = sync(store, study,
+                         {test_run(0.6, 1e4, 0), test_run(0.6, 1e4, 1), test_run(0.6, 1e4, 2), test_run(0.6, 1e4, 3),
+                          test_run(0.4, 1e4, 0)});
+  const double P[] = {1.0, 1.3, 0.8};
+  for (int r = 0; r < 3; ++r) {
+    FinishedRun run = finished_run(rows[r].id);
+    run.quantities[static_cast<std::size_t>(Quantity::P)] = {P[r], 0.05, 30.0, 0.4};
+    if (r == 2) run.status = std::string(run_status::not_converged);
+    store.store_finished_run(run);
+  }
+  // The fourth replica is still pending and must not count; the C = 0.4 point has a single run.
+  FinishedRun single = finished_run(rows[4].id);
+  single.quantities[static_cast<std::size_t>(Quantity::P)] = {5.0, 0.25, 30.0, 0.4};
+  store.store_finished_run(single);
+
+  // By hand: mean, sample standard deviation, and t_{0.975,2} = 4.303 from a printed table.
+  const double mean = (P[0] + P[1] + P[2]) / 3.0;
+  double squares = 0.0;
+  for (double p : P) squares += (p - mean) * (p - mean);
+  const double half_width = 4.303 * std::sqrt(squares / 2.0) / std::sqrt(3.0);
+
+  auto row = store.database().prepare(
+      "select replicas, not_converged, P, P_err from summary_replicas where C = 0.6 and kstar = 1e4");
+  ASSERT_TRUE(row.step());
+  EXPECT_EQ(row.column_int64(0), 3);
+  EXPECT_EQ(row.column_int64(1), 1);
+  EXPECT_NEAR(row.column_double(2), mean, 1e-12);
+  EXPECT_NEAR(row.column_double(3), half_width, 2e-4 * half_width);  // the table's 4.302653 against 4.303
+  EXPECT_FALSE(row.step()) << "one row per point";
+
+  auto lone = store.database().prepare("select replicas, P, P_err from summary_replicas where C = 0.4");
+  ASSERT_TRUE(lone.step());
+  EXPECT_EQ(lone.column_int64(0), 1);
+  EXPECT_EQ(lone.column_double(1), 5.0);
+  EXPECT_EQ(lone.column_double(2), 0.25) << "a single replica keeps its own standard error";
+}
+
+TEST_F(ResultsStoreTest, StudyOfSameNameWithOtherBaseIsRefused) {
+  ResultsStore store(db_path());
+  const auto id = store.register_study("dense", R"({"grid": [1]})", R"({"kstar": 10000, "mu": 0.5})");
+  // The same base, written differently, with a larger grid: the same study.
+  EXPECT_EQ(store.register_study("dense", R"({"grid": [1, 2]})", R"({ "mu": 0.5,  "kstar": 1e4 })"), id);
+  try {
+    store.register_study("dense", R"({"grid": [1]})", R"({"kstar": 100000, "mu": 0.5})");
+    FAIL() << "a changed base was accepted";
+  } catch (const StoreError& error) {
+    const std::string message = error.what();
+    EXPECT_NE(message.find("'dense'"), std::string::npos) << message;
+    EXPECT_NE(message.find("/kstar"), std::string::npos) << message;
+    EXPECT_NE(message.find("new name"), std::string::npos) << message;
+    EXPECT_NE(message.find(db_path()), std::string::npos) << message;
+    EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  }
+  EXPECT_EQ(count(store.database(), "select count(*) from studies"), 1);
+  EXPECT_EQ(store.find_study("dense"), id);
+  EXPECT_FALSE(store.find_study("sparse"));
+}
+
+TEST_F(ResultsStoreTest, AddingRunsKeepsExistingRunsAndTheirStatus) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto first = sync(store, study, {test_run(0.6, 1e4, 0), test_run(0.6, 1e5, 0)});
+  store.store_finished_run(finished_run(first[0].id));
+  store.mark_running(first[1].id);
+
+  // A grown grid, in another order, with the old runs' JSON spelled with other spacing.
+  auto respaced = test_run(0.6, 1e5, 0);
+  respaced.json.erase(std::remove(respaced.json.begin(), respaced.json.end(), ' '), respaced.json.end());
+  const auto second = sync(store, study, {test_run(0.65, 1e4, 0), respaced, test_run(0.6, 1e4, 0)});
+  ASSERT_EQ(second.size(), 3u);
+  EXPECT_EQ(second[0].status, "pending");
+  EXPECT_EQ(second[1].id, first[1].id);
+  EXPECT_EQ(second[1].status, "running");
+  EXPECT_EQ(second[2].id, first[0].id);
+  EXPECT_EQ(second[2].status, "done");
+  EXPECT_EQ(store.runs_of_study(study).size(), 3u);
+  EXPECT_EQ(count(store.database(), "select count(*) from results"), static_cast<std::int64_t>(kQuantityCount));
+}
+
+TEST_F(ResultsStoreTest, TransactionRollsBackUnlessCommitted) {
+  ResultsStore store(db_path());
+  Database& db = store.database();
+  try {
+    Transaction transaction(db);
+    db.exec("insert into studies (name, spec, base, code_version) values ('a', '{}', '{}', 'x')");
+    throw std::runtime_error("midway");
+  } catch (const std::runtime_error&) {
+  }
+  EXPECT_EQ(count(db, "select count(*) from studies"), 0);
+  {
+    Transaction transaction(db);
+    db.exec("insert into studies (name, spec, base, code_version) values ('b', '{}', '{}', 'x')");
+    transaction.commit();
+  }
+  EXPECT_EQ(count(db, "select count(*) from studies"), 1);
+}
+
+TEST_F(ResultsStoreTest, FinishedRunThatFailsMidwayLeavesNothing) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+  store.mark_running(run_id);
+  store.save_checkpoint(run_id, 30.0, 90000, std::vector<std::byte>(8, std::byte{1}));
+  // Fails the fourth sample row: after the runs row and every results row were written.
+  store.database().exec(
+      "create temp trigger fail_midway before insert on samples when new.sample_index = 3 "
+      "begin select raise(abort, 'injected failure'); end");
+  try {
+    store.store_finished_run(finished_run(run_id));
+    FAIL() << "the injected failure did not surface";
+  } catch (const StoreError& error) {
+    EXPECT_NE(std::string(error.what()).find("injected failure"), std::string::npos) << error.what();
+  }
+  Database& db = store.database();
+  EXPECT_EQ(count(db, "select count(*) from runs where status = 'running' and N is null and finished is null"), 1);
+  EXPECT_EQ(count(db, "select count(*) from results"), 0);
+  EXPECT_EQ(count(db, "select count(*) from samples"), 0);
+  ASSERT_TRUE(store.load_checkpoint(run_id)) << "the checkpoint must survive to resume from";
+  EXPECT_EQ(store.load_checkpoint(run_id)->steps, 90000);
+}
+
+TEST_F(ResultsStoreTest, CheckpointIsSavedLoadedAndReplaced) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+  EXPECT_FALSE(store.load_checkpoint(run_id));
+
+  std::vector<std::byte> state(100000);
+  for (std::size_t i = 0; i < state.size(); ++i) state[i] = static_cast<std::byte>((i * 7919) % 256);  // zeros too
+  store.save_checkpoint(run_id, 12.0, 40000, state);
+  auto loaded = store.load_checkpoint(run_id);
+  ASSERT_TRUE(loaded);
+  EXPECT_EQ(loaded->strain, 12.0);
+  EXPECT_EQ(loaded->steps, 40000);
+  EXPECT_EQ(loaded->state, state);
+  EXPECT_FALSE(loaded->updated.empty());
+
+  const std::vector<std::byte> later(64, std::byte{42});
+  store.save_checkpoint(run_id, 14.0, 46000, later);
+  loaded = store.load_checkpoint(run_id);
+  ASSERT_TRUE(loaded);
+  EXPECT_EQ(loaded->strain, 14.0);
+  EXPECT_EQ(loaded->state, later);
+  EXPECT_EQ(count(store.database(), "select count(*) from checkpoints"), 1);
+  EXPECT_EQ(count(store.database(), "select steps from runs"), 46000) << "progress is visible in the runs row";
+
+  store.delete_checkpoint(run_id);
+  EXPECT_FALSE(store.load_checkpoint(run_id));
+}
+
+void expect_store_error_naming(const std::string& path, const std::string& also) {
+  try {
+    ResultsStore store(path);
+    ADD_FAILURE() << "opened " << path;
+  } catch (const StoreError& error) {
+    const std::string message = error.what();
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find(also), std::string::npos) << message;
+    EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  }
+}
+
+TEST_F(ResultsStoreTest, UnusablePathsGiveStoreErrorNamingTheFile) {
+  expect_store_error_naming((dir_ / "missing" / "results.sqlite").string(), "does not exist");
+  expect_store_error_naming(dir_.string(), "is a directory");
+
+  const auto garbage = (dir_ / "garbage.sqlite").string();
+  std::ofstream(garbage) << std::string(4096, 'x');
+  expect_store_error_naming(garbage, "not an SQLite database");
+
+  const auto foreign = (dir_ / "foreign.sqlite").string();
+  { Database(foreign, std::chrono::milliseconds(0)).exec("create table photos (id integer)"); }
+  expect_store_error_naming(foreign, "not a shearstudy results store");
+
+  if (::geteuid() != 0) {  // root writes anywhere
+    const auto locked = dir_ / "locked";
+    fs::create_directory(locked);
+    fs::permissions(locked, fs::perms::owner_read | fs::perms::owner_exec);
+    expect_store_error_naming((locked / "results.sqlite").string(), "not writable");
+    fs::permissions(locked, fs::perms::owner_all);
+  }
+}
+
+TEST_F(ResultsStoreTest, NewerSchemaVersionIsRefused) {
+  { ResultsStore store(db_path()); }
+  { Database(db_path(), std::chrono::milliseconds(0)).exec("pragma user_version = 999"); }
+  expect_store_error_naming(db_path(), "newer");
+}
+
+TEST_F(ResultsStoreTest, SecondConnectionReadsWhileWriteTransactionIsOpen) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+  store.store_finished_run(finished_run(run_id));
+
+  Database reader(db_path(), std::chrono::milliseconds(0));  // no waiting: a blocked read fails at once
+  {
+    Transaction transaction(store.database());
+    store.database().exec("update runs set status = 'failed' where id = 1");
+    auto read = reader.prepare("select status, P from summary where run_id = 1");
+    ASSERT_TRUE(read.step());
+    EXPECT_EQ(read.column_text(0), "done") << "the reader sees the last commit, not the open transaction";
+    EXPECT_EQ(read.column_double(1), finished_run(run_id).quantities[static_cast<std::size_t>(Quantity::P)].mean);
+  }
+  EXPECT_EQ(count(reader, "select count(*) from runs where status = 'done'"), 1) << "the transaction was rolled back";
+}
+
+TEST_F(ResultsStoreTest, SqliteShellReadsSummaryWhileWriteTransactionIsOpen) {
+  if (std::system("command -v sqlite3 > /dev/null 2>&1") != 0) GTEST_SKIP() << "no sqlite3 shell";
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+  store.store_finished_run(finished_run(run_id));
+
+  Transaction transaction(store.database());
+  store.database().exec("delete from results");
+  const auto output = (dir_ / "shell.txt").string();
+  const std::string command =
+      "sqlite3 '" + db_path() + "' 'select C, kstar, P, P_err from summary' > '" + output + "' 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0);
+  std::ifstream text(output);
+  std::vector<double> fields;
+  for (std::string field; std::getline(text, field, '|');) fields.push_back(std::stod(field));
+  const QuantityResult P = finished_run(run_id).quantities[static_cast<std::size_t>(Quantity::P)];
+  EXPECT_EQ(fields, (std::vector<double>{0.6, 1e4, P.mean, P.standard_error})) << "the committed run, whole";
+}
+
+TEST_F(ResultsStoreTest, WriteWaitsForAnotherWritersLockAndFailsAfterItsTimeout) {
+  using namespace std::chrono_literals;
+  ResultsStore patient(db_path(), StoreOptions{10s});
+  ResultsStore impatient(db_path(), StoreOptions{50ms});
+  const auto study = patient.register_study("s", "{}", "{}");
+  const auto run_id = sync(patient, study, {test_run(0.6, 1e4, 0)})[0].id;
+
+  Database other(db_path(), 0ms);
+  other.exec("begin immediate");  // another process holding the write lock
+  try {
+    impatient.mark_running(run_id);
+    ADD_FAILURE() << "wrote through another writer's lock";
+  } catch (const StoreError& error) {
+    const std::string message = error.what();
+    EXPECT_NE(message.find("locked"), std::string::npos) << message;
+    EXPECT_NE(message.find(db_path()), std::string::npos) << message;
+  }
+  std::thread releaser([&] {
+    std::this_thread::sleep_for(200ms);
+    other.exec("commit");
+  });
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_NO_THROW(patient.mark_running(run_id));
+  const auto waited = std::chrono::steady_clock::now() - start;
+  releaser.join();
+  EXPECT_GE(waited, 150ms);
+  EXPECT_EQ(patient.runs_of_study(study)[0].status, "running");
+}
+
+TEST_F(ResultsStoreTest, RunStatusFollowsTheRunLifecycle) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto rows = sync(store, study, {test_run(0.6, 1e4, 0), test_run(0.6, 1e4, 1), test_run(0.6, 1e4, 2),
+                                        test_run(0.6, 1e4, 3)});
+  for (const auto& row : rows) EXPECT_EQ(row.status, "pending");
+  for (const auto& row : rows) store.mark_running(row.id);
+  store.store_finished_run(finished_run(rows[0].id));
+  store.store_failed_run(rows[1].id, "kinetic energy exploded at strain 3.2", 9000, 3.2);
+  store.mark_interrupted(rows[2].id);
+  store.mark_interrupted(rows[0].id);  // not running: unchanged
+
+  EXPECT_THROW(store.mark_running(rows[0].id), StoreError) << "a done run is not restarted";
+  EXPECT_THROW(store.store_failed_run(rows[0].id, "late", 0, 0.0), StoreError) << "a done run is not failed";
+  EXPECT_THROW(store.mark_running(12345), StoreError);
+  FinishedRun bad = finished_run(rows[3].id);
+  bad.status = "failed";
+  EXPECT_THROW(store.store_finished_run(bad), StoreError);
+
+  // rows[3] is left running, as a killed process leaves it.
+  const auto statuses = store.study_status();
+  ASSERT_EQ(statuses.size(), 1u);
+  const StudyStatus& status = statuses[0];
+  EXPECT_EQ(status.name, "s");
+  EXPECT_EQ(status.counts.done, 1);
+  EXPECT_EQ(status.counts.failed, 1);
+  EXPECT_EQ(status.counts.interrupted, 1);
+  EXPECT_EQ(status.counts.running, 1);
+  EXPECT_EQ(status.counts.total(), 4);
+  ASSERT_EQ(status.failures.size(), 1u);
+  EXPECT_EQ(status.failures[0].run_id, rows[1].id);
+  EXPECT_EQ(status.failures[0].error, "kinetic energy exploded at strain 3.2");
+
+  EXPECT_EQ(store.recover_stale_runs(study), 1);
+  EXPECT_EQ(store.study_status()[0].counts.interrupted, 2);
+  store.mark_running(rows[1].id);  // a failed run may be retried
+  EXPECT_EQ(count(store.database(), "select count(*) from runs where status = 'running' and error is null"), 1);
+}
+
+TEST_F(ResultsStoreTest, LongTimeSeriesIsThinnedToAtMostMaxRows) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
+  FinishedRun run = finished_run(run_id);
+  run.samples.clear();
+  for (int k = 0; k < 2500; ++k) {
+    Sample sample;
+    sample.strain = 0.02 * k;
+    run.samples.push_back(sample);
+  }
+  store.store_finished_run(run);
+  Database& db = store.database();
+  EXPECT_EQ(count(db, "select count(*) from samples"), static_cast<std::int64_t>(kMaxSamplesPerRun));
+  auto ends = db.prepare("select min(strain), max(strain) from samples");
+  ASSERT_TRUE(ends.step());
+  EXPECT_EQ(ends.column_double(0), run.samples.front().strain);
+  EXPECT_EQ(ends.column_double(1), run.samples.back().strain);
+}
+
+TEST(Downsample, KeepsEndsOrderAndAtMostMaxRows) {
+  std::vector<Sample> samples(1001);
+  for (std::size_t k = 0; k < samples.size(); ++k) samples[k].strain = static_cast<double>(k);
+  for (std::size_t max_rows : {2u, 3u, 7u, 1000u}) {
+    const auto kept = downsample(samples, max_rows);
+    ASSERT_EQ(kept.size(), max_rows);
+    EXPECT_EQ(kept.front().strain, 0.0);
+    EXPECT_EQ(kept.back().strain, 1000.0);
+    for (std::size_t i = 1; i < kept.size(); ++i) EXPECT_LT(kept[i - 1].strain, kept[i].strain);
+  }
+  // Evenly spaced: 1001 samples into 11 keeps every 100th.
+  const auto eleven = downsample(samples, 11);
+  for (std::size_t i = 0; i < eleven.size(); ++i) EXPECT_EQ(eleven[i].strain, 100.0 * static_cast<double>(i));
+  EXPECT_EQ(downsample(std::span(samples).first(5), 10).size(), 5u) << "short series are kept whole";
+}
+
+}  // namespace
+}  // namespace shearstudy

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Installs the Debian packages shearstudy builds and tests with, if any are missing (needs root), then
+# configures and builds it in build/ (Release). Used by both README commands and by .ci/run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+packages=(g++ cmake make libtbb-dev libeigen3-dev libsqlite3-dev sqlite3 nlohmann-json3-dev libfmt-dev
+          libcli11-dev libgtest-dev libbenchmark-dev python3 python3-jsonschema)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq "${missing[@]}"
+fi
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build -j"$(nproc)"
