@@ -118,133 +118,193 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     touching += is_touching;
   }
 
-  // Pass 2 over the touching pairs: the contact law.
-  for (std::size_t c = 0; c < touching; ++c) {
-    const std::uint32_t pair = touching_pair[c];
-    const std::uint32_t i = first[pair];
-    const std::uint32_t j = second[pair];
-    const double rx = touching_rx[c], ry = touching_ry[c], rz = touching_rz[c];
-    const double r2 = touching_r2[c];
-    const double contact_distance = radius[i] + radius[j];
-    const double distance = std::sqrt(r2);
-    const double inv_distance = 1.0 / distance;
-    const double nx = rx * inv_distance, ny = ry * inv_distance, nz = rz * inv_distance;
-    const double overlap = contact_distance - distance;
+  // Pass 2 over the touching pairs, in blocks: gather each contact's inputs into contiguous arrays, evaluate the
+  // contact law in a loop without indirect access (the compiler vectorises it: square roots and divisions four
+  // at a time), then scatter forces and torques and add up the sums in contact order (deterministic).
+  constexpr std::size_t kBlock = 128;
+  for (std::size_t block = 0; block < touching; block += kBlock) {
+    const std::size_t count = std::min(kBlock, touching - block);
+    const double* block_rx = touching_rx + block;
+    const double* block_ry = touching_ry + block;
+    const double* block_rz = touching_rz + block;
+    const double* block_r2 = touching_r2 + block;
+    // Inputs.
+    double radius_i[kBlock], radius_j[kBlock];
+    double closing_x[kBlock], closing_y[kBlock], closing_z[kBlock], damping[kBlock];  // dashpot
+    double relative_x[kBlock], relative_y[kBlock], relative_z[kBlock];               // friction
+    double spin_x[kBlock], spin_y[kBlock], spin_z[kBlock];
+    double spring_in_x[kBlock], spring_in_y[kBlock], spring_in_z[kBlock];
+    // Outputs.
+    double force_x[kBlock], force_y[kBlock], force_z[kBlock];
+    double torque_x[kBlock], torque_y[kBlock], torque_z[kBlock];  // per unit lever arm
+    double spring_out_x[kBlock], spring_out_y[kBlock], spring_out_z[kBlock];
+    double collision_rate[kBlock], slip_work[kBlock], sliding[kBlock];
+    double normal_energy[kBlock], tangential_energy[kBlock];
 
-    // Normal spring: F_n^e = K_n x_n.
-    const double elastic_normal_force = k.kn * overlap;
-    double normal_force = elastic_normal_force;
-    if constexpr (Model::needs_dashpot) {
-      // Dashpot: F_n^v = C_n xdot_n, with the relative normal velocity at the force time (lab frame: the mean
-      // flow adds gammadot r_y along x). Spins do not change the normal velocity.
-      const double vn = (predicted_ux[i] - predicted_ux[j] + gd * ry) * nx +
-                        (predicted_uy[i] - predicted_uy[j]) * ny + (predicted_uz[i] - predicted_uz[j]) * nz;
-      const double damping = pair_damping[pair];
-      normal_force -= damping * vn;
-      sums.collision_dissipation_rate += damping * vn * vn;
+    for (std::size_t b = 0; b < count; ++b) {
+      const std::uint32_t pair = touching_pair[block + b];
+      const std::uint32_t i = first[pair], j = second[pair];
+      radius_i[b] = radius[i];
+      radius_j[b] = radius[j];
+      if constexpr (Model::needs_dashpot) {
+        // Relative velocity at the force time, lab frame: the mean flow adds gammadot r_y along x.
+        closing_x[b] = predicted_ux[i] - predicted_ux[j] + gd * block_ry[b];
+        closing_y[b] = predicted_uy[i] - predicted_uy[j];
+        closing_z[b] = predicted_uz[i] - predicted_uz[j];
+        damping[b] = pair_damping[pair];
+      }
+      if constexpr (Model::needs_tangential_history) {
+        // Half-step velocities: the spring's increment is then exactly the step's tangential displacement.
+        relative_x[b] = ux[i] - ux[j] + gd * block_ry[b];
+        relative_y[b] = uy[i] - uy[j];
+        relative_z[b] = uz[i] - uz[j];
+        spin_x[b] = radius[i] * wx[i] + radius[j] * wx[j];
+        spin_y[b] = radius[i] * wy[i] + radius[j] * wy[j];
+        spin_z[b] = radius[i] * wz[i] + radius[j] * wz[j];
+        const bool fresh = touching_fresh[block + b];
+        spring_in_x[b] = fresh ? 0.0 : spring_x[pair];
+        spring_in_y[b] = fresh ? 0.0 : spring_y[pair];
+        spring_in_z[b] = fresh ? 0.0 : spring_z[pair];
+      }
     }
-    double force_x = normal_force * nx, force_y = normal_force * ny, force_z = normal_force * nz;
 
-    if constexpr (Model::needs_tangential_history) {
-      // Relative velocity of i against j at the contact point (half-step velocities): translation, mean flow,
-      // and spins with lever arms r_i, r_j along -n and +n.
-      const double spin_x = radius[i] * wx[i] + radius[j] * wx[j];
-      const double spin_y = radius[i] * wy[i] + radius[j] * wy[j];
-      const double spin_z = radius[i] * wz[i] + radius[j] * wz[j];
-      double vx = ux[i] - ux[j] + gd * ry - (spin_y * nz - spin_z * ny);
-      double vy = uy[i] - uy[j] - (spin_z * nx - spin_x * nz);
-      double vz = uz[i] - uz[j] - (spin_x * ny - spin_y * nx);
-      const double vn = vx * nx + vy * ny + vz * nz;
-      vx -= vn * nx;
-      vy -= vn * ny;
-      vz -= vn * nz;
+    for (std::size_t b = 0; b < count; ++b) {
+      const double distance = std::sqrt(block_r2[b]);
+      const double inv_distance = 1.0 / distance;
+      const double nx = block_rx[b] * inv_distance, ny = block_ry[b] * inv_distance, nz = block_rz[b] * inv_distance;
+      const double overlap = radius_i[b] + radius_j[b] - distance;
 
-      // Tangential spring: turn the stored x_s into the current tangent plane, keeping its length, then add
-      // the tangential displacement of this step.
-      double sx = 0.0, sy = 0.0, sz = 0.0;
-      if (!touching_fresh[c]) {
-        sx = spring_x[pair];
-        sy = spring_y[pair];
-        sz = spring_z[pair];
+      // Normal spring: F_n^e = K_n x_n.
+      const double elastic_normal_force = k.kn * overlap;
+      double normal_force = elastic_normal_force;
+      if constexpr (Model::needs_dashpot) {
+        // Dashpot: F_n^v = C_n xdot_n = -C_n v_n. Spins do not change the normal velocity.
+        const double vn = closing_x[b] * nx + closing_y[b] * ny + closing_z[b] * nz;
+        normal_force -= damping[b] * vn;
+        collision_rate[b] = damping[b] * vn * vn;
       }
-      const double length2 = sx * sx + sy * sy + sz * sz;
-      if (length2 > 0.0) {
+      double fx_b = normal_force * nx, fy_b = normal_force * ny, fz_b = normal_force * nz;
+
+      if constexpr (Model::needs_tangential_history) {
+        // Relative velocity of i against j at the contact point: translation, mean flow, and spins with lever
+        // arms r_i, r_j along -n and +n; its tangential part.
+        double vx = relative_x[b] - (spin_y[b] * nz - spin_z[b] * ny);
+        double vy = relative_y[b] - (spin_z[b] * nx - spin_x[b] * nz);
+        double vz = relative_z[b] - (spin_x[b] * ny - spin_y[b] * nx);
+        const double vn = vx * nx + vy * ny + vz * nz;
+        vx -= vn * nx;
+        vy -= vn * ny;
+        vz -= vn * nz;
+
+        // Tangential spring: turn the stored x_s into the current tangent plane, keeping its length
+        // (1 / sqrt(1 - q), q = sn^2 / |x_s|^2 ~ (omega dt)^2, by its series to q^2: exact to ~q^3), then add
+        // the tangential displacement of this step.
+        double sx = spring_in_x[b], sy = spring_in_y[b], sz = spring_in_z[b];
+        const double length2 = sx * sx + sy * sy + sz * sz;
         const double sn = sx * nx + sy * ny + sz * nz;
-        sx -= sn * nx;
-        sy -= sn * ny;
-        sz -= sn * nz;
-        // Restore the length: 1 / sqrt(1 - q) with q = sn^2 / |x_s|^2, which the pair's rotation in one step
-        // keeps tiny (q ~ (omega dt)^2); the series to q^2 is exact to ~q^3 and saves a square root.
-        const double q = sn * sn / length2;
+        const double q = sn * sn / (length2 > 0.0 ? length2 : 1.0);
         const double keep_length = 1.0 + q * (0.5 + 0.375 * q);
-        sx *= keep_length;
-        sy *= keep_length;
-        sz *= keep_length;
-      }
-      const double turned_x = sx, turned_y = sy, turned_z = sz;
-      sx += vx * k.dt;
-      sy += vy * k.dt;
-      sz += vz * k.dt;
+        sx = (sx - sn * nx) * keep_length;
+        sy = (sy - sn * ny) * keep_length;
+        sz = (sz - sn * nz) * keep_length;
+        const double turned_x = sx, turned_y = sy, turned_z = sz;
+        sx += vx * k.dt;
+        sy += vy * k.dt;
+        sz += vz * k.dt;
 
-      // Coulomb cap on the elastic normal force (paper Eq. 4): beyond it the contact slides, the force is
-      // mu F_n^e along the trial force, and the spring shortens to |x_s| = mu F_n^e / K_s. The friction
-      // dissipation of the step is the slip times the mean of the old and new spring forces along it: the
-      // trapezoidal form of mu F_n^e |slip| that the Verlet work sum matches exactly. (Taking the new force alone
-      // leaves an error of first order in dt while F_n^e changes during a collision.)
-      double spring_force_x = -k.ks * sx, spring_force_y = -k.ks * sy, spring_force_z = -k.ks * sz;
-      const double trial2 = spring_force_x * spring_force_x + spring_force_y * spring_force_y +
-                            spring_force_z * spring_force_z;
-      const double coulomb_limit = k.friction * elastic_normal_force;
-      if (trial2 > coulomb_limit * coulomb_limit) {
-        const double trial = std::sqrt(trial2);
-        const double scale = coulomb_limit / trial;
-        const double trial_spring2 = trial2 / (k.ks * k.ks);
-        sums.friction_dissipation += 0.5 * k.ks * (1.0 - scale) *
-                                     (turned_x * sx + turned_y * sy + turned_z * sz + scale * trial_spring2);
+        // Coulomb cap on the elastic normal force (paper Eq. 4): beyond it the contact slides, the force is
+        // mu F_n^e along the trial force, and the spring shortens to |x_s| = mu F_n^e / K_s. The friction
+        // dissipation of the step is the slip times the mean of the old and new spring forces along it: the
+        // trapezoidal form of mu F_n^e |slip| that the Verlet work sum matches exactly. (Taking the new force
+        // alone leaves an error of first order in dt while F_n^e changes during a collision.)
+        const double trial_spring2 = sx * sx + sy * sy + sz * sz;
+        const double trial2 = k.ks * k.ks * trial_spring2;
+        const double coulomb_limit = k.friction * elastic_normal_force;
+        const bool slides = trial2 > coulomb_limit * coulomb_limit;
+        const double scale = slides ? coulomb_limit / std::sqrt(trial2) : 1.0;
+        slip_work[b] = slides ? 0.5 * k.ks * (1.0 - scale) *
+                                    (turned_x * sx + turned_y * sy + turned_z * sz + scale * trial_spring2)
+                              : 0.0;
+        sliding[b] = slides ? 1.0 : 0.0;
         sx *= scale;
         sy *= scale;
         sz *= scale;
-        spring_force_x *= scale;
-        spring_force_y *= scale;
-        spring_force_z *= scale;
-        if constexpr (Sample) ++sums.sliding_contacts;
+        spring_out_x[b] = sx;
+        spring_out_y[b] = sy;
+        spring_out_z[b] = sz;
+        const double spring_force_x = -k.ks * sx, spring_force_y = -k.ks * sy, spring_force_z = -k.ks * sz;
+        fx_b += spring_force_x;
+        fy_b += spring_force_y;
+        fz_b += spring_force_z;
+        // Torque on i: (-r_i n) x F_s; on j: (r_j n) x (-F_s), the same direction scaled by r_j.
+        torque_x[b] = -(ny * spring_force_z - nz * spring_force_y);
+        torque_y[b] = -(nz * spring_force_x - nx * spring_force_z);
+        torque_z[b] = -(nx * spring_force_y - ny * spring_force_x);
+        if constexpr (Sample) tangential_energy[b] = 0.5 * k.ks * (sx * sx + sy * sy + sz * sz);
       }
-      spring_x[pair] = sx;
-      spring_y[pair] = sy;
-      spring_z[pair] = sz;
-      force_x += spring_force_x;
-      force_y += spring_force_y;
-      force_z += spring_force_z;
-
-      // Torque on i: (-r_i n) x F_s; on j: (r_j n) x (-F_s), the same direction scaled by r_j.
-      const double torque_x = -(ny * spring_force_z - nz * spring_force_y);
-      const double torque_y = -(nz * spring_force_x - nx * spring_force_z);
-      const double torque_z = -(nx * spring_force_y - ny * spring_force_x);
-      tx[i] += radius[i] * torque_x;
-      ty[i] += radius[i] * torque_y;
-      tz[i] += radius[i] * torque_z;
-      tx[j] += radius[j] * torque_x;
-      ty[j] += radius[j] * torque_y;
-      tz[j] += radius[j] * torque_z;
-      if constexpr (Sample) sums.tangential_elastic_energy += 0.5 * k.ks * (sx * sx + sy * sy + sz * sz);
+      force_x[b] = fx_b;
+      force_y[b] = fy_b;
+      force_z[b] = fz_b;
+      if constexpr (Sample) normal_energy[b] = 0.5 * k.kn * overlap * overlap;
     }
 
-    fx[i] += force_x;
-    fy[i] += force_y;
-    fz[i] += force_z;
-    fx[j] -= force_x;
-    fy[j] -= force_y;
-    fz[j] -= force_z;
-    sums.power_contact -= ry * force_x;
-
-    if constexpr (Sample) {
-      const double r[3] = {rx, ry, rz};
-      const double f[3] = {force_x, force_y, force_z};
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) sums.stress[a][b] += r[a] * f[b];
-      sums.normal_elastic_energy += 0.5 * k.kn * overlap * overlap;
-      ++sums.contacts;
+    // Scatter. Contacts come sorted by i, so i's share is summed in registers until i changes: no chain of
+    // stores and reloads through fx[i].
+    std::uint32_t current = first[touching_pair[block]];
+    double sum_fx = 0.0, sum_fy = 0.0, sum_fz = 0.0, sum_tx = 0.0, sum_ty = 0.0, sum_tz = 0.0;
+    auto flush = [&] {
+      fx[current] += sum_fx;
+      fy[current] += sum_fy;
+      fz[current] += sum_fz;
+      sum_fx = sum_fy = sum_fz = 0.0;
+      if constexpr (Model::needs_spin) {
+        tx[current] += sum_tx;
+        ty[current] += sum_ty;
+        tz[current] += sum_tz;
+        sum_tx = sum_ty = sum_tz = 0.0;
+      }
+    };
+    for (std::size_t b = 0; b < count; ++b) {
+      const std::uint32_t pair = touching_pair[block + b];
+      const std::uint32_t i = first[pair], j = second[pair];
+      if (i != current) {
+        flush();
+        current = i;
+      }
+      sum_fx += force_x[b];
+      sum_fy += force_y[b];
+      sum_fz += force_z[b];
+      fx[j] -= force_x[b];
+      fy[j] -= force_y[b];
+      fz[j] -= force_z[b];
+      sums.power_contact -= block_ry[b] * force_x[b];
+      if constexpr (Model::needs_dashpot) sums.collision_dissipation_rate += collision_rate[b];
+      if constexpr (Model::needs_tangential_history) {
+        sum_tx += radius_i[b] * torque_x[b];
+        sum_ty += radius_i[b] * torque_y[b];
+        sum_tz += radius_i[b] * torque_z[b];
+        tx[j] += radius_j[b] * torque_x[b];
+        ty[j] += radius_j[b] * torque_y[b];
+        tz[j] += radius_j[b] * torque_z[b];
+        spring_x[pair] = spring_out_x[b];
+        spring_y[pair] = spring_out_y[b];
+        spring_z[pair] = spring_out_z[b];
+        sums.friction_dissipation += slip_work[b];
+      }
+      if constexpr (Sample) {
+        const double r[3] = {block_rx[b], block_ry[b], block_rz[b]};
+        const double f[3] = {force_x[b], force_y[b], force_z[b]};
+        for (int a = 0; a < 3; ++a)
+          for (int c = 0; c < 3; ++c) sums.stress[a][c] += r[a] * f[c];
+        sums.normal_elastic_energy += normal_energy[b];
+        if constexpr (Model::needs_tangential_history) {
+          sums.tangential_elastic_energy += tangential_energy[b];
+          sums.sliding_contacts += sliding[b] > 0.0;
+        }
+      }
     }
+    flush();
+    if constexpr (Sample) sums.contacts += static_cast<std::int64_t>(count);
   }
   return sums;
 }
