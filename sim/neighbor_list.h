@@ -1,7 +1,7 @@
 // Verlet list of candidate contact pairs, built from a cell list that sees the Lees-Edwards images, and the
 // per-pair contact history (the tangential spring) carried across rebuilds.
 // A pair (i, j), i < j, is listed while |r_ij| < r_i + r_j + skin. The list stays valid while no unlisted pair
-// can have come into contact: twice the largest peculiar displacement plus the affine stretch of a pair,
+// can have come into contact: the two largest peculiar displacements plus the affine stretch of a pair,
 // gammadot * t * (largest contact distance + skin), stays below the skin. Lab-frame displacement is not the test:
 // the mean shear flow moves particles far without bringing any pair much closer.
 #pragma once
@@ -44,10 +44,11 @@ struct NeighborList {
   }
 
   // True when the list may miss a contact: see the header comment.
-  // max_peculiar_displacement: the largest |drift| of any particle since the build.
-  bool needs_rebuild(double max_peculiar_displacement, const LeesEdwardsBox& box) const {
+  // pair_displacement_bound: the sum of the two largest |drift| since the build, which bounds how much the
+  // peculiar motion of any pair can have changed its separation.
+  bool needs_rebuild(double pair_displacement_bound, const LeesEdwardsBox& box) const {
     const double affine_stretch = box.shear_rate * time_since_build * (max_contact_distance + skin);
-    return 2.0 * max_peculiar_displacement + affine_stretch >= skin;
+    return pair_displacement_bound + affine_stretch >= skin;
   }
 
   // Rebuilds the pair list from positions; keeps the tangential spring of every pair listed before and after.

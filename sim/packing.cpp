@@ -136,7 +136,7 @@ RelaxResult relax_fire(Particles& p, NeighborList& list, const LeesEdwardsBox& b
                                             p.drift_z[i] * p.drift_z[i]);
     }
     max_drift = std::sqrt(max_drift2);
-    if (list.needs_rebuild(max_drift, box)) {
+    if (list.needs_rebuild(2.0 * max_drift, box)) {
       list.build(p, box, false, false, k.kn, 0.0);
       max_drift = 0.0;
     }

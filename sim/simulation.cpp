@@ -63,7 +63,8 @@ Simulation::Simulation(const SceneParams& scene, Particles particles, double she
 void Simulation::rebuild_neighbors() {
   neighbors_.build(particles_, box_, effects_.friction, effects_.dashpot, constants_.contact.kn,
                    constants_.contact.zeta);
-  max_drift_ = 0.0;
+  largest_drift_ = 0.0;
+  second_drift_ = 0.0;
 }
 
 // Forces at t = 0 with the velocities themselves as the prediction, and the ledger's starting point.
@@ -107,7 +108,8 @@ void Simulation::step(ContactSums& sums) {
 
   // First half kick, prediction for the dashpot, drift, wrap. The kick solves du'/dt = a - gammadot u'_y x_hat
   // exactly for a constant a; the drift integrates the mean flow at the mid-point height.
-  double max_drift2 = max_drift_ * max_drift_;
+  // The two largest peculiar displacements: no pair's separation can have changed by more than their sum.
+  double largest2 = largest_drift_ * largest_drift_, second2 = second_drift_ * second_drift_;
   for (std::size_t i = 0; i < n; ++i) {
     const double ax = p.fx[i] * p.inv_mass[i], ay = p.fy[i] * p.inv_mass[i], az = p.fz[i] * p.inv_mass[i];
     const double ux = p.ux[i] + h * (ax - gd * (p.uy[i] + ay * (0.5 * h)));
@@ -129,7 +131,11 @@ void Simulation::step(ContactSums& sums) {
     p.drift_x[i] = ddx;
     p.drift_y[i] = ddy;
     p.drift_z[i] = ddz;
-    max_drift2 = std::max(max_drift2, ddx * ddx + ddy * ddy + ddz * ddz);
+    const double d2 = ddx * ddx + ddy * ddy + ddz * ddz;
+    if (d2 > second2) {
+      second2 = std::min(d2, largest2);
+      largest2 = std::max(d2, largest2);
+    }
     p.fx[i] = 0.0;
     p.fy[i] = 0.0;
     p.fz[i] = 0.0;
@@ -142,9 +148,10 @@ void Simulation::step(ContactSums& sums) {
       p.tz[i] = 0.0;
     }
   }
-  max_drift_ = std::sqrt(max_drift2);
+  largest_drift_ = std::sqrt(largest2);
+  second_drift_ = std::sqrt(second2);
   neighbors_.time_since_build += dt;
-  if (neighbors_.needs_rebuild(max_drift_, box_)) rebuild_neighbors();
+  if (neighbors_.needs_rebuild(largest_drift_ + second_drift_, box_)) rebuild_neighbors();
 
   sums = compute_contact_forces<Model, SampleNow>(p, neighbors_, box_, constants_.contact);
 
@@ -346,7 +353,8 @@ std::string Simulation::save_state() const {
   w.put(steps_);
   w.put(last_power_);
   w.put(last_collision_rate_);
-  w.put(max_drift_);
+  w.put(largest_drift_);
+  w.put(second_drift_);
   w.put(neighbors_.skin);
   w.put(neighbors_.time_since_build);
   w.put(neighbors_.max_contact_distance);
@@ -385,7 +393,8 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   s.steps_ = r.get<std::int64_t>();
   s.last_power_ = r.get<double>();
   s.last_collision_rate_ = r.get<double>();
-  s.max_drift_ = r.get<double>();
+  s.largest_drift_ = r.get<double>();
+  s.second_drift_ = r.get<double>();
   s.neighbors_.skin = r.get<double>();
   s.neighbors_.time_since_build = r.get<double>();
   s.neighbors_.max_contact_distance = r.get<double>();

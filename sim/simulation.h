@@ -127,7 +127,9 @@ class Simulation {
   // Ledger rates at the last force evaluation, for the trapezoidal rule.
   double last_power_ = 0.0;
   double last_collision_rate_ = 0.0;
-  double max_drift_ = 0.0;  // largest peculiar displacement since the list was built
+  // The two largest peculiar displacements since the list was built.
+  double largest_drift_ = 0.0;
+  double second_drift_ = 0.0;
 };
 
 }  // namespace shearstudy
