@@ -20,8 +20,9 @@ struct SceneParams {
   std::uint64_t seed = 1;         // packing seed; a scene is fully determined by these fields
 };
 
-// The smallest n_dt that the kernel accepts: below it the explicit scheme loses the restitution by more than
-// a few per cent and dense scenes can blow up (see the hard-cases tests).
-inline constexpr int kMinStepsPerContact = 10;
+// The smallest n_dt that the kernel accepts. The dashpot's predicted velocity carries an unstable mode once a
+// particle's summed damping rate times dt passes about 1: a dense e = 0.1 flow books ~100x too much collision
+// dissipation at n_dt = 10 and 18x at 12, but closes its ledger to 3% at 20 (tests/test_hard_cases.cpp).
+inline constexpr int kMinStepsPerContact = 20;
 
 }  // namespace shearstudy
