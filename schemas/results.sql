@@ -108,6 +108,21 @@ create table if not exists checkpoints (
   updated text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
 );
 
+-- Results of `shearstudy analyze`: one row per command run and study. The headline numbers are columns; the
+-- whole result is the JSON that `--json` prints for that study.
+create table if not exists analyses (
+  id           integer primary key,
+  kind         text not null check (kind in ('transition', 'sensitivity', 'balance')),
+  study_id     integer not null references studies(id) on delete cascade,
+  quantity     text references quantities(name),  -- transition: the quantity whose curves cross; else NULL
+  C_t          real,  -- transition: the combined crossing concentration of the main family; else NULL
+  C_t_err      real,  -- its standard error from the joint resampling of every curve
+  result       text not null,  -- JSON: this study's part of what `shearstudy analyze <kind> --json` prints
+  code_version text not null,  -- shearstudy version that wrote the row
+  created      text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+create index if not exists analyses_by_study on analyses(study_id, kind, id);
+
 -- Student's t quantiles for the 95% confidence half-width across replicas: t_{0.975, dof}. Computed with
 -- mpmath (root of the regularized incomplete beta function, 30 digits) and rounded to 7 significant digits.
 -- The last row is the normal limit: a lookup takes the smallest tabulated dof >= n - 1, so beyond 100

@@ -1,0 +1,424 @@
+#!/usr/bin/env python3
+"""The paper's figures as PNG files, made from a shearstudy results database.
+
+    python3 tools/figures.py --db results.sqlite --out figures [--study NAME] [--run ID] [--dpi 130]
+
+For every study (or the one named), writes into --out:
+  <study>_fig1_time_series.png      paper Fig. 1: W*, Gamma*, T*, P*, E* and their components against strain for
+                                    one run (--run, default the study's reference run), with the steady-state
+                                    start and each steady mean +- its standard error
+  <study>_fig3_sensitivity.png      paper Fig. 3: Gamma*, W*, E*, sigma_yy* and the shares Gamma_f/Gamma, T_r/T,
+                                    P_s/P, sigma_yy_contact/sigma_yy against each parameter varied alone around
+                                    the reference state (the study's base)
+  <study>_fig4_stress_vs_kstar.png  paper Fig. 4: sigma_xy*, sigma_yy* against K* for each C (log-log)
+  <study>_fig5_elastic_energy.png   paper Fig. 5: P*, P_n*, P_s* against K* for each C and against C for each K*,
+                                    the crossings of the P*(C) curves marked, and C_t +- its error from the latest
+                                    `shearstudy analyze transition` row of the analyses table when there is one
+Error bars are standard errors; replicas of a grid point are combined as engine/analysis.h does (mean of the
+replica means; error the larger of s / sqrt(n) and sqrt(sum stderr^2) / n). Reads the database only.
+Needs matplotlib (Debian: python3-matplotlib). A figure without data is skipped with a note on stderr.
+"""
+
+import argparse
+import json
+import math
+import os
+import re
+import sqlite3
+import sys
+
+POINT_COLUMNS = ["C", "kstar", "restitution", "mu", "stiffness_ratio", "box_a", "box_b", "box_c", "polydispersity",
+                 "n_dt", "sample_interval", "target_error", "min_samples", "min_strain", "max_strain",
+                 "check_interval", "density", "diameter", "shear_rate"]
+# Study-file keys of the base settings (engine/study.cpp) and the runs columns they fill.
+BASE_KEYS = {"C": "C", "kstar": "kstar", "e": "restitution", "mu": "mu", "stiffness_ratio": "stiffness_ratio",
+             "polydispersity": "polydispersity", "n_dt": "n_dt", "sample_interval": "sample_interval",
+             "target_error": "target_error", "min_samples": "min_samples", "min_strain": "min_strain",
+             "max_strain": "max_strain", "check_interval": "check_interval", "density": "density",
+             "diameter": "diameter", "shear_rate": "shear_rate"}
+# The parameters a sensitivity scan can vary: box_a, box_b and box_c together are one.
+PARAMETERS = [(c, [c]) for c in POINT_COLUMNS if c not in ("box_a", "box_b", "box_c")]
+PARAMETERS.insert(5, ("box", ["box_a", "box_b", "box_c"]))
+INDICATORS = [("Gamma", "Gamma", None), ("W", "W", None), ("E", "E", None), ("sigma_yy", "sigma_yy", None),
+              ("Gamma_f/Gamma", "Gamma_f", "Gamma_c"), ("T_r/T", "T_r", "T_t"), ("P_s/P", "P_s", "P_n"),
+              ("sigma_yy_contact/sigma_yy", "sigma_yy_contact", "sigma_yy_kinetic")]
+LABELS = {"Gamma": r"$\Gamma^*$", "W": r"$W^*$", "E": r"$E^*$", "sigma_yy": r"$\sigma_{yy}^*$",
+          "sigma_xy": r"$\sigma_{xy}^*$", "P": r"$P^*$", "P_n": r"$P_n^*$", "P_s": r"$P_s^*$",
+          "Gamma_f/Gamma": r"$\Gamma_f/\Gamma$", "T_r/T": r"$T_r/T$", "P_s/P": r"$P_s/P$",
+          "sigma_yy_contact/sigma_yy": r"$\sigma_{yy}^{contact}/\sigma_{yy}$", "C": "$C$", "kstar": "$K^*$",
+          "restitution": "$e$", "mu": r"$\mu$"}
+
+
+def same(a, b):
+    return a == b or abs(a - b) <= 1e-9 * max(abs(a), abs(b))
+
+
+def same_except(p, q, skip):
+    return all(same(p[c], q[c]) for c in POINT_COLUMNS if c not in skip)
+
+
+class GridPoint:
+    """The finished runs of one point combined, as load_grid_points() in engine/analysis.cpp."""
+
+    def __init__(self, params):
+        self.params = params
+        self.runs = []  # dict quantity -> (mean, stderr)
+        self.mean, self.err = {}, {}
+
+    def finish(self, quantities):
+        for q in quantities:
+            pairs = [(r[q][0], r[q][1]) for r in self.runs if r[q][0] is not None]
+            if not pairs:
+                self.mean[q] = self.err[q] = math.nan
+                continue
+            n = len(pairs)
+            m = sum(p[0] for p in pairs) / n
+            self.mean[q] = m
+            errs = [p[1] for p in pairs]
+            if n == 1:
+                self.err[q] = errs[0] if errs[0] is not None else math.nan
+                continue
+            between = math.sqrt(sum((p[0] - m) ** 2 for p in pairs) / (n - 1)) / math.sqrt(n)
+            within = math.sqrt(sum(e * e for e in errs)) / n if all(e is not None for e in errs) else math.nan
+            self.err[q] = max(between, within) if not math.isnan(within) else between
+
+    def value(self, q):
+        return self.mean.get(q, math.nan), self.err.get(q, math.nan)
+
+    def indicator(self, part, rest):
+        if rest is None:
+            return self.value(part)
+        (p, ep), (r, er) = self.value(part), self.value(rest)
+        total = p + r
+        if total == 0:
+            return math.nan, math.nan
+        return p / total, math.sqrt(r * r * ep * ep + p * p * er * er) / total ** 2
+
+
+def quantity_names(db):
+    return [row[0] for row in db.execute("select name from quantities order by position")]
+
+
+def load_points(db, study_id, quantities):
+    columns = ", ".join(POINT_COLUMNS + [f"{q}, {q}_err" for q in quantities])
+    rows = db.execute(f"select {columns} from summary where status in ('done', 'not_converged') and study_id = ? "
+                      "order by run_id", (study_id,)).fetchall()
+    points = {}
+    for row in rows:
+        params = dict(zip(POINT_COLUMNS, row[:len(POINT_COLUMNS)]))
+        key = tuple(params[c] for c in POINT_COLUMNS)
+        point = points.setdefault(key, GridPoint(params))
+        values = row[len(POINT_COLUMNS):]
+        point.runs.append({q: (values[2 * i], values[2 * i + 1]) for i, q in enumerate(quantities)})
+    for point in points.values():
+        point.finish(quantities)
+    return [points[k] for k in sorted(points)]
+
+
+def reference_of(base_text):
+    """The study's base settings as runs columns; RunSpec defaults (engine/run_spec.h) where missing."""
+    reference = {"C": 0.6, "kstar": 1e4, "restitution": 0.7, "mu": 0.5, "stiffness_ratio": 0.8, "box_a": 10.0,
+                 "box_b": 10.0, "box_c": 10.0, "polydispersity": 0.2, "n_dt": 50, "sample_interval": 0.02,
+                 "target_error": 0.02, "min_samples": 30, "min_strain": 10.0, "max_strain": 200.0,
+                 "check_interval": 2.0, "density": 1000.0, "diameter": 0.01, "shear_rate": 31.62}
+    try:
+        base = json.loads(base_text)
+    except (TypeError, ValueError):
+        return reference
+    for key, column in BASE_KEYS.items():
+        if isinstance(base.get(key), (int, float)):
+            reference[column] = float(base[key])
+    box = base.get("box")
+    if isinstance(box, (int, float)):
+        box = [box] * 3
+    if isinstance(box, list) and len(box) == 3:
+        reference["box_a"], reference["box_b"], reference["box_c"] = (float(b) for b in box)
+    return reference
+
+
+def main_family(points, reference):
+    """The points that share every parameter but C and K* with the reference; else the largest such family."""
+    skip = ("C", "kstar")
+    family = [p for p in points if same_except(p.params, reference, skip)]
+    if len({p.params["kstar"] for p in family}) >= 2:
+        return family
+    groups = {}
+    for p in points:
+        groups.setdefault(tuple(p.params[c] for c in POINT_COLUMNS if c not in skip), []).append(p)
+    return max(groups.values(), key=len) if groups else []
+
+
+def errorbar(ax, x, y, e, **kwargs):
+    finite = [(a, b, c) for a, b, c in zip(x, y, e) if b is not None and not math.isnan(b)]
+    if not finite:
+        return
+    xs, ys, es = zip(*finite)
+    es = [0.0 if c is None or math.isnan(c) else c for c in es]
+    ax.errorbar(xs, ys, yerr=es, marker="o", markersize=3.5, capsize=2.5, linewidth=1.0, **kwargs)
+
+
+DPI = 130
+
+
+def save(fig, path, tight=True):
+    if tight:
+        fig.tight_layout(rect=(0, 0, 1, 0.96))  # room for the suptitle
+    fig.savefig(path, dpi=DPI)
+    print(f"wrote {path}")
+
+
+def figure1(plt, db, study_id, run_id, reference, out):
+    """Time series of one run."""
+    if run_id is None:
+        candidates = db.execute(
+            "select r.id from runs r where r.study_id = ? and exists (select 1 from samples s where s.run_id = r.id) "
+            f"and {' and '.join(f'abs(r.{c} - ?) <= 1e-9 * abs(?)' for c in POINT_COLUMNS)} order by r.replica, r.id",
+            [study_id] + [v for c in POINT_COLUMNS for v in (reference[c], reference[c])]).fetchall()
+        if not candidates:
+            candidates = db.execute("select r.id from runs r where r.study_id = ? and exists (select 1 from samples s "
+                                    "where s.run_id = r.id) order by r.id", (study_id,)).fetchall()
+        if not candidates:
+            return "no run with samples"
+        run_id = candidates[0][0]
+    names = ["W", "Gamma", "Gamma_c", "Gamma_f", "T", "T_t", "T_r", "P", "P_n", "P_s", "E"]
+    rows = db.execute(f"select strain, {', '.join(names)} from samples where run_id = ? order by sample_index",
+                      (run_id,)).fetchall()
+    if not rows:
+        return f"run {run_id} has no samples"
+    summary = db.execute(f"select C, kstar, restitution, mu, steady_state_start_strain, "
+                         f"{', '.join(f'{q}, {q}_err' for q in names)} from summary where run_id = ?",
+                         (run_id,)).fetchone()
+    C, kstar, e, mu, cut = summary[:5]
+    steady = {q: (summary[5 + 2 * i], summary[6 + 2 * i]) for i, q in enumerate(names)}
+    strain = [r[0] for r in rows]
+    series = {q: [r[1 + i] for r in rows] for i, q in enumerate(names)}
+    panels = [("power and dissipation", ["W", "Gamma", "Gamma_c", "Gamma_f"],
+               {"W": "$W^*$", "Gamma": r"$\Gamma^*$", "Gamma_c": r"$\Gamma_c^*$", "Gamma_f": r"$\Gamma_f^*$"}),
+              ("kinetic energy", ["T", "T_t", "T_r"], {"T": "$T^*$", "T_t": "$T_t^*$", "T_r": "$T_r^*$"}),
+              ("elastic and total energy", ["E", "P", "P_n", "P_s"],
+               {"E": "$E^*$", "P": "$P^*$", "P_n": "$P_n^*$", "P_s": "$P_s^*$"})]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 8.5), sharex=True)
+    for ax, (title, qs, labels) in zip(axes, panels):
+        for q in qs:
+            line, = ax.plot(strain, series[q], linewidth=0.8, label=labels[q])
+            m, err = steady[q]
+            if m is not None:
+                ax.axhline(m, color=line.get_color(), linestyle="--", linewidth=0.8)
+                if err is not None:
+                    ax.axhspan(m - err, m + err, color=line.get_color(), alpha=0.2)
+        if cut is not None:
+            ax.axvline(cut, color="grey", linestyle=":", linewidth=1.0)
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    axes[-1].set_xlabel(r"strain $\dot\gamma t$")
+    fig.suptitle(f"run {run_id}: C = {C:g}, K* = {kstar:g}, e = {e:g}, mu = {mu:g} "
+                 "(dotted: steady state from; dashed: steady mean, band: +- stderr)", fontsize=8)
+    save(fig, out)
+    return None
+
+
+def sensitivity_series(points, reference):
+    ref = next((p for p in points if same_except(p.params, reference, ())), None)
+    if ref is None:
+        return None, []
+    out = []
+    for name, columns in PARAMETERS:
+        members = [ref] + [p for p in points if p is not ref and same_except(p.params, reference, columns)]
+        if len(members) < 2:
+            continue
+        members.sort(key=lambda p: p.params[columns[0]])
+        out.append((name, columns[0], members))
+    return ref, out
+
+
+def figure3(plt, points, reference, out):
+    ref, series = sensitivity_series(points, reference)
+    if ref is None:
+        return "no finished run at the reference state"
+    if not series:
+        return "no parameter varied alone around the reference state"
+    rows, cols = len(INDICATORS), len(series)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.8 * cols + 0.6, 1.7 * rows + 0.6), squeeze=False)
+    for j, (name, column, members) in enumerate(series):
+        x = [p.params[column] for p in members]
+        for i, (indicator, part, rest) in enumerate(INDICATORS):
+            ax = axes[i][j]
+            values = [p.indicator(part, rest) for p in members]
+            errorbar(ax, x, [v[0] for v in values], [v[1] for v in values], color="C0")
+            ax.axvline(reference[column], color="grey", linestyle=":", linewidth=0.8)
+            if x and min(x) > 0 and max(x) > 10 * min(x):
+                ax.set_xscale("log")
+            ys = [v[0] for v in values if not math.isnan(v[0])]
+            if ys and min(ys) > 0 and max(ys) > 100 * min(ys):
+                ax.set_yscale("log")
+            if j == 0:
+                ax.set_ylabel(LABELS.get(indicator, indicator), fontsize=8)
+            if i == rows - 1:
+                ax.set_xlabel(LABELS.get(name, name), fontsize=9)
+            ax.tick_params(labelsize=7)
+    fig.suptitle("sensitivity around the reference state (dotted line)", fontsize=9)
+    # Fixed margins: tight_layout measures every tick label of the many panels, and costs seconds.
+    fig.subplots_adjust(left=0.75 / fig.get_figwidth(), right=0.98, bottom=0.55 / fig.get_figheight(),
+                        top=1 - 0.45 / fig.get_figheight(), wspace=0.4, hspace=0.45)
+    save(fig, out, tight=False)
+    return None
+
+
+def by_value(points, column):
+    values = sorted({p.params[column] for p in points})
+    return values, {v: sorted([p for p in points if same(p.params[column], v)],
+                              key=lambda p: p.params["kstar" if column == "C" else "C"]) for v in values}
+
+
+def figure4(plt, family, out):
+    if len({p.params["kstar"] for p in family}) < 2:
+        return "no C with two or more K* values"
+    Cs, at_C = by_value(family, "C")
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for ax, q in zip(axes, ["sigma_xy", "sigma_yy"]):
+        for n, C in enumerate(Cs):
+            ps = at_C[C]
+            errorbar(ax, [p.params["kstar"] for p in ps], [p.value(q)[0] for p in ps], [p.value(q)[1] for p in ps],
+                     color=f"C{n % 10}", label=f"C = {C:g}")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("$K^*$")
+        ax.set_ylabel(LABELS[q])
+        ax.legend(fontsize=7)
+    fig.suptitle("stresses against stiffness: slope 0 inertial (liquid-like), slope 1 quasi-static (solid-like)",
+                 fontsize=9)
+    save(fig, out)
+    return None
+
+
+def measured_crossings(family, q="P"):
+    """Where the P*(C) curves of each pair of K* change sign against each other (linear interpolation)."""
+    kstars, at_k = by_value(family, "kstar")
+    out = []
+    for i, ka in enumerate(kstars):
+        for kb in kstars[i + 1:]:
+            b = {p.params["C"]: p.value(q)[0] for p in at_k[kb]}
+            pairs = [(p.params["C"], p.value(q)[0] - b[c]) for p in at_k[ka] for c in b if same(c, p.params["C"])]
+            pairs = [(c, d) for c, d in pairs if not math.isnan(d)]
+            for (c0, d0), (c1, d1) in zip(pairs, pairs[1:]):
+                if (d0 >= 0) != (d1 >= 0):
+                    C = c0 + (c1 - c0) * d0 / (d0 - d1)
+                    ya = next(p.value(q)[0] for p in at_k[ka] if same(p.params["C"], c0))
+                    yb = next(p.value(q)[0] for p in at_k[ka] if same(p.params["C"], c1))
+                    out.append((C, ya + (yb - ya) * (C - c0) / (c1 - c0)))
+    return out
+
+
+def recorded_transition(db, study_id):
+    """C_t and its error from the latest transition analysis of P, if the analyses table has one."""
+    try:
+        row = db.execute("select C_t, C_t_err from analyses where kind = 'transition' and quantity = 'P' and "
+                         "study_id = ? order by id desc limit 1", (study_id,)).fetchone()
+    except sqlite3.OperationalError:  # no analyses table
+        return None
+    return row if row and row[0] is not None else None
+
+
+def figure5(plt, db, study_id, family, out):
+    if len({p.params["kstar"] for p in family}) < 2:
+        return "no C with two or more K* values"
+    Cs, at_C = by_value(family, "C")
+    kstars, at_k = by_value(family, "kstar")
+    crossings = measured_crossings(family)
+    transition = recorded_transition(db, study_id)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
+    for j, q in enumerate(["P", "P_n", "P_s"]):
+        ax = axes[0][j]
+        for n, C in enumerate(Cs):
+            ps = at_C[C]
+            errorbar(ax, [p.params["kstar"] for p in ps], [p.value(q)[0] for p in ps], [p.value(q)[1] for p in ps],
+                     color=f"C{n % 10}", label=f"C = {C:g}")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("$K^*$")
+        ax.set_ylabel(LABELS[q])
+        ax.legend(fontsize=6)
+        ax = axes[1][j]
+        for n, k in enumerate(kstars):
+            ps = at_k[k]
+            errorbar(ax, [p.params["C"] for p in ps], [p.value(q)[0] for p in ps], [p.value(q)[1] for p in ps],
+                     color=f"C{n % 10}", label=f"K* = {k:g}")
+        if q == "P" and crossings:
+            ax.plot([c[0] for c in crossings], [c[1] for c in crossings], "kx", markersize=7, label="crossings")
+        if transition:
+            C_t, err = transition
+            ax.axvline(C_t, color="k", linestyle="--", linewidth=0.9, label=f"$C_t$ = {C_t:.3f}")
+            if err is not None:
+                ax.axvspan(C_t - err, C_t + err, color="k", alpha=0.12)
+        ax.set_yscale("log")
+        ax.set_xlabel("$C$")
+        ax.set_ylabel(LABELS[q])
+        ax.legend(fontsize=6)
+    note = "crossings of the P*(C) curves marked x"
+    if transition:
+        note += "; dashed: C_t from `shearstudy analyze transition`, band: +- its error"
+    fig.suptitle("elastic energy against stiffness (top) and concentration (bottom); " + note, fontsize=9)
+    save(fig, out)
+    return None
+
+
+def safe_name(name):
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def main(argv=None):
+    global DPI
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--db", required=True, help="results database (SQLite)")
+    parser.add_argument("--out", required=True, help="directory for the PNG files (created if missing)")
+    parser.add_argument("--study", help="only this study (default: every study in the database)")
+    parser.add_argument("--run", type=int, help="run id for Fig. 1 (default: the study's reference run)")
+    parser.add_argument("--dpi", type=int, default=DPI, help=f"resolution of the PNG files (default {DPI})")
+    args = parser.parse_args(argv)
+    DPI = args.dpi
+    if not os.path.isfile(args.db):
+        print(f"figures: no database \"{args.db}\"", file=sys.stderr)
+        return 1
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("figures: needs matplotlib (Debian: apt-get install python3-matplotlib)", file=sys.stderr)
+        return 1
+    db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
+    studies = db.execute("select id, name, base from studies" + (" where name = ?" if args.study else "") +
+                         " order by id", (args.study,) if args.study else ()).fetchall()
+    if args.study and not studies:
+        print(f"figures: no study \"{args.study}\" in {args.db}", file=sys.stderr)
+        return 1
+    run_study = None
+    if args.run is not None:
+        row = db.execute("select study_id from runs where id = ?", (args.run,)).fetchone()
+        if not row or row[0] not in [s[0] for s in studies]:
+            print(f"figures: no run {args.run}" + (f" in study \"{args.study}\"" if args.study else ""),
+                  file=sys.stderr)
+            return 1
+        run_study = row[0]
+    os.makedirs(args.out, exist_ok=True)
+    quantities = quantity_names(db)
+    for study_id, name, base in studies:
+        points = load_points(db, study_id, quantities)
+        reference = reference_of(base)
+        family = main_family(points, reference)
+        prefix = os.path.join(args.out, safe_name(name))
+        run = args.run if run_study == study_id else None
+        jobs = [("fig1_time_series", lambda path: figure1(plt, db, study_id, run, reference, path)),
+                ("fig3_sensitivity", lambda path: figure3(plt, points, reference, path)),
+                ("fig4_stress_vs_kstar", lambda path: figure4(plt, family, path)),
+                ("fig5_elastic_energy", lambda path: figure5(plt, db, study_id, family, path))]
+        for suffix, job in jobs:
+            skipped = job(f"{prefix}_{suffix}.png")
+            plt.close("all")
+            if skipped:
+                print(f"figures: study \"{name}\": {suffix} skipped: {skipped}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
