@@ -8,7 +8,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/analysis.h"
 #include "engine/run_simulation.h"
+#include "engine/study_runner.h"
 #include "sim/packing.h"
 
 namespace shearstudy {
@@ -113,6 +115,39 @@ int main(int argc, char** argv) {
   simulate->add_option("--seed", seed, "packing seed");
   simulate->add_flag("--json", sim_options.json, "print one JSON object");
 
+  RunCommandOptions run_options;
+  CLI::App* run = app.add_subcommand("run", "run a study file into a results database (resumes where it stopped)");
+  run->add_option("study", run_options.study_path, "study file (JSON)")->required();
+  run->add_option("--db", run_options.db_path, "results database (SQLite)");
+  run->add_option("--threads", run_options.threads, "simulations at once (default: all cores)")
+      ->check(CLI::Range(1, 4096));
+  run->add_flag("--yes", run_options.yes, "run studies of more than 10,000 runs");
+  run->add_flag("--quiet", run_options.quiet, "print only the final summary");
+
+  std::string validate_path;
+  CLI::App* validate = app.add_subcommand("validate", "check a study file: number of runs and estimated cost");
+  validate->add_option("study", validate_path, "study file (JSON)")->required();
+
+  std::string status_db = "results.sqlite";
+  CLI::App* status = app.add_subcommand("status", "what a results database holds: runs by status, cost left, failures");
+  status->add_option("--db", status_db, "results database (SQLite)");
+
+  AnalyzeOptions analyze_options;
+  std::string analyze_study;
+  CLI::App* analyze = app.add_subcommand("analyze", "analyses of a results database");
+  analyze->require_subcommand(1);
+  auto add_analysis = [&](const char* name, const char* what, bool has_quantity) {
+    CLI::App* sub = analyze->add_subcommand(name, what);
+    sub->add_option("--db", analyze_options.db_path, "results database (SQLite)")->required();
+    sub->add_option("--study", analyze_study, "study name (default: every study in the database)");
+    if (has_quantity) sub->add_option("--quantity", analyze_options.quantity, "quantity whose curves cross (default P)");
+    sub->add_flag("--json", analyze_options.json, "print JSON");
+    return sub;
+  };
+  CLI::App* transition = add_analysis("transition", "where P*(C) curves for different K* cross; regime exponents", true);
+  CLI::App* sensitivity = add_analysis("sensitivity", "the paper's Figure 3 view around the reference state", false);
+  CLI::App* balance = add_analysis("balance", "(W - Gamma)/W for every run; runs not closed within 3 error bars", false);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -128,6 +163,15 @@ int main(int argc, char** argv) {
     sim_options.scene.seed = seed;
     if (strain > 0.0) sim_options.strain = strain;
     return simulate_command(sim_options);
+  }
+  if (run->parsed()) return run_study_command(run_options);
+  if (validate->parsed()) return validate_study_command(validate_path);
+  if (status->parsed()) return status_command(status_db);
+  if (analyze->parsed()) {
+    if (!analyze_study.empty()) analyze_options.study = analyze_study;
+    if (transition->parsed()) return analyze_transition_command(analyze_options);
+    if (sensitivity->parsed()) return analyze_sensitivity_command(analyze_options);
+    if (balance->parsed()) return analyze_balance_command(analyze_options);
   }
   return 2;
 }
