@@ -10,6 +10,7 @@
 
 #include "engine/analysis.h"
 #include "engine/run_simulation.h"
+#include "engine/snapshot.h"
 #include "engine/study_runner.h"
 #include "sim/packing.h"
 
@@ -148,6 +149,24 @@ int main(int argc, char** argv) {
   CLI::App* sensitivity = add_analysis("sensitivity", "the paper's Figure 3 view around the reference state", false);
   CLI::App* balance = add_analysis("balance", "(W - Gamma)/W for every run; runs not closed within 3 error bars", false);
 
+  SnapshotOptions snapshot_options;
+  double snapshot_box = 10.0;
+  bool no_png = false;
+  CLI::App* snapshot = app.add_subcommand("snapshot", "particle and contact-network snapshots (VTK XML, PNG)");
+  snapshot->add_option("--C", snapshot_options.scene.volume_fraction, "volume fraction C")->check(CLI::Range(0.01, 0.65));
+  snapshot->add_option("--kstar", snapshot_options.scene.kstar, "dimensionless stiffness K*")->check(CLI::PositiveNumber);
+  snapshot->add_option("--e", snapshot_options.scene.restitution, "restitution e in (0, 1]")->check(CLI::Range(1e-6, 1.0));
+  snapshot->add_option("--mu", snapshot_options.scene.friction, "friction coefficient mu >= 0")->check(CLI::Range(0.0, 10.0));
+  snapshot->add_option("--box", snapshot_box, "cubic box side in mean diameters")->check(CLI::Range(3.0, 200.0));
+  snapshot->add_option("--n-dt", snapshot_options.scene.steps_per_contact, "time steps per contact time")
+      ->check(CLI::Range(kMinStepsPerContact, 100000));
+  snapshot->add_option("--seed", snapshot_options.scene.seed, "packing seed");
+  snapshot->add_option("--strain", snapshot_options.strain, "strain of the first snapshot (default 20)");
+  snapshot->add_option("--count", snapshot_options.count, "number of snapshots (default 1)");
+  snapshot->add_option("--every", snapshot_options.every, "strain between snapshots (default 0.5)");
+  snapshot->add_option("--out", snapshot_options.out_prefix, "file prefix (default: snapshot)");
+  snapshot->add_flag("--no-png", no_png, "write the VTK files only");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -163,6 +182,11 @@ int main(int argc, char** argv) {
     sim_options.scene.seed = seed;
     if (strain > 0.0) sim_options.strain = strain;
     return simulate_command(sim_options);
+  }
+  if (snapshot->parsed()) {
+    snapshot_options.scene.box = {snapshot_box, snapshot_box, snapshot_box};
+    snapshot_options.png = !no_png;
+    return snapshot_command(snapshot_options);
   }
   if (run->parsed()) return run_study_command(run_options);
   if (validate->parsed()) return validate_study_command(validate_path);
