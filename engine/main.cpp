@@ -114,6 +114,8 @@ int main(int argc, char** argv) {
   simulate->add_option("--n-dt", sim_options.scene.steps_per_contact, "time steps per contact time")
       ->check(CLI::Range(kMinStepsPerContact, 100000));
   simulate->add_option("--seed", seed, "packing seed");
+  simulate->add_flag("--contact-time", sim_options.scene.measure_contact_time,
+                     "measure contact durations (the contact time number)");
   simulate->add_flag("--json", sim_options.json, "print one JSON object");
 
   RunCommandOptions run_options;

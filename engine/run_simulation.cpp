@@ -35,10 +35,12 @@ T take(const std::string& in, std::size_t& at) {
   return value;
 }
 
-// The first non-finite quantity of a sample, if any.
+// The first non-finite quantity of a sample, if any. The contact time number is NaN by design when it is not
+// measured or no contact ended in the interval.
 std::optional<std::string_view> non_finite_quantity(const Sample& s) {
   for (std::size_t q = 0; q < kQuantityCount; ++q)
-    if (!std::isfinite(s.values[q])) return kQuantities[q].name;
+    if (!std::isfinite(s.values[q]) && static_cast<Quantity>(q) != Quantity::contact_time_number)
+      return kQuantities[q].name;
   return std::nullopt;
 }
 

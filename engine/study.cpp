@@ -31,7 +31,7 @@ using json = nlohmann::json;
 
 // Every field of a RunSpec, for equality and hashing. If RunSpec or SceneParams gains a field, these asserts
 // fire: add it here, to key_rules() and to the schema.
-static_assert(sizeof(SceneParams) == 88 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 176,
+static_assert(sizeof(SceneParams) == 96 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 184,
               "RunSpec changed: update run_spec_fields, key_rules and schemas/study.schema.json");
 auto run_spec_fields(const RunSpec& r) {
   const SceneParams& s = r.scene;
@@ -39,7 +39,8 @@ auto run_spec_fields(const RunSpec& r) {
   return std::tie(s.volume_fraction, s.kstar, s.restitution, s.friction, s.stiffness_ratio, s.box,
                   s.polydispersity, s.steps_per_contact, s.seed, r.sample_interval_strain, r.checkpoint_interval_s,
                   st.target_relative_error, st.min_independent_samples, st.min_strain, st.max_strain,
-                  st.check_interval_strain, r.replica, r.density, r.diameter, r.shear_rate);
+                  st.check_interval_strain, r.replica, r.density, r.diameter, r.shear_rate,
+                  s.measure_contact_time);
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -87,7 +88,7 @@ std::string pointer(const std::string& parent, std::size_t index) { return paren
 // ---------------------------------------------------------------------------------------------------------
 // The key table.
 
-enum class ValueKind { Number, Integer, Seed, Box };
+enum class ValueKind { Number, Integer, Seed, Box, Boolean };
 
 struct Bound {
   double value;
@@ -134,6 +135,8 @@ const std::vector<KeyRule>& key_rules() {
       {.key = "n_dt", .kind = ValueKind::Integer, .lower = Bound{static_cast<double>(kMinStepsPerContact), true},
        .upper = Bound{kIntMax, true},
        .low_hint = "fewer steps per contact lose the restitution and can blow up dense scenes"},
+      {.key = "contact_time", .kind = ValueKind::Boolean, .gridded = false,
+       .not_gridded_reason = "it only adds a measurement (the contact time number); set it in base"},
       {.key = "sample_interval", .kind = ValueKind::Number, .lower = Bound{0, false},
        .number = [](RunSpec& r) -> double& { return r.sample_interval_strain; }},
       {.key = "target_error", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, false},
@@ -265,6 +268,7 @@ class Checker {
       case ValueKind::Box:
         return fmt::format("a number {0} (a cube, in mean diameters) or an array [a, b, c] of numbers {0}",
                            describe_range(rule));
+      case ValueKind::Boolean: return "true or false";
     }
     return "";
   }
@@ -315,6 +319,10 @@ class Checker {
         error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
         return false;
       }
+      case ValueKind::Boolean:
+        if (v.is_boolean()) return true;
+        error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
+        return false;
     }
     return false;
   }
@@ -337,6 +345,7 @@ void apply_value(RunSpec& run, const KeyRule& rule, const json& v) {
       if (v.is_number()) run.scene.box = {as_double(v), as_double(v), as_double(v)};
       else run.scene.box = {as_double(v[0]), as_double(v[1]), as_double(v[2])};
       return;
+    case ValueKind::Boolean: run.scene.measure_contact_time = v.get<bool>(); return;
   }
 }
 
@@ -349,6 +358,7 @@ json value_of(const RunSpec& run, const KeyRule& rule) {
     case ValueKind::Integer: return run.scene.steps_per_contact;
     case ValueKind::Seed: return run.scene.seed;
     case ValueKind::Box: return run.scene.box;
+    case ValueKind::Boolean: return run.scene.measure_contact_time;
   }
   return nullptr;
 }
@@ -763,7 +773,11 @@ std::string describe_run(const RunSpec& run) {
 
 json run_spec_to_json(const RunSpec& run) {
   json out = json::object();
-  for (const KeyRule& rule : key_rules()) out[std::string(rule.key)] = value_of(run, rule);
+  for (const KeyRule& rule : key_rules()) {
+    // contact_time appears only when set, so that runs stored before it existed keep their canonical JSON.
+    if (rule.kind == ValueKind::Boolean && !run.scene.measure_contact_time) continue;
+    out[std::string(rule.key)] = value_of(run, rule);
+  }
   out["replica"] = run.replica;
   return out;
 }

@@ -274,6 +274,7 @@ create table if not exists samples (
   coordination real,
   sliding_fraction real,
   mu_eff real,
+  contact_time_number real,
   primary key (run_id, sample_index)
 ) without rowid;
 
@@ -360,7 +361,9 @@ select
   max(case when q.quantity = 'sliding_fraction' then q.mean end) as sliding_fraction,
   max(case when q.quantity = 'sliding_fraction' then q.stderr end) as sliding_fraction_err,
   max(case when q.quantity = 'mu_eff' then q.mean end) as mu_eff,
-  max(case when q.quantity = 'mu_eff' then q.stderr end) as mu_eff_err
+  max(case when q.quantity = 'mu_eff' then q.stderr end) as mu_eff_err,
+  max(case when q.quantity = 'contact_time_number' then q.mean end) as contact_time_number,
+  max(case when q.quantity = 'contact_time_number' then q.stderr end) as contact_time_number_err
 from runs r
 join studies s on s.id = r.study_id
 left join results q on q.run_id = r.id
@@ -485,7 +488,9 @@ select
   max(case when p.quantity = 'sliding_fraction' then p.mean end) as sliding_fraction,
   max(case when p.quantity = 'sliding_fraction' then p.err end) as sliding_fraction_err,
   max(case when p.quantity = 'mu_eff' then p.mean end) as mu_eff,
-  max(case when p.quantity = 'mu_eff' then p.err end) as mu_eff_err
+  max(case when p.quantity = 'mu_eff' then p.err end) as mu_eff_err,
+  max(case when p.quantity = 'contact_time_number' then p.mean end) as contact_time_number,
+  max(case when p.quantity = 'contact_time_number' then p.err end) as contact_time_number_err
 from estimates p
 group by p.study_id,
   p.C, p.kstar, p.restitution, p.mu, p.stiffness_ratio, p.box_a, p.box_b, p.box_c, p.polydispersity, p.n_dt,
@@ -493,4 +498,4 @@ group by p.study_id,
   p.diameter, p.shear_rate;
 -- END GENERATED
 
-pragma user_version = 1;
+pragma user_version = 2;

@@ -17,11 +17,13 @@
 
 namespace shearstudy {
 
-template <bool Friction, bool Dashpot>
+template <bool Friction, bool Dashpot, bool ContactTime = false>
 struct LinearContact {
   static constexpr bool needs_tangential_history = Friction;  // incremental spring x_s per pair
   static constexpr bool needs_spin = Friction;                // torques and spins
   static constexpr bool needs_dashpot = Dashpot;              // C_n per pair, predicted velocities
+  static constexpr bool needs_contact_time = ContactTime;     // start time per pair, durations of ended contacts
+  static constexpr bool needs_contact_flags = Friction || ContactTime;  // in_contact per pair
 };
 
 using GeneralContact = LinearContact<true, true>;
@@ -47,6 +49,9 @@ struct ContactSums {
   double tangential_elastic_energy = 0.0;  // sum K_s x_s^2 / 2
   std::int64_t contacts = 0;
   std::int64_t sliding_contacts = 0;
+  // Contact durations, when measured: contacts that ended at this evaluation and their summed durations.
+  std::int64_t ended_contacts = 0;
+  double ended_contact_time = 0.0;
 };
 
 // Computes the contact forces (and torques with friction) for every listed pair into p.fx.. (and p.tx..),
@@ -55,7 +60,7 @@ struct ContactSums {
 // predicted velocities p.predicted_u*.
 template <class Model, bool Sample>
 ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesEdwardsBox& box,
-                                   const ContactConstants& k) {
+                                   const ContactConstants& k, double now = 0.0) {
   ContactSums sums;
   const std::size_t pairs = list.size();
   const std::uint32_t* first = list.first.data();
@@ -111,9 +116,18 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     touching_ry[touching] = ry;
     touching_rz[touching] = rz;
     touching_r2[touching] = r2;
-    if constexpr (Model::needs_tangential_history) {
-      touching_fresh[touching] = !in_contact[pair];
+    if constexpr (Model::needs_contact_flags) {
+      const bool was_touching = in_contact[pair];
+      touching_fresh[touching] = !was_touching;
       in_contact[pair] = is_touching;
+      if constexpr (Model::needs_contact_time) {
+        // A contact's duration runs from the first evaluation that sees it touch to the first that does not.
+        if (is_touching && !was_touching) list.contact_start[pair] = now;
+        if (!is_touching && was_touching) {
+          ++sums.ended_contacts;
+          sums.ended_contact_time += now - list.contact_start[pair];
+        }
+      }
     }
     touching += is_touching;
   }

@@ -49,7 +49,8 @@ CellGrid bin_particles(const Particles& p, const LeesEdwardsBox& box, double ran
 }  // namespace
 
 void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tangential_history, bool keep_damping,
-                         double kn, double zeta) {
+                         double kn, double zeta, bool keep_contact_start) {
+  const bool keep_contacts = keep_tangential_history || keep_contact_start;
   const std::size_t n = p.size();
   double largest_radius = 0.0;
   for (double r : p.radius) largest_radius = std::max(largest_radius, r);
@@ -61,12 +62,17 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
   struct History {
     std::uint32_t first, second;
     double x, y, z;
+    double start;
   };
   std::vector<History> history;
-  if (keep_tangential_history && in_contact.size() == first.size()) {
+  if (keep_contacts && in_contact.size() == first.size()) {
+    const bool had_springs = tangential_spring_x.size() == first.size();
+    const bool had_starts = contact_start.size() == first.size();
     for (std::size_t k = 0; k < first.size(); ++k) {
       if (!in_contact[k]) continue;
-      history.push_back({first[k], second[k], tangential_spring_x[k], tangential_spring_y[k], tangential_spring_z[k]});
+      history.push_back({first[k], second[k], had_springs ? tangential_spring_x[k] : 0.0,
+                         had_springs ? tangential_spring_y[k] : 0.0, had_springs ? tangential_spring_z[k] : 0.0,
+                         had_starts ? contact_start[k] : 0.0});
     }
   }
 
@@ -145,8 +151,9 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
   tangential_spring_x.assign(keep_tangential_history ? first.size() : 0, 0.0);
   tangential_spring_y.assign(keep_tangential_history ? first.size() : 0, 0.0);
   tangential_spring_z.assign(keep_tangential_history ? first.size() : 0, 0.0);
-  in_contact.assign(keep_tangential_history ? first.size() : 0, 0);
-  if (keep_tangential_history && !history.empty()) {
+  in_contact.assign(keep_contacts ? first.size() : 0, 0);
+  contact_start.assign(keep_contact_start ? first.size() : 0, 0.0);
+  if (keep_contacts && !history.empty()) {
     // Row start of each first particle in the new list, then a short scan of that row per surviving contact.
     std::vector<std::uint32_t> row_start(n + 1, 0);
     for (std::uint32_t i : first) ++row_start[i + 1];
@@ -154,9 +161,12 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     for (const History& h : history) {
       for (std::uint32_t k = row_start[h.first]; k < row_start[h.first + 1]; ++k) {
         if (second[k] != h.second) continue;
-        tangential_spring_x[k] = h.x;
-        tangential_spring_y[k] = h.y;
-        tangential_spring_z[k] = h.z;
+        if (keep_tangential_history) {
+          tangential_spring_x[k] = h.x;
+          tangential_spring_y[k] = h.y;
+          tangential_spring_z[k] = h.z;
+        }
+        if (keep_contact_start) contact_start[k] = h.start;
         in_contact[k] = 1;
         break;
       }

@@ -22,8 +22,10 @@ struct NeighborList {
   // Tangential spring x_s of each pair (zero when the pair is not in contact); kept only when mu > 0.
   std::vector<double> tangential_spring_x, tangential_spring_y, tangential_spring_z;
   // Whether each pair was in contact at the last force evaluation: a pair entering contact starts its spring
-  // at zero. Kept only when mu > 0.
+  // at zero. Kept when mu > 0 or contact durations are measured.
   std::vector<std::uint8_t> in_contact;
+  // When each pair's current contact began (simulation time); kept only when contact durations are measured.
+  std::vector<double> contact_start;
   // Dashpot coefficient C_n of each pair, 2 zeta sqrt(m_eff K_n); kept only when e < 1.
   std::vector<double> damping;
   // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step,
@@ -55,7 +57,7 @@ struct NeighborList {
   // With reorder_particles the particle arrays are permuted into cell order first (ids follow).
   // With keep_damping, C_n = 2 zeta sqrt(m_eff kn) is stored for every pair. Resets the drift of every particle.
   void build(Particles& particles, const LeesEdwardsBox& box, bool keep_tangential_history, bool keep_damping,
-             double kn, double zeta);
+             double kn, double zeta, bool keep_contact_start = false);
 };
 
 }  // namespace shearstudy

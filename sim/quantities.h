@@ -48,7 +48,8 @@ namespace shearstudy {
   X(W, "power input per volume by the sheared images, gammadot sigma_yx")                      \
   X(coordination, "contacts per particle, Z = 2 N_c / N")                                      \
   X(sliding_fraction, "fraction of contacts at the Coulomb limit")                             \
-  X(mu_eff, "effective friction coefficient sigma_xy / sigma_yy")
+  X(mu_eff, "effective friction coefficient sigma_xy / sigma_yy")                               \
+  X(contact_time_number, "mean duration of contacts that ended, over t_c (NaN unless measured)")
 
 enum class Quantity : std::size_t {
 #define SHEARSTUDY_ENUM(name, description) name,

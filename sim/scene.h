@@ -18,6 +18,9 @@ struct SceneParams {
   double polydispersity = 0.2;    // diameters uniform in [1 - w/2, 1 + w/2] D; 0 is monodisperse
   int steps_per_contact = 50;     // n_dt: dt = t_c / n_dt, t_c of two mean-size particles
   std::uint64_t seed = 1;         // packing seed; a scene is fully determined by these fields
+  // Measure contact durations (the contact time number, mean duration / t_c): an optional kernel effect, so
+  // scenes that do not ask pay nothing for it.
+  bool measure_contact_time = false;
 };
 
 // The smallest n_dt that the kernel accepts. The dashpot's predicted velocity carries an unstable mode once a

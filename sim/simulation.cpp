@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 
@@ -62,7 +63,7 @@ Simulation::Simulation(const SceneParams& scene, Particles particles, double she
 
 void Simulation::rebuild_neighbors() {
   neighbors_.build(particles_, box_, effects_.friction, effects_.dashpot, constants_.contact.kn,
-                   constants_.contact.zeta);
+                   constants_.contact.zeta, effects_.contact_time);
   largest_drift_ = 0.0;
   second_drift_ = 0.0;
 }
@@ -153,7 +154,12 @@ void Simulation::step(ContactSums& sums) {
   neighbors_.time_since_build += dt;
   if (neighbors_.needs_rebuild(largest_drift_ + second_drift_, box_)) rebuild_neighbors();
 
-  sums = compute_contact_forces<Model, SampleNow>(p, neighbors_, box_, constants_.contact);
+  sums = compute_contact_forces<Model, SampleNow>(p, neighbors_, box_, constants_.contact,
+                                                  static_cast<double>(steps_ + 1) * dt);
+  if constexpr (Model::needs_contact_time) {
+    ended_contacts_ += sums.ended_contacts;
+    ended_contact_time_ += sums.ended_contact_time;
+  }
 
   // Second half kick, and the kinetic part of the power: -gammadot sum m u'_x u'_y.
   double streaming = 0.0;
@@ -233,6 +239,11 @@ Sample Simulation::make_sample(const ContactSums& sums) const {
   s[Q::sliding_fraction] =
       sums.contacts ? static_cast<double>(sums.sliding_contacts) / static_cast<double>(sums.contacts) : 0.0;
   s[Q::mu_eff] = s[Q::sigma_yy] != 0.0 ? s[Q::sigma_xy] / s[Q::sigma_yy] : 0.0;
+  // Mean duration of the contacts that ended since the last sample, over t_c; NaN when not measured or none did.
+  s[Q::contact_time_number] =
+      Model::needs_contact_time && ended_contacts_ > 0
+          ? ended_contact_time_ / static_cast<double>(ended_contacts_) / constants_.mean_pair_contact_time
+          : std::numeric_limits<double>::quiet_NaN();
   return s;
 }
 
@@ -246,13 +257,20 @@ Sample Simulation::advance_with(std::int64_t steps, bool sample) {
     return Sample{};
   }
   step<Model, true>(sums);
-  return make_sample<Model>(sums);
+  const Sample s = make_sample<Model>(sums);
+  ended_contacts_ = 0;
+  ended_contact_time_ = 0.0;
+  return s;
 }
 
 template Sample Simulation::advance_with<LinearContact<true, true>>(std::int64_t, bool);
 template Sample Simulation::advance_with<LinearContact<true, false>>(std::int64_t, bool);
 template Sample Simulation::advance_with<LinearContact<false, true>>(std::int64_t, bool);
 template Sample Simulation::advance_with<LinearContact<false, false>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<true, true, true>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<true, false, true>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<false, true, true>>(std::int64_t, bool);
+template Sample Simulation::advance_with<LinearContact<false, false, true>>(std::int64_t, bool);
 
 void Simulation::advance(std::int64_t steps) {
   with_contact_model(effects_, [&](auto model) { advance_with<decltype(model)>(steps, false); });
@@ -347,6 +365,7 @@ std::string Simulation::save_state() const {
   w.put(scene_.polydispersity);
   w.put(scene_.steps_per_contact);
   w.put(scene_.seed);
+  w.put(scene_.measure_contact_time);
   w.put(box_);
   w.put(ledger_);
   w.put(packing_);
@@ -365,6 +384,9 @@ std::string Simulation::save_state() const {
   w.put_vector(neighbors_.tangential_spring_y);
   w.put_vector(neighbors_.tangential_spring_z);
   w.put_vector(neighbors_.in_contact);
+  w.put_vector(neighbors_.contact_start);
+  w.put(ended_contacts_);
+  w.put(ended_contact_time_);
   w.put_vector(neighbors_.damping);
   for (const std::vector<double>* v : const_cast<Particles&>(particles_).arrays()) w.put_vector(*v);
   w.put_vector(particles_.id);
@@ -385,6 +407,7 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   s.scene_.polydispersity = r.get<double>();
   s.scene_.steps_per_contact = r.get<int>();
   s.scene_.seed = r.get<std::uint64_t>();
+  s.scene_.measure_contact_time = r.get<bool>();
   s.constants_ = SceneConstants::of(s.scene_);
   s.effects_ = Effects::of(s.scene_);
   s.box_ = r.get<LeesEdwardsBox>();
@@ -405,6 +428,9 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   r.get_vector(s.neighbors_.tangential_spring_y);
   r.get_vector(s.neighbors_.tangential_spring_z);
   r.get_vector(s.neighbors_.in_contact);
+  r.get_vector(s.neighbors_.contact_start);
+  s.ended_contacts_ = r.get<std::int64_t>();
+  s.ended_contact_time_ = r.get<double>();
   r.get_vector(s.neighbors_.damping);
   s.neighbors_.size_scratch();
   for (std::vector<double>* v : s.particles_.arrays()) r.get_vector(*v);

@@ -41,15 +41,24 @@ struct PackingReport {
 
 // Which contact-law instantiation a scene needs; decided once per run (see with_contact_model).
 struct Effects {
-  bool friction = true;  // mu > 0: tangential history, torques, spins
-  bool dashpot = true;   // e < 1: normal dashpot
-  static Effects of(const SceneParams& scene) { return {scene.friction > 0.0, scene.restitution < 1.0}; }
+  bool friction = true;       // mu > 0: tangential history, torques, spins
+  bool dashpot = true;        // e < 1: normal dashpot
+  bool contact_time = false;  // the scene asks for contact durations
+  static Effects of(const SceneParams& scene) {
+    return {scene.friction > 0.0, scene.restitution < 1.0, scene.measure_contact_time};
+  }
   bool operator==(const Effects&) const = default;
 };
 
 // The one dispatch from a scene's effects to the kernel instantiation: calls f(LinearContact<...>{}).
 template <class F>
 decltype(auto) with_contact_model(Effects effects, F&& f) {
+  if (effects.contact_time) {
+    if (effects.friction && effects.dashpot) return f(LinearContact<true, true, true>{});
+    if (effects.friction) return f(LinearContact<true, false, true>{});
+    if (effects.dashpot) return f(LinearContact<false, true, true>{});
+    return f(LinearContact<false, false, true>{});
+  }
   if (effects.friction && effects.dashpot) return f(LinearContact<true, true>{});
   if (effects.friction) return f(LinearContact<true, false>{});
   if (effects.dashpot) return f(LinearContact<false, true>{});
@@ -130,6 +139,9 @@ class Simulation {
   // The two largest peculiar displacements since the list was built.
   double largest_drift_ = 0.0;
   double second_drift_ = 0.0;
+  // Contacts that ended since the last sample and their summed durations (when contact time is measured).
+  std::int64_t ended_contacts_ = 0;
+  double ended_contact_time_ = 0.0;
 };
 
 }  // namespace shearstudy

@@ -33,8 +33,11 @@ bool every_particle_array_is_finite(Particles& p) {
 }
 
 bool every_sample_value_is_finite(const Sample& s) {
-  return std::isfinite(s.strain) &&
-         std::all_of(s.values.begin(), s.values.end(), [](double v) { return std::isfinite(v); });
+  // The contact time number is NaN by design unless a scene measures it.
+  bool finite = std::isfinite(s.strain);
+  for (std::size_t q = 0; q < kQuantityCount; ++q)
+    if (static_cast<Quantity>(q) != Quantity::contact_time_number) finite = finite && std::isfinite(s.values[q]);
+  return finite;
 }
 
 // Every centre inside the half-open box [0, a) x [0, b) x [0, c).

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <set>
 #include <utility>
 
@@ -300,7 +302,7 @@ TEST(Packing, IsDeterministicForASeed) {
 TEST(Determinism, SameParametersAndSeedGiveBitwiseIdenticalResults) {
   Simulation a(small_reference_scene(5.0)), b(small_reference_scene(5.0));
   const Sample sa = a.advance_and_sample(2000), sb = b.advance_and_sample(2000);
-  EXPECT_EQ(sa.values, sb.values);
+  EXPECT_EQ(std::memcmp(&sa, &sb, sizeof(Sample)), 0);  // bitwise, so an unmeasured NaN compares equal
   EXPECT_EQ(a.save_state(), b.save_state());
 }
 
@@ -309,7 +311,7 @@ TEST(Checkpoint, RestoredRunContinuesBitwiseIdentically) {
   uninterrupted.advance(1500);
   Simulation resumed = Simulation::restore_state(uninterrupted.save_state());
   const Sample a = uninterrupted.advance_and_sample(1500), b = resumed.advance_and_sample(1500);
-  EXPECT_EQ(a.values, b.values);
+  EXPECT_EQ(std::memcmp(&a, &b, sizeof(Sample)), 0);
   EXPECT_EQ(uninterrupted.save_state(), resumed.save_state());
 }
 
@@ -343,7 +345,11 @@ TYPED_TEST(ContactModel, ShearsStablyWithClosedLedgerAndZeroMomentum) {
   Simulation sim(scene_for(Model::needs_tangential_history, Model::needs_dashpot));
   ASSERT_EQ(sim.effects(), (Effects{Model::needs_tangential_history, Model::needs_dashpot}));
   const Sample s = sim.advance_with<Model>(2 * sim.steps_per_unit_strain(), true);
-  for (double v : s.values) ASSERT_TRUE(std::isfinite(v));
+  for (std::size_t q = 0; q < kQuantityCount; ++q) {
+    if (static_cast<Quantity>(q) != Quantity::contact_time_number) {
+      ASSERT_TRUE(std::isfinite(s.values[q]));
+    }
+  }
   const EnergyLedger& l = sim.ledger();
   const double remainder = s[Quantity::E] - l.initial_energy - (l.work_input - l.dissipated());
   EXPECT_LT(std::abs(remainder), 0.01 * l.work_input);
@@ -376,6 +382,56 @@ TYPED_TEST(ContactModel, MatchesTheGeneralKernelWhereTheyShouldAgree) {
     worst = std::max({worst, std::abs(a.x[i] - b.x[i]), std::abs(a.y[i] - b.y[i]), std::abs(a.ux[i] - b.ux[i])});
   }
   EXPECT_LT(worst, 1e-9);
+}
+
+}  // namespace
+}  // namespace shearstudy
+
+namespace shearstudy {
+namespace {
+
+// ---- The contact time number, an optional effect ----
+
+double mean_contact_time_number(double volume_fraction, double friction) {
+  SceneParams scene = small_reference_scene(8.0);
+  scene.volume_fraction = volume_fraction;
+  scene.friction = friction;
+  scene.measure_contact_time = true;
+  Simulation sim(scene);
+  EXPECT_TRUE(sim.effects().contact_time);
+  sim.advance(3 * sim.steps_per_unit_strain());
+  sim.advance_and_sample(1);  // starts a fresh measuring interval
+  double sum = 0.0;
+  int count = 0;
+  for (int k = 0; k < 20; ++k) {
+    const double v = sim.advance_and_sample(sim.steps_per_unit_strain() / 4)[Quantity::contact_time_number];
+    if (std::isfinite(v)) {
+      sum += v;
+      ++count;
+    }
+  }
+  return count ? sum / count : std::numeric_limits<double>::quiet_NaN();
+}
+
+TEST(ContactTime, BinaryCollisionsOfADiluteFlowLastTheBinaryContactTime) {
+  // At C = 0.1 almost every contact is an isolated binary collision: its duration is t_c (of its own pair, whose
+  // reduced mass spreads t_c by a few per cent around the mean pair's).
+  const double number = mean_contact_time_number(0.1, 0.0);
+  std::printf("contact time number at C = 0.1: %.3f\n", number);
+  EXPECT_NEAR(number, 1.0, 0.05);
+}
+
+TEST(ContactTime, DenseFlowHasLastingContacts) {
+  const double number = mean_contact_time_number(0.62, 0.5);
+  std::printf("contact time number at C = 0.62: %.3f\n", number);
+  EXPECT_GT(number, 2.0);
+}
+
+TEST(ContactTime, IsNotMeasuredUnlessAsked) {
+  Simulation sim(small_reference_scene(5.0));
+  EXPECT_FALSE(sim.effects().contact_time);
+  EXPECT_TRUE(sim.neighbors().contact_start.empty());
+  EXPECT_TRUE(std::isnan(sim.advance_and_sample(500)[Quantity::contact_time_number]));
 }
 
 }  // namespace

@@ -161,8 +161,15 @@ TEST(StudyExpansion, MissingKeysTakeRunSpecDefaultsWhichAreThePapersReference) {
   EXPECT_EQ(run.density, 1000.0);
   EXPECT_EQ(run.diameter, 0.01);
   EXPECT_EQ(run.shear_rate, 31.62);
-  // The filled-in base names every key, in study-file form.
-  for (const std::string& key : study_base_keys()) EXPECT_TRUE(study.base.contains(key)) << key;
+  // The filled-in base names every key, in study-file form; contact_time only when set (so that bases and run
+  // keys stored before it existed stay the same).
+  for (const std::string& key : study_base_keys()) {
+    if (key != "contact_time") {
+      EXPECT_TRUE(study.base.contains(key)) << key;
+    }
+  }
+  EXPECT_FALSE(study.base.contains("contact_time"));
+  EXPECT_FALSE(run.scene.measure_contact_time);
   EXPECT_EQ(study.base["box"], json({10.0, 10.0, 10.0}));
   EXPECT_EQ(study.base["kstar"], 1e4);
 }
@@ -425,6 +432,11 @@ TEST(StudySchema, DefaultsAreTheRunSpecDefaults) {
     const auto& stated = schema["$defs"][key]["default"];
     json value = json::parse(stated.dump());
     if (key == "box") value = json::array({value, value, value});
+    if (key == "contact_time") {  // written only when true
+      EXPECT_EQ(value, false);
+      EXPECT_FALSE(defaults.contains(key));
+      continue;
+    }
     EXPECT_EQ(value, defaults[key]) << key;
   }
 }
