@@ -91,3 +91,13 @@ if(BENCH_SOURCES)
   target_link_libraries(shearstudy_bench PRIVATE shearstudy_engine benchmark::benchmark)
   target_compile_options(shearstudy_bench PRIVATE ${SHEARSTUDY_WARNINGS})
 endif()
+
+# The MPI study driver, only with -DSHEARSTUDY_MPI=ON: engine/mpi_driver.cpp compiles to nothing without
+# SHEARSTUDY_WITH_MPI, and tests/test_mpi.cpp launches the built binary with mpiexec.
+if(SHEARSTUDY_MPI)
+  set(MPI_CXX_SKIP_MPICXX ON)  # the C API only: the deprecated C++ bindings are not used
+  find_package(MPI REQUIRED COMPONENTS CXX)
+  target_compile_definitions(shearstudy_engine PUBLIC SHEARSTUDY_WITH_MPI)
+  target_link_libraries(shearstudy_engine PUBLIC MPI::MPI_CXX)
+  target_compile_definitions(shearstudy_tests PRIVATE SHEARSTUDY_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()

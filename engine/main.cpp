@@ -1,7 +1,11 @@
 // The shearstudy command line: one subcommand per job. Parsing lives here; the work lives in engine/.
 // Bad arguments give one line naming the flag and exit status 2.
+#include <charconv>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
+#include <limits>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -11,6 +15,9 @@
 #include "engine/analysis.h"
 #include "engine/run_simulation.h"
 #include "engine/snapshot.h"
+#ifdef SHEARSTUDY_WITH_MPI
+#include "engine/mpi_driver.h"
+#endif
 #include "engine/study_runner.h"
 #include "sim/packing.h"
 
@@ -23,6 +30,50 @@ struct SimulateOptions {
   std::optional<double> strain;
   bool json = false;
 };
+
+// Validators whose messages say what is wrong. CLI11's Range calls a word "not in range" and prints its bounds
+// with std::to_string (DBL_MAX in 309 digits); its unsigned conversion takes "-1" for 2^64 - 1.
+CLI::Validator number_in(double lowest, double highest, const std::string& expected) {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double value = 0;
+        if (!CLI::detail::lexical_cast(text, value)) return fmt::format("'{}' is not a number", text);
+        if (!std::isfinite(value) || value < lowest || value > highest)
+          return fmt::format("expected {}, got {}", expected, text);
+        return {};
+      },
+      expected);
+}
+
+CLI::Validator positive_number() {
+  return number_in(std::numeric_limits<double>::min(), std::numeric_limits<double>::max(), "a number > 0");
+}
+
+CLI::Validator integer_in(long long lowest, long long highest) {
+  const std::string expected = fmt::format("an integer in [{}, {}]", lowest, highest);
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        long long value = 0;
+        const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
+        if (error != std::errc() || end != text.data() + text.size())
+          return fmt::format("'{}' is not a whole number", text);
+        if (value < lowest || value > highest) return fmt::format("expected {}, got {}", expected, text);
+        return {};
+      },
+      expected);
+}
+
+CLI::Validator unsigned_64() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        std::uint64_t value = 0;
+        const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
+        if (error != std::errc() || end != text.data() + text.size())
+          return fmt::format("expected a whole number in [0, 2^64), got {}", text);
+        return {};
+      },
+      "an integer in [0, 2^64)");
+}
 
 const char* end_name(RunEnd end) {
   switch (end) {
@@ -99,21 +150,23 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   double strain = 0.0;
   CLI::App* simulate = app.add_subcommand("simulate", "run one simulation to steady state and print its averages");
-  simulate->add_option("--C", sim_options.scene.volume_fraction, "volume fraction C")->check(CLI::Range(0.01, 0.65));
+  simulate->add_option("--C", sim_options.scene.volume_fraction, "volume fraction C")
+      ->check(number_in(0.01, 0.65, "a volume fraction in [0.01, 0.65]"));
   simulate->add_option("--kstar", sim_options.scene.kstar, "dimensionless stiffness K*")
-      ->check(CLI::PositiveNumber);
+      ->check(positive_number());
   simulate->add_option("--e", sim_options.scene.restitution, "restitution e in (0, 1]")
-      ->check(CLI::Range(1e-6, 1.0));
+      ->check(number_in(1e-6, 1.0, "a number in (0, 1]"));
   simulate->add_option("--mu", sim_options.scene.friction, "friction coefficient mu >= 0")
-      ->check(CLI::Range(0.0, 10.0));
+      ->check(number_in(0.0, 10.0, "a number in [0, 10]"));
   simulate->add_option("--strain", strain, "run exactly to this strain (default: until steady state)")
-      ->check(CLI::PositiveNumber);
-  simulate->add_option("--box", sim_options.box, "cubic box side in mean diameters")->check(CLI::Range(3.0, 200.0));
+      ->check(positive_number());
+  simulate->add_option("--box", sim_options.box, "cubic box side in mean diameters")
+      ->check(number_in(3.0, 200.0, "a number of diameters in [3, 200]"));
   simulate->add_option("--polydispersity", sim_options.scene.polydispersity, "width of the diameter distribution")
-      ->check(CLI::Range(0.0, 0.5));
+      ->check(number_in(0.0, 0.5, "a number in [0, 0.5]"));
   simulate->add_option("--n-dt", sim_options.scene.steps_per_contact, "time steps per contact time")
-      ->check(CLI::Range(kMinStepsPerContact, 100000));
-  simulate->add_option("--seed", seed, "packing seed");
+      ->check(integer_in(kMinStepsPerContact, 100000));
+  simulate->add_option("--seed", seed, "packing seed")->check(unsigned_64());
   simulate->add_flag("--contact-time", sim_options.scene.measure_contact_time,
                      "measure contact durations (the contact time number)");
   simulate->add_flag("--json", sim_options.json, "print one JSON object");
@@ -123,7 +176,7 @@ int main(int argc, char** argv) {
   run->add_option("study", run_options.study_path, "study file (JSON)")->required();
   run->add_option("--db", run_options.db_path, "results database (SQLite)");
   run->add_option("--threads", run_options.threads, "simulations at once (default: all cores)")
-      ->check(CLI::Range(1, 4096));
+      ->check(integer_in(1, 4096));
   run->add_flag("--yes", run_options.yes, "run studies of more than 10,000 runs");
   run->add_flag("--quiet", run_options.quiet, "print only the final summary");
 
@@ -155,20 +208,37 @@ int main(int argc, char** argv) {
   double snapshot_box = 10.0;
   bool no_png = false;
   CLI::App* snapshot = app.add_subcommand("snapshot", "particle and contact-network snapshots (VTK XML, PNG)");
-  snapshot->add_option("--C", snapshot_options.scene.volume_fraction, "volume fraction C")->check(CLI::Range(0.01, 0.65));
-  snapshot->add_option("--kstar", snapshot_options.scene.kstar, "dimensionless stiffness K*")->check(CLI::PositiveNumber);
-  snapshot->add_option("--e", snapshot_options.scene.restitution, "restitution e in (0, 1]")->check(CLI::Range(1e-6, 1.0));
-  snapshot->add_option("--mu", snapshot_options.scene.friction, "friction coefficient mu >= 0")->check(CLI::Range(0.0, 10.0));
-  snapshot->add_option("--box", snapshot_box, "cubic box side in mean diameters")->check(CLI::Range(3.0, 200.0));
+  snapshot->add_option("--C", snapshot_options.scene.volume_fraction, "volume fraction C")
+      ->check(number_in(0.01, 0.65, "a volume fraction in [0.01, 0.65]"));
+  snapshot->add_option("--kstar", snapshot_options.scene.kstar, "dimensionless stiffness K*")->check(positive_number());
+  snapshot->add_option("--e", snapshot_options.scene.restitution, "restitution e in (0, 1]")
+      ->check(number_in(1e-6, 1.0, "a number in (0, 1]"));
+  snapshot->add_option("--mu", snapshot_options.scene.friction, "friction coefficient mu >= 0")
+      ->check(number_in(0.0, 10.0, "a number in [0, 10]"));
+  snapshot->add_option("--box", snapshot_box, "cubic box side in mean diameters")
+      ->check(number_in(3.0, 200.0, "a number of diameters in [3, 200]"));
   snapshot->add_option("--n-dt", snapshot_options.scene.steps_per_contact, "time steps per contact time")
-      ->check(CLI::Range(kMinStepsPerContact, 100000));
-  snapshot->add_option("--seed", snapshot_options.scene.seed, "packing seed");
+      ->check(integer_in(kMinStepsPerContact, 100000));
+  snapshot->add_option("--seed", snapshot_options.scene.seed, "packing seed")->check(unsigned_64());
   snapshot->add_option("--strain", snapshot_options.strain, "strain of the first snapshot (default 20)");
   snapshot->add_option("--count", snapshot_options.count, "number of snapshots (default 1)");
   snapshot->add_option("--every", snapshot_options.every, "strain between snapshots (default 0.5)");
   snapshot->add_option("--out", snapshot_options.out_prefix, "file prefix (default: snapshot)");
   snapshot->add_flag("--no-png", no_png, "write the VTK files only");
 
+  // CLI11 reports an unknown command only as "A subcommand is required".
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string commands;
+    bool known = false;
+    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+      known = known || sub->get_name() == argv[1];
+      commands += (commands.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!known) {
+      std::fprintf(stderr, "shearstudy: unknown command '%s' (commands: %s)\n", argv[1], commands.c_str());
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -190,7 +260,11 @@ int main(int argc, char** argv) {
     snapshot_options.png = !no_png;
     return snapshot_command(snapshot_options);
   }
+#ifdef SHEARSTUDY_WITH_MPI
+  if (run->parsed()) return run_study_command_mpi(run_options);  // the plain path unless launched by mpirun/srun
+#else
   if (run->parsed()) return run_study_command(run_options);
+#endif
   if (validate->parsed()) return validate_study_command(validate_path);
   if (status->parsed()) return status_command(status_db);
   if (analyze->parsed()) {

@@ -3,11 +3,14 @@
 #include "engine/store.h"
 
 #include <sqlite3.h>
+#include <sys/resource.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -38,6 +41,34 @@ std::string abbreviated(std::string_view sql) {
   sql.remove_prefix(start);
   std::string line(sql.substr(0, std::min(sql.find('\n'), std::size_t{80})));
   return line.size() < sql.size() ? line + " ..." : line;
+}
+
+// SQLite says only "disk I/O error", and its sqlite3_system_errno() is errno at the time it asks, not at the
+// failure. What the user can fix is one of these, looked up after the fact; empty if none holds.
+std::string io_failure_reason(const std::string& path) {
+  for (const std::string& file : {path, path + "-wal", path + "-shm"}) {
+    std::error_code error;
+    if (std::filesystem::exists(file, error) && ::access(file.c_str(), W_OK) != 0)
+      return fmt::format("'{}' cannot be written ({})", file, std::strerror(errno));
+  }
+  std::string directory = std::filesystem::path(path).parent_path().string();
+  if (directory.empty()) directory = ".";
+  if (::access(directory.c_str(), W_OK | X_OK) != 0)
+    return fmt::format("its directory '{}' cannot be written ({})", directory, std::strerror(errno));
+  struct statvfs disk {};
+  if (::statvfs(directory.c_str(), &disk) == 0 && disk.f_bavail == 0)
+    return fmt::format("the file system of '{}' is full", directory);
+  // A file near the file size limit (ulimit -f): its next pages would cross it.
+  struct rlimit limit {};
+  if (::getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY)
+    for (const std::string& file : {path, path + "-wal"}) {
+      std::error_code error;
+      const auto size = std::filesystem::file_size(file, error);
+      if (!error && size + 65536 > limit.rlim_cur)
+        return fmt::format("'{}' has reached this process's file size limit of {} bytes (ulimit -f)", file,
+                           limit.rlim_cur);
+    }
+  return {};
 }
 
 }  // namespace
@@ -92,8 +123,11 @@ Database& Database::operator=(Database&& other) noexcept {
 
 void Database::fail(std::string_view context) const {
   const int code = sqlite3_errcode(db_);
-  const std::string message = sqlite3_errmsg(db_);
+  std::string message = sqlite3_errmsg(db_);
   if (code == SQLITE_NOTADB) throw StoreError(fmt::format("'{}' is not an SQLite database ({})", path_, message));
+  if (code == SQLITE_IOERR || code == SQLITE_FULL || code == SQLITE_CANTOPEN || code == SQLITE_READONLY) {
+    if (const std::string reason = io_failure_reason(path_); !reason.empty()) message += ": " + reason;
+  }
   throw StoreError(fmt::format("results store '{}': {} (in: {})", path_, message, context));
 }
 
@@ -267,9 +301,39 @@ int schema_version_of(const std::string& schema, const std::string& schema_path)
   throw StoreError(fmt::format("the results schema '{}' has no 'pragma user_version = N' line", schema_path));
 }
 
+// An existing file that is not a results store is refused before the read-write open, which would switch it
+// to WAL mode and so change someone else's file. Read-only here; apply_schema() checks again under the lock.
+void refuse_foreign_file(const std::string& path) {
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(path, error) || std::filesystem::file_size(path, error) == 0) return;
+  sqlite3* db = nullptr;
+  std::string problem;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK) {
+    sqlite3_stmt* statement = nullptr;
+    const char* sql =
+        "select (select count(*) from sqlite_master where name not like 'sqlite_%'), "
+        "(select user_version from pragma_user_version)";
+    if (sqlite3_prepare_v2(db, sql, -1, &statement, nullptr) == SQLITE_OK && sqlite3_step(statement) == SQLITE_ROW) {
+      if (sqlite3_column_int64(statement, 0) > 0 && sqlite3_column_int64(statement, 1) == 0)
+        problem = fmt::format("'{}' is an SQLite database but not a shearstudy results store (it has tables and no "
+                              "schema version): use another file",
+                              path);
+    } else if (sqlite3_errcode(db) == SQLITE_NOTADB) {
+      problem = fmt::format("'{}' is not an SQLite database ({})", path, sqlite3_errmsg(db));
+    }
+    sqlite3_finalize(statement);
+  }
+  sqlite3_close_v2(db);
+  if (!problem.empty()) throw StoreError(problem);
+}
+
 // Fails early, with a message that says what to fix, where SQLite would only say "unable to open".
 const std::string& checked_location(const std::string& path) {
   namespace fs = std::filesystem;
+  // SQLite would take both for a private database that vanishes at exit, with every result in it.
+  if (path.empty()) throw StoreError("the results store path is empty: name a database file");
+  if (path == ":memory:")
+    throw StoreError("results store ':memory:' would vanish when the program ends: name a database file");
   const fs::path file(path);
   fs::path directory = file.parent_path();
   if (directory.empty()) directory = ".";
@@ -284,6 +348,7 @@ const std::string& checked_location(const std::string& path) {
                                  path, directory.string(), file.filename().string(), file.filename().string()));
   if (fs::exists(file, error) && ::access(file.c_str(), R_OK | W_OK) != 0)
     throw StoreError(fmt::format("cannot open results store '{}': the file is not writable", path));
+  refuse_foreign_file(path);
   return path;
 }
 
@@ -309,6 +374,65 @@ std::string differing_paths(const std::string& before, const std::string& after)
   for (std::size_t i = 0; i < std::min(paths.size(), kShown); ++i) text += (i ? ", " : "") + paths[i];
   if (paths.size() > kShown) text += fmt::format(" and {} more", paths.size() - kShown);
   return text;
+}
+
+// The rows the code adds to the schema: one per measured quantity, in kQuantities order.
+void fill_quantities(Database& db) {
+  auto quantity = db.prepare(
+      "insert into quantities (name, position, description) values (?, ?, ?) "
+      "on conflict (name) do update set position = excluded.position, description = excluded.description");
+  for (std::size_t i = 0; i < kQuantityCount; ++i)
+    quantity.reset().bind(kQuantities[i].name).bind(i).bind(kQuantities[i].description).run();
+}
+
+// What applying the schema fixes in a database: its version, the SQL of every table, index and view, and the
+// rows of `tables` (exact: quote() prints reals to the last bit), one text per line.
+std::string schema_state(Database& db, const std::vector<std::string>& tables) {
+  std::string state;
+  auto version = db.prepare("pragma user_version");
+  version.step();
+  state += fmt::format("user_version {}\n", version.column_int64(0));
+  auto objects = db.prepare(
+      "select type || ' ' || name || ' ' || tbl_name || ' ' || coalesce(sql, '') from sqlite_master "
+      "where name not like 'sqlite_%' order by type, name");
+  while (objects.step()) state += objects.column_text(0) + "\n";
+  for (const std::string& table : tables) {
+    std::string row_text;
+    auto columns = db.prepare("select name from pragma_table_info(?)");
+    columns.bind(table);
+    while (columns.step())
+      row_text += fmt::format("{}quote(\"{}\")", row_text.empty() ? "" : " || '|' || ", columns.column_text(0));
+    if (row_text.empty()) return state + "missing table " + table + "\n";
+    std::vector<std::string> rows;
+    auto select = db.prepare(fmt::format("select {} from \"{}\"", row_text, table));
+    while (select.step()) rows.push_back(select.column_text(0));
+    std::sort(rows.begin(), rows.end());
+    for (const std::string& row : rows) state += table + " " + row + "\n";
+  }
+  return state;
+}
+
+// True if `db` is what applying `schema` (and fill_quantities) would leave: compared with a store just made
+// from the schema in memory, over the schema's objects and the rows of the tables the schema fills. A store
+// migrated by `alter table` has other table SQL and is simply applied to again.
+bool schema_is_applied(Database& db, const std::string& schema, int file_version) {
+  {
+    auto version = db.prepare("pragma user_version");
+    version.step();
+    if (version.column_int64(0) != file_version) return false;
+  }
+  Database fresh(":memory:", std::chrono::milliseconds(0));
+  fresh.exec(schema);
+  fill_quantities(fresh);
+  std::vector<std::string> filled;
+  auto tables = fresh.prepare("select name from sqlite_master where type = 'table' and name not like 'sqlite_%'");
+  while (tables.step()) {
+    const std::string table = tables.column_text(0);
+    auto rows = fresh.prepare(fmt::format("select exists (select 1 from \"{}\")", table));
+    rows.step();
+    if (rows.column_int64(0)) filled.push_back(table);
+  }
+  return schema_state(db, filled) == schema_state(fresh, filled);
 }
 
 bool is_finished(std::string_view status) { return status == run_status::done || status == run_status::not_converged; }
@@ -378,6 +502,10 @@ void ResultsStore::apply_schema() {
   const std::string schema = read_text_file(schema_path);
   const int file_version = schema_version_of(schema, schema_path);
 
+  // Opening a store that is up to date writes nothing: `status` and `analyze` then never wait for a study's
+  // write lock, and a refused `run` (a changed base, another writer) leaves the file exactly as it was.
+  if (schema_is_applied(db_, schema, file_version)) return;
+
   // Inside the write lock, so that two processes creating the same store do not both see it empty.
   Transaction transaction(db_);
   auto version = db_.prepare("pragma user_version");
@@ -395,17 +523,16 @@ void ResultsStore::apply_schema() {
                                    "and no schema version): use another file",
                                    path()));
   } else if (db_version < file_version) {
-    // No older version exists yet; a version bump adds its migration here.
-    throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
-                                 "exists",
-                                 path(), db_version, file_version));
+    // Migrations, one per version bump; the schema below then brings views and user_version up to date.
+    // 1 -> 2: the quantity contact_time_number (a column of samples; results rows need nothing).
+    if (db_version < 2) db_.exec("alter table samples add column contact_time_number real");
+    if (file_version > 2)
+      throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
+                                   "exists",
+                                   path(), db_version, file_version));
   }
   db_.exec(schema);
-  auto quantity = db_.prepare(
-      "insert into quantities (name, position, description) values (?, ?, ?) "
-      "on conflict (name) do update set position = excluded.position, description = excluded.description");
-  for (std::size_t i = 0; i < kQuantityCount; ++i)
-    quantity.reset().bind(kQuantities[i].name).bind(i).bind(kQuantities[i].description).run();
+  fill_quantities(db_);
   transaction.commit();
 }
 

@@ -20,6 +20,7 @@ namespace shearstudy {
 inline constexpr double kMaxVolumeFraction = 0.65;
 // Smallest box side in mean diameters: below three diameters a particle meets its own periodic images.
 inline constexpr double kMinBoxSide = 3.0;
+inline constexpr double kMaxBoxSide = 200.0;  // ~1e7 particles, a few GB: what one machine serves
 // Polydispersity w must stay below this: the smallest pair's contact lasts (1 - w/2)^1.5 of the mean pair's,
 // and n_dt is counted for the mean pair, so wide distributions would be integrated with too few steps.
 inline constexpr double kMaxPolydispersity = 0.5;

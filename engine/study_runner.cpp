@@ -4,16 +4,21 @@
 // makes every write to the results store (runs started, checkpoints, finished and failed runs) in arrival order.
 #include "engine/study_runner.h"
 
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/ioctl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <exception>
 #include <filesystem>
@@ -161,10 +166,17 @@ class StopSignals {
     action.sa_flags = SA_RESTART;  // SQLite's and the display's system calls carry on after the handler
     sigaction(SIGINT, &action, &previous_int_);
     sigaction(SIGTERM, &action, &previous_term_);
+    // A file size limit (ulimit -f) would kill the process at the write that crosses it; ignored, the write
+    // fails with EFBIG instead, and the store reports it and stops the study like any other store error.
+    struct sigaction ignore {};
+    ignore.sa_handler = SIG_IGN;
+    sigemptyset(&ignore.sa_mask);
+    sigaction(SIGXFSZ, &ignore, &previous_xfsz_);
   }
   ~StopSignals() {
     sigaction(SIGINT, &previous_int_, nullptr);
     sigaction(SIGTERM, &previous_term_, nullptr);
+    sigaction(SIGXFSZ, &previous_xfsz_, nullptr);
   }
   StopSignals(const StopSignals&) = delete;
   StopSignals& operator=(const StopSignals&) = delete;
@@ -172,6 +184,66 @@ class StopSignals {
  private:
   struct sigaction previous_int_ {};
   struct sigaction previous_term_ {};
+  struct sigaction previous_xfsz_ {};
+};
+
+// ---------------------------------------------------------------------------------------------------------
+// One writer per results store. Two `run`s on one database would each take the other's running runs for
+// what a killed process left (recover_stale_runs) and run them twice, so a `run` holds an exclusive flock(2)
+// on "<db>.lock" while it writes and a second one is refused. The kernel drops the lock when its holder dies,
+// even by kill -9, so no stale lock outlives a crash. The holder removes the file as it lets go; a taker
+// checks that the file it locked is still the one at the path, so that removal races no one.
+
+class WriterLock {
+ public:
+  explicit WriterLock(const std::string& db_path) : path_(db_path + ".lock") {
+    for (;;) {
+      fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+      if (fd_ < 0)
+        throw StoreError(fmt::format("cannot create the lock file '{}' of results store '{}': {}", path_, db_path,
+                                     std::strerror(errno)));
+      if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+        const int error = errno;
+        const std::string holder = read_holder();
+        ::close(fd_);
+        fd_ = -1;
+        if (error == EWOULDBLOCK)
+          throw StoreError(fmt::format("results store '{}' is being written by another `shearstudy run`{}; wait for "
+                                       "it to finish (or stop it with Ctrl-C), or use another --db",
+                                       db_path, holder.empty() ? "" : fmt::format(" (pid {})", holder)));
+        throw StoreError(fmt::format("cannot lock '{}' for results store '{}': {}", path_, db_path,
+                                     std::strerror(error)));
+      }
+      struct stat locked {}, named {};
+      if (::fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &named) == 0 && locked.st_dev == named.st_dev &&
+          locked.st_ino == named.st_ino)
+        break;
+      ::close(fd_);  // the holder before us removed the file after we opened it: lock the new one
+    }
+    // The holder's pid, for the message of a refused `run`.
+    const std::string pid = std::to_string(::getpid()) + "\n";
+    if (::ftruncate(fd_, 0) == 0) {
+      [[maybe_unused]] const ssize_t written = ::write(fd_, pid.data(), pid.size());
+    }
+  }
+  ~WriterLock() {
+    ::unlink(path_.c_str());
+    ::close(fd_);
+  }
+  WriterLock(const WriterLock&) = delete;
+  WriterLock& operator=(const WriterLock&) = delete;
+
+ private:
+  std::string read_holder() const {
+    char buffer[32] = {};
+    const ssize_t n = ::pread(fd_, buffer, sizeof buffer - 1, 0);
+    std::string text(buffer, n > 0 ? static_cast<std::size_t>(n) : 0);
+    while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
+    return text;
+  }
+
+  std::string path_;
+  int fd_ = -1;
 };
 
 // ---------------------------------------------------------------------------------------------------------
@@ -354,7 +426,9 @@ struct Overloaded : F... {
   using F::operator()...;
 };
 
-// What a run's outcome stores. Returns nothing when the outcome cannot be stored as finished.
+}  // namespace
+
+// Shared with engine/mpi_driver.cpp: the MPI ranks store outcomes as one process does.
 std::optional<FinishedRun> finished_run(std::int64_t run_id, const RunOutcome& outcome) {
   if (outcome.assessment.estimates.size() != kQuantityCount) return std::nullopt;
   FinishedRun run;
@@ -375,6 +449,8 @@ std::optional<FinishedRun> finished_run(std::int64_t run_id, const RunOutcome& o
   run.samples = downsample(outcome.samples, kMaxSamplesPerRun);
   return run;
 }
+
+namespace {
 
 std::string result_text(const FinishedRun& run) {
   auto quantity = [&](Quantity q) {
@@ -422,7 +498,9 @@ class StudyRun {
 
   int execute() {
     try {
+      // The store first: it says best what is wrong with an unusable path, and opening writes nothing.
       store_.emplace(options_.db_path);
+      writer_lock_.emplace(options_.db_path);
       study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump());
     } catch (const StoreError& error) {
       fmt::print(stderr, "shearstudy: {}\n", error.what());
@@ -614,9 +692,12 @@ class StudyRun {
                  },
                  message);
     } catch (const std::exception& error) {
-      if (store_error_.empty()) store_error_ = error.what();
+      // Only the first: once the store fails, every later write (runs marked interrupted) fails alike.
+      if (store_error_.empty()) {
+        store_error_ = error.what();
+        progress_->note(fmt::format("shearstudy: {}; stopping the study", error.what()));
+      }
       stop_.store(true);
-      progress_->note(fmt::format("shearstudy: {}; stopping the study", error.what()));
     }
   }
 
@@ -657,6 +738,7 @@ class StudyRun {
   const Study study_;
   const int threads_;
   const std::vector<std::string> labels_;
+  std::optional<WriterLock> writer_lock_;  // declared before store_: released after the store is closed
   std::optional<ResultsStore> store_;
   std::int64_t study_id_ = 0;
   std::vector<std::int64_t> run_ids_;

@@ -6,11 +6,14 @@
 #pragma once
 
 #include <atomic>
+#include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "engine/run_simulation.h"
 #include "engine/run_spec.h"
+#include "engine/store.h"
 
 namespace shearstudy {
 
@@ -36,6 +39,10 @@ struct StudyRunHooks {
   std::function<RunOutcome(const RunSpec&, const RunControl&)> simulate;
 };
 int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hooks);
+
+// What a run's outcome stores: converged is done, max_strain not_converged, the samples thinned by downsample().
+// Nothing when the outcome lacks an estimate of some quantity (it cannot be stored as finished).
+std::optional<FinishedRun> finished_run(std::int64_t run_id, const RunOutcome& outcome);
 
 // Prints "NAME: R runs (P points x K replicas), estimated cost C particle-steps (...)" and returns 0, or prints
 // every error, one per line, to stderr and returns 2.

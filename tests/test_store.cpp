@@ -635,5 +635,19 @@ TEST(Downsample, KeepsEndsOrderAndAtMostMaxRows) {
   EXPECT_EQ(downsample(std::span(samples).first(5), 10).size(), 5u) << "short series are kept whole";
 }
 
+TEST_F(ResultsStoreTest, MigratesAVersionOneStoreToTheCurrentSchema) {
+  // Version 1 had no contact_time_number column in samples: make such a store, then reopen it.
+  { ResultsStore store(db_path()); }
+  {
+    Database db(db_path(), std::chrono::milliseconds(0));
+    db.exec("alter table samples drop column contact_time_number");
+    db.exec("pragma user_version = 1");
+  }
+  ResultsStore store(db_path());
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
+  EXPECT_EQ(count(db, "select count(*) from pragma_table_info('samples') where name = 'contact_time_number'"), 1);
+}
+
 }  // namespace
 }  // namespace shearstudy

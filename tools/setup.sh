@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 packages=(g++ cmake make libtbb-dev libeigen3-dev libsqlite3-dev sqlite3 nlohmann-json3-dev libfmt-dev
-          libcli11-dev libgtest-dev libbenchmark-dev python3 python3-jsonschema python3-matplotlib)
+          libcli11-dev libgtest-dev libbenchmark-dev python3 python3-jsonschema python3-matplotlib
+          libopenmpi-dev openmpi-bin)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -17,3 +18,8 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)"
+# The MPI variant (issue "Beyond one machine"): its own build directory, the plain build needs no MPI.
+if [ "${SHEARSTUDY_SKIP_MPI:-0}" != 1 ]; then
+  cmake -S . -B build-mpi -DCMAKE_BUILD_TYPE=Release -DSHEARSTUDY_MPI=ON >/dev/null
+  cmake --build build-mpi -j"$(nproc)" --target shearstudy shearstudy_tests
+fi

@@ -1,0 +1,384 @@
+// Kernel throughput in particle-steps per second on one core (items_per_second = particles x steps), measured
+// in steady shear: the reference state in boxes of 10, 20 and 40 D, the volume fractions 0.40 to 0.65, and what
+// the compile-time effect specialisation saves. The same binary also exports a packing as a LAMMPS data file and
+// runs one timed reference simulation with a stress series: bench/compare-lammps.sh drives both. See bench/README.md.
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <numbers>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "sim/packing.h"
+#include "sim/simulation.h"
+
+namespace shearstudy {
+namespace {
+
+// ---- Scenes and their warmed-up simulations --------------------------------------------------------------
+
+SceneParams reference_scene(double box_side) {
+  SceneParams scene;  // C = 0.6, K* = 1e4, e = 0.7, mu = 0.5: the paper's reference state
+  scene.box = {box_side, box_side, box_side};
+  return scene;
+}
+
+std::string scene_key(const SceneParams& s, bool general_kernel) {
+  return fmt::format("C={} K={} e={} mu={} box={} w={} ndt={} seed={} general={}", s.volume_fraction, s.kstar,
+                     s.restitution, s.friction, s.box[0], s.polydispersity, s.steps_per_contact, s.seed,
+                     general_kernel);
+}
+
+// A packing depends only on C, the box, the polydispersity and the seed (packing.h), so the scenes that differ
+// only in K*, e or mu (the Effects group) share one instead of packing the same box again.
+const PackingResult& cached_packing(const SceneParams& scene) {
+  static std::map<std::string, PackingResult> packings;
+  const std::string key = fmt::format("C={} box={} w={} seed={}", scene.volume_fraction, scene.box[0],
+                                      scene.polydispersity, scene.seed);
+  auto it = packings.find(key);
+  if (it == packings.end()) it = packings.emplace(key, build_packing(scene)).first;
+  return it->second;
+}
+
+// Built once per scene and warmed up by a unit of strain, so every benchmark times steady shear, not the
+// start-up from rest. Benchmarks that share a scene share the simulation and simply continue it.
+Simulation& steady_simulation(const SceneParams& scene, bool general_kernel) {
+  static std::map<std::string, std::unique_ptr<Simulation>> simulations;
+  const std::string key = scene_key(scene, general_kernel);
+  auto it = simulations.find(key);
+  if (it == simulations.end()) {
+    auto sim = std::make_unique<Simulation>(scene, cached_packing(scene).particles, 1.0);
+    if (general_kernel) sim->use_general_kernel();
+    sim->advance(sim->steps_per_unit_strain());
+    it = simulations.emplace(key, std::move(sim)).first;
+  }
+  return *it->second;
+}
+
+double process_cpu_seconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// Steps per timed chunk: about 2e5 particle-steps (some milliseconds), at least 10 steps.
+std::int64_t chunk_steps(std::size_t particles) {
+  return std::max<std::int64_t>(10, std::llround(2.0e5 / static_cast<double>(particles)));
+}
+
+void time_steady_shear(benchmark::State& state, SceneParams scene, bool general_kernel) {
+  Simulation& sim = steady_simulation(scene, general_kernel);
+  const std::size_t n = sim.particles().size();
+  const std::int64_t chunk = chunk_steps(n);
+  const std::int64_t builds_before = sim.neighbors().builds;
+  const std::int64_t steps_before = sim.steps();
+  // CPU time of this process, as Google Benchmark's own rates: on a shared 2-core machine it is far less
+  // disturbed by other work than wall time (the Time column shows wall time too).
+  const double start = process_cpu_seconds();
+  for (auto _ : state) sim.advance(chunk);
+  const double seconds = process_cpu_seconds() - start;
+  const auto steps_done = static_cast<double>(sim.steps() - steps_before);
+  const double particle_steps = steps_done * static_cast<double>(n);
+  state.SetItemsProcessed(static_cast<std::int64_t>(particle_steps));
+  state.counters["N"] = static_cast<double>(n);
+  state.counters["ns_per_particle_step"] = 1e9 * seconds / particle_steps;
+  state.counters["us_per_step"] = 1e6 * seconds / steps_done;
+  state.counters["steps_per_list_build"] =
+      steps_done / std::max<double>(1.0, static_cast<double>(sim.neighbors().builds - builds_before));
+}
+
+// ---- The benchmark list ----------------------------------------------------------------------------------
+
+void register_benchmarks() {
+  auto add = [](const std::string& name, SceneParams scene, bool general_kernel = false) {
+    benchmark::RegisterBenchmark(name.c_str(), time_steady_shear, scene, general_kernel)
+        ->Unit(benchmark::kMillisecond);
+  };
+  // The reference state against system size: the cost per particle-step should not grow with N.
+  for (double side : {10.0, 20.0, 40.0}) add(fmt::format("Reference/box:{}", side), reference_scene(side));
+  for (double c : {0.40, 0.60, 0.65}) {
+    SceneParams scene = reference_scene(10.0);
+    scene.volume_fraction = c;
+    add(fmt::format("VolumeFraction/C:{:.2f}", c), scene);
+  }
+  // What the compile-time specialisation saves: each effect off, and the general kernel forced on a scene
+  // that needs neither (the same trajectory to round-off, at the general kernel's cost). A mu = 0, e = 1 scene
+  // dissipates nothing and heats up under shear; it still times the kernel it runs.
+  for (double mu : {0.5, 0.0})
+    for (double e : {0.7, 1.0}) {
+      SceneParams scene = reference_scene(10.0);
+      scene.friction = mu;
+      scene.restitution = e;
+      add(fmt::format("Effects/mu:{}/e:{}", mu, e), scene);
+    }
+  SceneParams plain = reference_scene(10.0);
+  plain.friction = 0.0;
+  plain.restitution = 1.0;
+  add("Effects/general_kernel/mu:0/e:1", plain, true);
+}
+
+// Prints the usual console table, then the two figures of merit the table leaves to arithmetic: how flat the
+// cost per particle-step stays against N, and what each effect's specialisation saves.
+class SummaryReporter : public benchmark::ConsoleReporter {
+ public:
+  explicit SummaryReporter(bool color) : ConsoleReporter(color ? OO_ColorTabular : OO_Tabular) {}
+
+  void ReportRuns(const std::vector<Run>& runs) override {
+    ConsoleReporter::ReportRuns(runs);
+    for (const Run& run : runs) {
+      if (run.error_occurred || run.run_type != Run::RT_Iteration) continue;
+      const auto it = run.counters.find("ns_per_particle_step");
+      // The registered name, without the suffixes Google Benchmark appends (repetitions, time type).
+      if (it != run.counters.end()) cost_[run.run_name.function_name] = it->second.value;
+    }
+  }
+
+  void Finalize() override {
+    ConsoleReporter::Finalize();
+    std::ostream& out = GetOutputStream();
+    auto cost = [&](const std::string& name) {
+      const auto it = cost_.find(name);
+      return it == cost_.end() ? std::nan("") : it->second;
+    };
+    out << "\nSummary (ns per particle-step on one core; lower is faster)\n";
+    double lo = INFINITY, hi = 0.0;
+    for (const char* side : {"10", "20", "40"}) {
+      const double c = cost(fmt::format("Reference/box:{}", side));
+      if (std::isnan(c)) continue;
+      out << fmt::format("  reference state, {:>2} D box: {:7.1f} ns  ({:.3g} particle-steps/s)\n", side, c,
+                         1e9 / c);
+      lo = std::min(lo, c);
+      hi = std::max(hi, c);
+    }
+    if (hi > 0.0 && lo < hi)
+      out << fmt::format("  cost spread over box sizes: {:.0f}% (max / min - 1; the bar is 20%)\n",
+                         100.0 * (hi / lo - 1.0));
+    auto saving = [&](const std::string& label, const std::string& special, const std::string& general) {
+      const double s = cost(special), g = cost(general);
+      if (std::isnan(s) || std::isnan(g)) return;
+      out << fmt::format("  {}: {:.1f} ns against {:.1f} ns, {:.2f}x\n", label, s, g, g / s);
+    };
+    saving("mu = 0 scene against mu = 0.5 (e = 0.7)", "Effects/mu:0/e:0.7", "Effects/mu:0.5/e:0.7");
+    saving("e = 1 scene against e = 0.7 (mu = 0.5)", "Effects/mu:0.5/e:1", "Effects/mu:0.5/e:0.7");
+    saving("mu = 0, e = 1: specialised against general kernel, same scene", "Effects/mu:0/e:1",
+           "Effects/general_kernel/mu:0/e:1");
+  }
+
+ private:
+  std::map<std::string, double> cost_;
+};
+
+// ---- Modes for bench/compare-lammps.sh -------------------------------------------------------------------
+
+struct SceneOptions {
+  double box = 10.0, volume_fraction = 0.6, kstar = 1e4, restitution = 0.7, friction = 0.5, polydispersity = 0.2;
+  int steps_per_contact = 50;
+  std::uint64_t seed = 1;
+
+  void add_to(CLI::App& app) {
+    app.add_option("--box", box, "cubic box side in mean diameters");
+    app.add_option("--C", volume_fraction, "volume fraction");
+    app.add_option("--kstar", kstar, "K*");
+    app.add_option("--e", restitution, "restitution");
+    app.add_option("--mu", friction, "friction coefficient");
+    app.add_option("--polydispersity", polydispersity, "width of the diameter distribution");
+    app.add_option("--n-dt", steps_per_contact, "time steps per contact time");
+    app.add_option("--seed", seed, "packing seed");
+  }
+  SceneParams scene() const {
+    SceneParams s;
+    s.box = {box, box, box};
+    s.volume_fraction = volume_fraction;
+    s.kstar = kstar;
+    s.restitution = restitution;
+    s.friction = friction;
+    s.polydispersity = polydispersity;
+    s.steps_per_contact = steps_per_contact;
+    s.seed = seed;
+    return s;
+  }
+};
+
+// The contact-law constants in LAMMPS's pair gran/hooke/history terms, and the time step: what a LAMMPS input
+// needs to run the same scene. LAMMPS's damping force is m_eff gamma_n v_n with one gamma_n for every pair,
+// ours C_n v_n with C_n = 2 zeta sqrt(m_eff K_n) per pair, so gamma_n is matched for two mean-size particles.
+nlohmann::json lammps_constants(const SceneParams& scene) {
+  const SceneConstants k = SceneConstants::of(scene);
+  const double mean_pair_mass = std::numbers::pi / 12.0;  // m_eff of two D = 1 spheres of density 1
+  auto pair_restitution = [&](double d) {  // e of a pair of two spheres of diameter d under LAMMPS's damping
+    const double m_eff = std::numbers::pi * d * d * d / 12.0;
+    const double omega0 = std::sqrt(k.contact.kn / m_eff);
+    const double zeta = 2.0 * k.contact.zeta * std::sqrt(k.contact.kn / mean_pair_mass) / (2.0 * omega0);
+    return zeta < 1.0 ? std::exp(-std::numbers::pi * zeta / std::sqrt(1.0 - zeta * zeta)) : 0.0;
+  };
+  const double d_lo = 1.0 - 0.5 * scene.polydispersity, d_hi = 1.0 + 0.5 * scene.polydispersity;
+  return {{"dt", k.contact.dt},
+          {"kn", k.contact.kn},
+          {"kt", k.contact.ks},
+          {"xmu", k.contact.friction},
+          {"zeta", k.contact.zeta},
+          {"gamma_n", 2.0 * k.contact.zeta * std::sqrt(k.contact.kn / mean_pair_mass)},
+          {"restitution_smallest_pair", pair_restitution(d_lo)},
+          {"restitution_largest_pair", pair_restitution(d_hi)},
+          {"contact_time", k.mean_pair_contact_time}};
+}
+
+// Writes the packed initial configuration of a scene as a LAMMPS data file (atom_style sphere: id type diameter
+// density x y z), triclinic with zero tilt so that fix deform can shear it, and with the lab-frame velocities of
+// a particle at rest in the mean flow (u_x = gammadot y), which is where a shearstudy run starts.
+int export_lammps(const SceneOptions& options, const std::string& path) {
+  const SceneParams scene = options.scene();
+  const PackingResult packed = build_packing(scene);
+  const Particles& p = packed.particles;
+  LeesEdwardsBox box{scene.box[0], scene.box[1], scene.box[2], 1.0, 0.0};
+  std::ofstream out(path);
+  if (!out) {
+    std::cerr << "cannot write " << path << "\n";
+    return 1;
+  }
+  out << fmt::format("LAMMPS data file from shearstudy_bench: C = {}, box {} D, polydispersity {}, seed {}\n\n",
+                     scene.volume_fraction, scene.box[0], scene.polydispersity, scene.seed);
+  out << fmt::format("{} atoms\n1 atom types\n\n", p.size());
+  out << fmt::format("0 {:.17g} xlo xhi\n0 {:.17g} ylo yhi\n0 {:.17g} zlo zhi\n0 0 0 xy xz yz\n\n", box.a, box.b,
+                     box.c);
+  out << "Atoms # sphere\n\n";
+  std::vector<double> y(p.size());
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    double xi = p.x[i], yi = p.y[i], zi = p.z[i];
+    box.wrap(xi, yi, zi);
+    y[i] = yi;
+    out << fmt::format("{} 1 {:.17g} 1 {:.17g} {:.17g} {:.17g}\n", i + 1, 2.0 * p.radius[i], xi, yi, zi);
+  }
+  out << "\nVelocities\n\n";
+  for (std::size_t i = 0; i < p.size(); ++i)
+    out << fmt::format("{} {:.17g} {:.17g} {:.17g} 0 0 0\n", i + 1, box.shear_rate * y[i] + p.ux[i], p.uy[i],
+                       p.uz[i]);
+  nlohmann::json info = lammps_constants(scene);
+  info["N"] = p.size();
+  info["box"] = scene.box;
+  info["max_overlap"] = packed.report.max_overlap;
+  info["steps_per_unit_strain"] = std::llround(1.0 / info["dt"].get<double>());
+  std::cout << info.dump() << "\n";
+  return 0;
+}
+
+// Packs a scene and shears it to a strain, sampling sigma_xy*, sigma_yy* and T* every few steps into a series
+// file; prints one JSON object with N, steps and the wall time split into packing and shearing.
+int run_reference(const SceneOptions& options, double strain, double sample_strain, double skin,
+                  const std::string& series_path) {
+  const SceneParams scene = options.scene();
+  const auto start = std::chrono::steady_clock::now();
+  const PackingResult packed = build_packing(scene);
+  Simulation sim(scene, packed.particles, 1.0);
+  if (skin > 0.0) sim.set_neighbor_skin(skin);
+  const double packing_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const std::int64_t sample_every = std::max<std::int64_t>(1, std::llround(sample_strain / sim.dt()));
+  const std::int64_t total = std::llround(strain / sim.dt());
+  std::vector<Sample> samples;
+  samples.reserve(static_cast<std::size_t>(total / sample_every + 1));
+  const auto shear_start = std::chrono::steady_clock::now();
+  const double shear_cpu_start = process_cpu_seconds();
+  for (std::int64_t done = 0; done < total; done += sample_every)
+    samples.push_back(sim.advance_and_sample(std::min(sample_every, total - done)));
+  const double shearing_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - shear_start).count();
+  const double shearing_cpu_seconds = process_cpu_seconds() - shear_cpu_start;
+  if (!series_path.empty()) {
+    std::ofstream out(series_path);
+    out << "# strain sigma_xy sigma_yx sigma_yy T_t T_r T coordination\n";
+    using Q = Quantity;
+    for (const Sample& s : samples)
+      out << fmt::format("{:.6f} {:.8g} {:.8g} {:.8g} {:.8g} {:.8g} {:.8g} {:.6g}\n", s.strain, s[Q::sigma_xy],
+                         s[Q::sigma_yx], s[Q::sigma_yy], s[Q::T_t], s[Q::T_r], s[Q::T], s[Q::coordination]);
+  }
+  const double n = static_cast<double>(sim.particles().size());
+  const nlohmann::json result = {
+      {"N", sim.particles().size()},
+      {"steps", sim.steps()},
+      {"strain", sim.strain()},
+      {"dt", sim.dt()},
+      {"sample_every", sample_every},
+      {"skin", sim.neighbors().skin},
+      {"neighbor_builds", sim.neighbors().builds},
+      {"wall_s", {{"packing", packing_seconds}, {"shearing", shearing_seconds}}},
+      {"cpu_s", {{"shearing", shearing_cpu_seconds}}},
+      {"particle_steps_per_s", n * static_cast<double>(sim.steps()) / shearing_seconds},
+      {"particle_steps_per_cpu_s", n * static_cast<double>(sim.steps()) / shearing_cpu_seconds}};
+  std::cout << result.dump() << "\n";
+  return 0;
+}
+
+// The modes above, when asked for; otherwise -1 and the arguments are Google Benchmark's.
+int run_mode(int argc, char** argv) {
+  bool wants_mode = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view arg = argv[i];
+    if (arg.starts_with("--export-lammps") || arg == "--run-reference") wants_mode = true;
+  }
+  if (!wants_mode) return -1;
+  CLI::App app{"shearstudy_bench modes for bench/compare-lammps.sh"};
+  SceneOptions options;
+  options.add_to(app);
+  std::string export_path, series_path;
+  bool run = false;
+  double strain = 5.0, sample_strain = 0.01, skin = 0.0;
+  app.add_option("--export-lammps", export_path, "write the packed scene as a LAMMPS data file and exit");
+  app.add_flag("--run-reference", run, "shear the scene to --strain and print its timing as JSON");
+  app.add_option("--strain", strain, "strain to shear to (--run-reference)");
+  app.add_option("--sample-strain", sample_strain, "strain between samples (--run-reference)");
+  app.add_option("--skin", skin, "neighbour-list skin in D (default: the kernel's own)");
+  app.add_option("--series", series_path, "file for the sampled series (--run-reference)");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  try {
+    if (!export_path.empty()) return export_lammps(options, export_path);
+    return run_reference(options, strain, sample_strain, skin, series_path);
+  } catch (const std::exception& e) {
+    std::cerr << "shearstudy_bench: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace
+}  // namespace shearstudy
+
+int main(int argc, char** argv) {
+  if (const int status = shearstudy::run_mode(argc, argv); status >= 0) return status;
+  // The summary needs the console table; with another format the default reporter is used (read the flag
+  // before Initialize strips it).
+  bool console = true, color = isatty(STDOUT_FILENO) != 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view arg = argv[i];
+    if (arg.starts_with("--benchmark_format") && arg != "--benchmark_format=console") console = false;
+    if (arg == "--benchmark_color=false" || arg == "--benchmark_color=no") color = false;
+  }
+  shearstudy::register_benchmarks();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  if (console) {
+    shearstudy::SummaryReporter reporter(color);
+    benchmark::RunSpecifiedBenchmarks(&reporter);
+  } else {
+    benchmark::RunSpecifiedBenchmarks();
+  }
+  benchmark::Shutdown();
+  return 0;
+}

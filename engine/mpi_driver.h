@@ -1,0 +1,36 @@
+// `shearstudy run` across the processes of an MPI job (mpirun, or srun under Slurm). Rank 0 owns the results
+// store and the order of work; every rank, rank 0 included, runs simulations in its own oneTBB flow graph;
+// results, samples, failures and checkpoints travel back to rank 0, which writes them. Defined only in a build
+// with -DSHEARSTUDY_MPI=ON (CMake then defines SHEARSTUDY_WITH_MPI); this header needs no MPI to be included.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "engine/store.h"
+#include "engine/study_runner.h"
+
+namespace shearstudy {
+
+// The `run` command of a build with MPI. Started by an MPI launcher with more than one process, it runs the
+// study across them: rank 0 does what run_study_command does (validation, the --yes limit, the writer lock,
+// registering the study and its runs, recovering runs a killed job left running, most expensive first,
+// progress lines and the summary) and hands each rank a pending or interrupted run, with its checkpoint, as
+// the rank has a thread free; every rank returns rank 0's exit status. SIGINT, SIGTERM and SIGUSR1 on any rank
+// stop the whole study as SIGINT stops one process (mpirun forwards SIGUSR1 and gives the ranks time to
+// checkpoint; after SIGINT or SIGTERM it kills them within a second: the rerun then resumes from the last
+// periodic checkpoints). Results are bitwise those of one process, and a study started either way resumes
+// either way. Not started by a launcher, or in a job of one process: run_study_command(options). Started by
+// srun as one of several tasks but without an MPI launch environment (srun without --mpi=pmix), it refuses
+// with exit status 2, since each task would otherwise run the whole study.
+int run_study_command_mpi(const RunCommandOptions& options);
+
+// The wire form of a finished run, as it travels from a rank to rank 0 (inside MessagePack, which keeps every
+// bit of a double, NaN and infinities included). finished_run_from_wire(finished_run_to_wire(r)) equals r
+// bitwise. Throws (a std::exception) on a malformed message, or one from a build with other quantities.
+nlohmann::json finished_run_to_wire(const FinishedRun& run);
+FinishedRun finished_run_from_wire(const nlohmann::json& wire);
+
+}  // namespace shearstudy

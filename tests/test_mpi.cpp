@@ -1,0 +1,451 @@
+// Tests of the MPI study driver (engine/mpi_driver.h), in a build with -DSHEARSTUDY_MPI=ON only: a finished run
+// crosses the wire bitwise; `mpiexec -n 3 shearstudy run` stores bitwise what one process stores, with every rank
+// running runs; a study stopped or killed under MPI resumes with or without MPI (and one stopped without MPI
+// resumes with it) to the uninterrupted results; an MPI run and a one-process run never write one database at
+// once; an invalid study exits 2 on every rank and writes nothing.
+#ifdef SHEARSTUDY_WITH_MPI
+
+#include "engine/mpi_driver.h"
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <spawn.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#ifndef SHEARSTUDY_BINARY
+#error "SHEARSTUDY_BINARY must name the shearstudy executable built with MPI (CMake defines it)"
+#endif
+#ifndef SHEARSTUDY_MPIEXEC
+#error "SHEARSTUDY_MPIEXEC must name mpiexec (CMake defines it from FindMPI)"
+#endif
+
+extern char** environ;
+
+namespace shearstudy {
+namespace {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+// ---------------------------------------------------------------------------------------------------------
+// The wire.
+
+std::uint64_t bits(double v) { return std::bit_cast<std::uint64_t>(v); }
+
+TEST(MpiWire, FinishedRunCrossesTheWireBitwiseWithNanInfinityAndSignedZero) {
+  const double specials[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                             -std::numeric_limits<double>::infinity(), -0.0, std::numeric_limits<double>::denorm_min(),
+                             std::numeric_limits<double>::max(), 0.1, 1.0 / 3.0, 0.5};  // 0.5 fits a float32
+  FinishedRun run;
+  run.run_id = 123456789012345;
+  run.status = "not_converged";
+  run.steady_state_start_strain = 1.0 / 7.0;
+  run.total_strain = 60.000000000000014;
+  run.steps = (std::int64_t{1} << 40) + 3;
+  run.particle_count = 1135;
+  run.wall_packing_s = 0.3;
+  run.wall_shearing_s = 1e-300;
+  run.energy_balance = -0.0;
+  run.energy_balance_err = std::numeric_limits<double>::quiet_NaN();
+  std::size_t k = 0;
+  for (QuantityResult& q : run.quantities) {
+    q = {specials[k % 9], specials[(k + 1) % 9], specials[(k + 2) % 9] + static_cast<double>(k), 1.0 / (k + 3.0)};
+    ++k;
+  }
+  for (int s = 0; s < 3; ++s) {
+    Sample& sample = run.samples.emplace_back();
+    sample.strain = 0.02 * (s + 1);
+    for (std::size_t q = 0; q < kQuantityCount; ++q) sample.values[q] = specials[(q + s) % 9] * (q + 1);
+  }
+
+  const FinishedRun back = finished_run_from_wire(json::from_msgpack(json::to_msgpack(finished_run_to_wire(run))));
+  EXPECT_EQ(back.run_id, run.run_id);
+  EXPECT_EQ(back.status, run.status);
+  EXPECT_EQ(back.steps, run.steps);
+  EXPECT_EQ(back.particle_count, run.particle_count);
+  for (auto field : {&FinishedRun::steady_state_start_strain, &FinishedRun::total_strain, &FinishedRun::wall_packing_s,
+                     &FinishedRun::wall_shearing_s, &FinishedRun::energy_balance, &FinishedRun::energy_balance_err})
+    EXPECT_EQ(bits(back.*field), bits(run.*field));
+  for (std::size_t q = 0; q < kQuantityCount; ++q) {
+    EXPECT_EQ(bits(back.quantities[q].mean), bits(run.quantities[q].mean)) << q;
+    EXPECT_EQ(bits(back.quantities[q].standard_error), bits(run.quantities[q].standard_error)) << q;
+    EXPECT_EQ(bits(back.quantities[q].n_eff), bits(run.quantities[q].n_eff)) << q;
+    EXPECT_EQ(bits(back.quantities[q].stddev), bits(run.quantities[q].stddev)) << q;
+  }
+  ASSERT_EQ(back.samples.size(), run.samples.size());
+  for (std::size_t s = 0; s < run.samples.size(); ++s) {
+    EXPECT_EQ(bits(back.samples[s].strain), bits(run.samples[s].strain));
+    for (std::size_t q = 0; q < kQuantityCount; ++q)
+      EXPECT_EQ(bits(back.samples[s].values[q]), bits(run.samples[s].values[q])) << s << " " << q;
+  }
+}
+
+TEST(MpiWire, SampleOfAnotherQuantityCountIsRefused) {
+  json wire = finished_run_to_wire(FinishedRun{});
+  wire["samples"] = json::array({json::array({0.1, 1.0})});
+  EXPECT_THROW(finished_run_from_wire(wire), std::invalid_argument);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Whole studies through the binary, with and without mpiexec.
+
+// ~60 particles, two units of strain, soft contacts: a run takes well under a second.
+json tiny_study(const std::string& name, const json& C_values, const json& kstar_values) {
+  return {{"name", name},
+          {"base",
+           {{"box", 4}, {"max_strain", 2}, {"min_strain", 0.5}, {"sample_interval", 0.05}, {"check_interval", 0.25},
+            {"min_samples", 5}, {"target_error", 0.05}}},
+          {"grids", json::array({{{"C", C_values}, {"kstar", kstar_values}}})}};
+}
+
+// Runs of about a second that cannot converge before strain 7 and checkpoint every 50 ms, so that a stop sent
+// once the first checkpoint is stored lands mid-run.
+json interruptible_study() {
+  json study = tiny_study("resume", {0.55, 0.58, 0.6}, {2e4});
+  study["base"]["box"] = 6;
+  study["base"]["max_strain"] = 8;
+  study["base"]["min_strain"] = 7;
+  study["base"]["checkpoint_interval_s"] = 0.05;
+  return study;
+}
+
+// One text per row with every value exact: reals by their bits.
+std::vector<std::string> dump(const std::string& db_path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+    sqlite3_close(db);
+    throw std::runtime_error("cannot open " + db_path);
+  }
+  sqlite3_busy_timeout(db, 10000);
+  sqlite3_stmt* statement = nullptr;
+  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
+    const std::string message = sqlite3_errmsg(db);
+    sqlite3_close(db);
+    throw std::runtime_error(message + " in " + sql);
+  }
+  std::vector<std::string> rows;
+  while (sqlite3_step(statement) == SQLITE_ROW) {
+    std::string row;
+    for (int i = 0; i < sqlite3_column_count(statement); ++i) {
+      switch (sqlite3_column_type(statement, i)) {
+        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, i)); break;
+        case SQLITE_FLOAT: {
+          const double value = sqlite3_column_double(statement, i);
+          row += fmt::format("{}#{:016x}", value, bits(value));
+          break;
+        }
+        case SQLITE_NULL: row += "NULL"; break;
+        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, i)); break;
+      }
+      row += " | ";
+    }
+    rows.push_back(std::move(row));
+  }
+  sqlite3_finalize(statement);
+  sqlite3_close(db);
+  return rows;
+}
+
+std::int64_t count(const std::string& db_path, const std::string& sql) { return std::stoll(dump(db_path, sql).at(0)); }
+
+// Everything a finished run stores that depends neither on wall time nor on where and when it ran.
+std::vector<std::string> stored_results(const std::string& db_path) {
+  std::vector<std::string> rows = dump(db_path,
+                                       "select r.spec, r.status, r.N, r.steps, r.total_strain, "
+                                       "r.steady_state_start_strain, r.energy_balance, r.energy_balance_err, r.error "
+                                       "from runs r order by r.spec");
+  for (std::string& row : dump(db_path,
+                               "select r.spec, q.quantity, q.mean, q.stderr, q.n_eff, q.stddev from results q join "
+                               "runs r on r.id = q.run_id order by r.spec, q.quantity"))
+    rows.push_back(std::move(row));
+  std::string columns = "r.spec, s.sample_index, s.strain";
+  for (const QuantityInfo& q : kQuantities) columns += fmt::format(", s.{}", q.name);
+  for (std::string& row : dump(db_path, fmt::format("select {} from samples s join runs r on r.id = s.run_id order "
+                                                    "by r.spec, s.sample_index",
+                                                    columns)))
+    rows.push_back(std::move(row));
+  return rows;
+}
+
+// Equal row lists, or a message with the first row that differs (whole dumps would drown the output).
+testing::AssertionResult same_rows(const std::vector<std::string>& actual, const std::vector<std::string>& expected) {
+  for (std::size_t i = 0; i < std::min(actual.size(), expected.size()); ++i)
+    if (actual[i] != expected[i])
+      return testing::AssertionFailure() << "row " << i << " differs:\n  " << actual[i] << "\nexpected\n  " << expected[i];
+  if (actual.size() != expected.size())
+    return testing::AssertionFailure() << actual.size() << " rows, expected " << expected.size();
+  return testing::AssertionSuccess();
+}
+
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// A child process with its output in files.
+class Child {
+ public:
+  Child(const std::vector<std::string>& args, const fs::path& output_prefix,
+        const std::map<std::string, std::string>& extra_env = {})
+      : out_(output_prefix.string() + ".out"), err_(output_prefix.string() + ".err") {
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    std::vector<char*> argv;
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    std::vector<std::string> env_text;
+    for (char** e = environ; *e; ++e) env_text.emplace_back(*e);
+    for (const auto& [name, value] : extra_env) env_text.push_back(name + "=" + value);
+    std::vector<char*> env;
+    for (std::string& e : env_text) env.push_back(e.data());
+    env.push_back(nullptr);
+    const int error = posix_spawnp(&pid_, argv[0], &actions, nullptr, argv.data(), env.data());
+    posix_spawn_file_actions_destroy(&actions);
+    if (error != 0) throw std::runtime_error(fmt::format("cannot start {}: {}", args[0], std::strerror(error)));
+  }
+  ~Child() {
+    if (!status_) {
+      ::kill(pid_, SIGKILL);
+      wait();
+    }
+  }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  // The exit status, or 128 + the signal that ended it.
+  int wait() {
+    if (!status_) {
+      int status = 0;
+      ::waitpid(pid_, &status, 0);
+      status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    return *status_;
+  }
+  bool exited() {
+    if (status_) return true;
+    int status = 0;
+    if (::waitpid(pid_, &status, WNOHANG) != pid_) return false;
+    status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    return true;
+  }
+  void signal(int number) { ::kill(pid_, number); }
+  std::string out() const { return read_text(out_); }
+  std::string err() const { return read_text(err_); }
+
+ private:
+  std::string out_, err_;
+  pid_t pid_ = -1;
+  std::optional<int> status_;
+};
+
+std::vector<std::string> run_args(const std::string& study, const std::string& db) {
+  return {SHEARSTUDY_BINARY, "run", study, "--db", db, "--threads", "1"};
+}
+
+std::vector<std::string> mpi_args(int ranks, const std::string& study, const std::string& db) {
+  std::vector<std::string> args{SHEARSTUDY_MPIEXEC};
+  if (::geteuid() == 0) args.push_back("--allow-run-as-root");
+  for (const char* a : {"--oversubscribe", "-n"}) args.push_back(a);
+  args.push_back(std::to_string(ranks));
+  for (const std::string& a : run_args(study, db)) args.push_back(a);
+  return args;
+}
+
+class MpiStudy : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    suite_dir_ = fs::temp_directory_path() / ("shearstudy_mpi_" + std::to_string(::getpid()));
+    fs::remove_all(suite_dir_);
+    fs::create_directories(suite_dir_);
+  }
+  static void TearDownTestSuite() { fs::remove_all(suite_dir_); }
+
+  void SetUp() override {
+    dir_ = suite_dir_ / ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    fs::create_directories(dir_);
+  }
+
+  std::string write_study(const json& study, const std::string& file = "study.json") const {
+    const std::string path = (dir_ / file).string();
+    std::ofstream(path) << study.dump(2);
+    return path;
+  }
+  std::string path(const std::string& file) const { return (dir_ / file).string(); }
+
+  // The uninterrupted one-process results of interruptible_study(), computed once for the suite.
+  static const std::vector<std::string>& interruptible_reference() {
+    static const std::vector<std::string> reference = [] {
+      const std::string study = (suite_dir_ / "interruptible.json").string();
+      std::ofstream(study) << interruptible_study().dump(2);
+      const std::string db = (suite_dir_ / "interruptible-reference.sqlite").string();
+      Child plain(run_args(study, db), suite_dir_ / "interruptible-reference");
+      EXPECT_EQ(plain.wait(), 0) << plain.err();
+      return stored_results(db);
+    }();
+    return reference;
+  }
+
+  // Starts `args`, waits until a run has stored a checkpoint past strain 0, then sends `signal_number`.
+  static int stop_mid_run(const std::vector<std::string>& args, const std::string& db, const fs::path& output,
+                          int signal_number) {
+    Child child(args, output);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(2);
+    bool checkpointed = false;
+    while (!checkpointed && !child.exited() && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      try {
+        checkpointed = fs::exists(db) && count(db, "select count(*) from checkpoints where strain > 0") > 0;
+      } catch (const std::runtime_error&) {
+        // the store is still being created
+      }
+    }
+    EXPECT_TRUE(checkpointed) << child.err();
+    child.signal(signal_number);
+    const int status = child.wait();
+    EXPECT_EQ(count(db, "select count(*) from runs where status = 'failed'"), 0) << child.err();
+    return status;
+  }
+
+  static inline fs::path suite_dir_;
+  fs::path dir_;
+};
+
+TEST_F(MpiStudy, ThreeRanksStoreBitwiseTheResultsOfOneProcessAndEveryRankRuns) {
+  const std::string study = write_study(tiny_study("ranks", {0.45, 0.5, 0.55}, {1e3, 3e3}));
+  Child plain(run_args(study, path("plain.sqlite")), dir_ / "plain");
+  ASSERT_EQ(plain.wait(), 0) << plain.err();
+  Child mpi(mpi_args(3, study, path("mpi.sqlite")), dir_ / "mpi");
+  ASSERT_EQ(mpi.wait(), 0) << mpi.err();
+
+  const std::vector<std::string> one = stored_results(path("plain.sqlite"));
+  EXPECT_EQ(one.size(), 6 + 6 * kQuantityCount +
+                            static_cast<std::size_t>(count(path("plain.sqlite"), "select count(*) from samples")));
+  EXPECT_TRUE(same_rows(stored_results(path("mpi.sqlite")), one));
+  const std::string progress = mpi.err();
+  for (int rank = 0; rank < 3; ++rank)
+    EXPECT_NE(progress.find(fmt::format("on rank {}", rank)), std::string::npos) << progress;
+  EXPECT_NE(mpi.out().find("on 3 MPI ranks with 3 threads"), std::string::npos) << mpi.out();
+
+  // A rerun under MPI finds nothing to do.
+  Child again(mpi_args(3, study, path("mpi.sqlite")), dir_ / "again");
+  ASSERT_EQ(again.wait(), 0) << again.err();
+  EXPECT_NE(again.out().find("nothing to run"), std::string::npos) << again.out();
+  EXPECT_TRUE(same_rows(stored_results(path("mpi.sqlite")), one));
+}
+
+TEST_F(MpiStudy, StoppedWithSigusr1UnderMpiResumesWithoutMpiToTheUninterruptedResults) {
+  const std::vector<std::string>& reference = interruptible_reference();
+  const std::string study = write_study(interruptible_study());
+  const std::string db = path("results.sqlite");
+  EXPECT_EQ(stop_mid_run(mpi_args(3, study, db), db, dir_ / "stopped", SIGUSR1), 130);
+  EXPECT_GE(count(db, "select count(*) from runs where status = 'interrupted'"), 1);
+  EXPECT_EQ(count(db, "select count(*) from runs where status = 'running'"), 0);
+  EXPECT_EQ(count(db, "select count(*) from checkpoints c join runs r on r.id = c.run_id where r.status = "
+                      "'interrupted' and c.strain > 0"),
+            count(db, "select count(*) from runs where status = 'interrupted'"));
+
+  Child resume(run_args(study, db), dir_ / "resume");
+  ASSERT_EQ(resume.wait(), 0) << resume.err();
+  EXPECT_TRUE(same_rows(stored_results(db), reference));
+}
+
+TEST_F(MpiStudy, KilledMpiJobResumesUnderMpiToTheUninterruptedResults) {
+  const std::vector<std::string>& reference = interruptible_reference();
+  const std::string study = write_study(interruptible_study());
+  const std::string db = path("results.sqlite");
+  // mpiexec answers SIGTERM by killing the ranks (SIGTERM, then SIGKILL a second later): like a job that dies.
+  EXPECT_NE(stop_mid_run(mpi_args(3, study, db), db, dir_ / "killed", SIGTERM), 0);
+
+  Child resume(mpi_args(2, study, db), dir_ / "resume");
+  ASSERT_EQ(resume.wait(), 0) << resume.err();
+  EXPECT_NE(resume.err().find("continues from its checkpoint at strain"), std::string::npos) << resume.err();
+  EXPECT_TRUE(same_rows(stored_results(db), reference));
+}
+
+TEST_F(MpiStudy, StoppedWithoutMpiResumesUnderMpiToTheUninterruptedResults) {
+  const std::vector<std::string>& reference = interruptible_reference();
+  const std::string study = write_study(interruptible_study());
+  const std::string db = path("results.sqlite");
+  EXPECT_EQ(stop_mid_run(run_args(study, db), db, dir_ / "stopped", SIGINT), 130);
+  EXPECT_GE(count(db, "select count(*) from runs where status = 'interrupted'"), 1);
+
+  Child resume(mpi_args(3, study, db), dir_ / "resume");
+  ASSERT_EQ(resume.wait(), 0) << resume.err();
+  EXPECT_NE(resume.err().find("continues from its checkpoint at strain"), std::string::npos) << resume.err();
+  EXPECT_TRUE(same_rows(stored_results(db), reference));
+}
+
+TEST_F(MpiStudy, MpiRunOnADatabaseThatAnotherRunWritesIsRefused) {
+  const std::string study = write_study(interruptible_study());
+  const std::string db = path("results.sqlite");
+  Child plain(run_args(study, db), dir_ / "plain");
+  // Wait until the one-process run writes (it holds the writer lock from before its first run starts).
+  for (int i = 0; i < 6000 && !plain.exited(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    try {
+      if (fs::exists(db) && count(db, "select count(*) from checkpoints") > 0) break;
+    } catch (const std::runtime_error&) {
+    }
+  }
+  ASSERT_FALSE(plain.exited()) << plain.err();
+  Child mpi(mpi_args(3, study, db), dir_ / "mpi");
+  EXPECT_EQ(mpi.wait(), 2) << mpi.err();
+  EXPECT_NE(mpi.err().find("is being written by another `shearstudy run`"), std::string::npos) << mpi.err();
+  EXPECT_EQ(plain.wait(), 0) << plain.err();
+}
+
+TEST_F(MpiStudy, InvalidStudyExitsTwoOnEveryRankAndWritesNothing) {
+  json study = tiny_study("bad", {0.5}, {1e3});
+  study["base"]["e"] = 1.5;
+  Child mpi(mpi_args(3, write_study(study), path("results.sqlite")), dir_ / "mpi");
+  EXPECT_EQ(mpi.wait(), 2) << mpi.err();
+  EXPECT_FALSE(fs::exists(path("results.sqlite")));
+  const std::string errors = mpi.err();
+  // Rank 0 alone reports it.
+  std::size_t reports = 0;
+  for (std::size_t at = errors.find("/base/e:"); at != std::string::npos; at = errors.find("/base/e:", at + 1))
+    ++reports;
+  EXPECT_EQ(reports, 1u) << errors;
+}
+
+TEST_F(MpiStudy, SrunTasksWithoutAnMpiLaunchEnvironmentAreRefusedBeforeAnythingIsWritten) {
+  const std::string study = write_study(tiny_study("srun", {0.5}, {1e3}));
+  Child task(run_args(study, path("results.sqlite")), dir_ / "task",
+             {{"SLURM_STEP_NUM_TASKS", "4"}, {"SLURM_PROCID", "1"}});
+  EXPECT_EQ(task.wait(), 2);
+  EXPECT_NE(task.err().find("--mpi=pmix"), std::string::npos) << task.err();
+  EXPECT_FALSE(fs::exists(path("results.sqlite")));
+}
+
+}  // namespace
+}  // namespace shearstudy
+
+#endif  // SHEARSTUDY_WITH_MPI
