@@ -268,16 +268,10 @@ TEST_F(CliBadInput, CorpusHoldsAtLeastThirtyCasesEachWithAUniqueName) {
   EXPECT_EQ(std::adjacent_find(names.begin(), names.end()), names.end()) << "two cases share a name";
 }
 
+// Every case, including any marked "pending_fix" in cases.json (a case waiting for an engine fix): none is.
 TEST_F(CliBadInput, EveryCaseFailsWithShortLinesNamingTheCulpritAndChangesNothing) {
   for (const json& c : corpus_cases(false)) run_case(c);
-}
-
-// The cases that fail today, each with the fix it waits for (cases.json, "pending_fix"). Move a case out of
-// this test by deleting its pending_fix once the fix is in.
-// Disabled while two engine fixes are pending (duplicate JSON keys, 150,000-deep arrays): see "pending_fix" in
-// tests/cli_corpus/cases.json; run with --gtest_also_run_disabled_tests.
-TEST_F(CliBadInput, DISABLED_CasesAwaitingAnEngineFixFailCleanlyToo) {
-  for (const json& c : corpus_cases(true)) run_case(c);
+  EXPECT_TRUE(corpus_cases(true).empty()) << "a case is marked pending_fix";
 }
 
 // The parser's corpus through the binary: `run` and `validate` both refuse each file with exit status 2, every
