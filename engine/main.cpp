@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/accuracy.h"
 #include "engine/analysis.h"
 #include "engine/run_simulation.h"
 #include "engine/snapshot.h"
@@ -203,6 +204,7 @@ int main(int argc, char** argv) {
   CLI::App* transition = add_analysis("transition", "where P*(C) curves for different K* cross; regime exponents", true);
   CLI::App* sensitivity = add_analysis("sensitivity", "the paper's Figure 3 view around the reference state", false);
   CLI::App* balance = add_analysis("balance", "(W - Gamma)/W for every run; runs not closed within 3 error bars", false);
+  CLI::App* accuracy = add_analysis("accuracy", "wall time against deviation from the most accurate setting", false);
 
   SnapshotOptions snapshot_options;
   double snapshot_box = 10.0;
@@ -272,6 +274,7 @@ int main(int argc, char** argv) {
     if (transition->parsed()) return analyze_transition_command(analyze_options);
     if (sensitivity->parsed()) return analyze_sensitivity_command(analyze_options);
     if (balance->parsed()) return analyze_balance_command(analyze_options);
+    if (accuracy->parsed()) return analyze_accuracy_command(analyze_options);
   }
   return 2;
 }

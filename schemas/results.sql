@@ -112,7 +112,7 @@ create table if not exists checkpoints (
 -- whole result is the JSON that `--json` prints for that study.
 create table if not exists analyses (
   id           integer primary key,
-  kind         text not null check (kind in ('transition', 'sensitivity', 'balance')),
+  kind         text not null check (kind in ('transition', 'sensitivity', 'balance', 'accuracy')),
   study_id     integer not null references studies(id) on delete cascade,
   quantity     text references quantities(name),  -- transition: the quantity whose curves cross; else NULL
   C_t          real,  -- transition: the combined crossing concentration of the main family; else NULL
