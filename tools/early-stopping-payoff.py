@@ -100,6 +100,22 @@ def load(db_path, study, read_only):
     return points
 
 
+def study_span(db_path, study, read_only):
+    """Seconds from the study's first run start to its last result, from the runs' timestamps."""
+    uri = f"file:{db_path}?mode=ro" if read_only else f"file:{db_path}"
+    con = sqlite3.connect(uri, uri=True)
+    span = con.execute("select (julianday(max(r.finished)) - julianday(min(r.started))) * 86400.0 from runs r "
+                       "join studies s on s.id = r.study_id where s.name = ?", (study,)).fetchone()[0]
+    con.close()
+    return span
+
+
+def chi2_survival(x, k):
+    """P(chi^2_k > x) by the Wilson-Hilferty cube-root approximation (good to ~1e-3 for k >= 10)."""
+    z = ((x / k) ** (1 / 3) - (1 - 2 / (9 * k))) / math.sqrt(2 / (9 * k))
+    return 0.5 * math.erfc(z / math.sqrt(2))
+
+
 def bonferroni_threshold(comparisons, alpha=0.05):
     """z with P(|Z| > z) = alpha / comparisons for a standard normal Z (bisection on erfc)."""
     target = alpha / max(comparisons, 1)
@@ -159,8 +175,10 @@ def main():
     pairs = [(k, early_points[k], fixed_points[k]) for k in common
              if early_points[k]["status"] in finished and fixed_points[k]["status"] in finished]
     unfinished = len(common) - len(pairs)
+    # A fixed-strain run ends on the time step nearest max_strain (within half a step, up to 1e-3 of it at K* = 1):
+    # one that ended well before has not run the fixed length.
     for _, _, b in pairs:
-        if abs(b["strain"] - b["min_strain"]) > 1e-6 * b["min_strain"] + 1e-9:
+        if b["strain"] < b["min_strain"] * (1 - 1e-3):
             sys.exit("early-stopping-payoff: a fixed-strain run stopped before its max_strain")
 
     c_i, k_i = POINT_COLUMNS.index("C"), POINT_COLUMNS.index("kstar")
@@ -192,10 +210,11 @@ def main():
                          ("wall", "run wall time, s (sum)")):
         e, x = sums[field]
         print(f"{label:<22} {e:>15.4g} {x:>15.4g} {x / e if e else float('nan'):>14.2f}")
-    sessions = f"{early_session:.0f} s and {fixed_session:.0f} s" if early_session is not None else \
-        f"(early from {args.early_db}) and {fixed_session:.0f} s"
-    print(f"study wall times: {sessions} (load average {' '.join(load_before)} before, "
-          f"{' '.join(load_after)} after; threads {args.threads or os.cpu_count()})")
+    early_span = study_span(args.early_db or db, early_name, read_only=bool(args.early_db))
+    fixed_span = study_span(db, fixed["name"], read_only=False)
+    print(f"study wall times (first start to last result): {early_span:.0f} s early stopping, {fixed_span:.0f} s "
+          f"fixed strain; this invocation ran for {(early_session or 0) + fixed_session:.0f} s with load average "
+          f"{' '.join(load_before)} before and {' '.join(load_after)} after, threads {args.threads or os.cpu_count()}")
     not_converged = sum(1 for _, a, _ in pairs if a["status"] == "not_converged")
     if not_converged:
         print(f"{not_converged} early-stopping run(s) reached max_strain without converging: no saving there")
@@ -221,7 +240,25 @@ def main():
           f"({n * math.erfc(3 / math.sqrt(2)):.2f}); mean z^2 = {mean_z2:.2f}")
     print(f"largest |z| = {largest[0]:.2f} ({largest[2]} at C = {largest[1][c_i]:g}, K* = {largest[1][k_i]:g}); "
           f"Bonferroni threshold for a 5% family-wise test: {threshold:.2f}")
-    print("the results agree within error bars" if agree else "the results DISAGREE beyond their error bars")
+    # The quantities of one run move together, so the counts above are not independent; across points they are.
+    # Per quantity, sum z^2 over the points is chi^2 with one degree of freedom per point if the error bars are
+    # right; sqrt(mean z^2) is the factor by which the scatter exceeds the combined error bars.
+    print("calibration per quantity (independent across points): sqrt(mean z^2), chi^2 p-value")
+    worst = 1.0
+    for q in KEY_QUANTITIES:
+        values = [z for z, _, name in zs if name == q]
+        if not values:
+            continue
+        chi2 = sum(z * z for z in values)
+        p = chi2_survival(chi2, len(values))
+        worst = min(worst, p)
+        print(f"  {q:<9} {math.sqrt(chi2 / len(values)):.2f}  p = {p:.3g}  ({len(values)} points)")
+    if worst < 0.05 / len(KEY_QUANTITIES):
+        print("  the scatter exceeds the error bars beyond chance (Bonferroni over the quantities): the error bars "
+              "are too small, most likely those of the short early-stopped runs, whose stopping rule ends a run when "
+              "its error estimate happens to be small")
+    print("the results agree within error bars (no difference beyond the family-wise threshold)" if agree
+          else "the results DISAGREE beyond their error bars")
     print(f"databases and study files in {work}")
     return 0 if agree else 1
 
