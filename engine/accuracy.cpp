@@ -531,8 +531,8 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
                            "se_ref^2|));\n  bound = the largest |deviation| + {:g} error bars; "
                            "a setting is within a tolerance when its bound and that of every more accurate setting "
                            "are; the cheapest such is recommended;\n"
-                           "  cost: particle-steps (N x steps, load-free) and wall time (packing + shearing, summed "
-                           "over replicas); runs marked * reached max_strain first\n",
+                           "  cost: strain, particle-steps (N x steps, load-free) and wall time (packing + shearing), "
+                           "each summed over the point's runs (replicas); runs marked * reached max_strain first\n",
                            study.name, fmt::join(quantity_names, ", "), kAccuracySigmas);
       for (const AccuracyFamily& f : families) {
         json family{{"state", state_json(f.state, false)},

@@ -204,7 +204,7 @@ int main(int argc, char** argv) {
   CLI::App* transition = add_analysis("transition", "where P*(C) curves for different K* cross; regime exponents", true);
   CLI::App* sensitivity = add_analysis("sensitivity", "the paper's Figure 3 view around the reference state", false);
   CLI::App* balance = add_analysis("balance", "(W - Gamma)/W for every run; runs not closed within 3 error bars", false);
-  CLI::App* accuracy = add_analysis("accuracy", "wall time against deviation from the most accurate setting", false);
+  CLI::App* accuracy = add_analysis("accuracy", "cost (particle-steps, wall time) against deviation from the most accurate setting", false);
 
   SnapshotOptions snapshot_options;
   double snapshot_box = 10.0;

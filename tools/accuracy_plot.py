@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The cost-accuracy figure: for each state (a row) and numerical setting (a column), every setting's deviation from
-the most accurate one, in % with its combined error bar, against the wall time it took, one marker per quantity,
-with the 2% and 0.5% bands. Reads the JSON of `shearstudy analyze accuracy --json` (a file or standard input):
+the most accurate one, in % with its combined error bar, against the wall time it took (or, with --cost
+particle-steps, the work it needed, which does not depend on the machine's load), one marker per quantity, with the
+2% and 0.5% bands. Reads the JSON of `shearstudy analyze accuracy --json` (a file or standard input):
 
     build/shearstudy analyze accuracy --db results.sqlite --json | python3 tools/accuracy_plot.py --out accuracy.png
 
@@ -19,6 +20,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 MARKERS = {"P": "o", "sigma_xy": "s", "sigma_yy": "^", "Gamma": "D"}
 LABELS = {"P": "P*", "sigma_xy": "σxy*", "sigma_yy": "σyy*", "Gamma": "Γ*"}
@@ -34,7 +36,11 @@ def state_label(state):
     return f"C = {state['C']:g}, K* = {compact(state['kstar'])}, e = {state['restitution']:g}, μ = {state['mu']:g}"
 
 
-def plot_study(study, quantities, tolerances, out):
+COSTS = {"wall": ("wall_s", "wall time, s"), "particle-steps": ("particle_steps", "particle-steps (N x steps)")}
+
+
+def plot_study(study, quantities, tolerances, out, cost):
+    field, cost_label = COSTS[cost]
     families = [f for f in study["families"] if f["series"]]
     if not families:
         return False
@@ -54,12 +60,12 @@ def plot_study(study, quantities, tolerances, out):
                 continue
             for tolerance, shade in zip(sorted(tolerances, reverse=True), ("0.92", "0.82")):
                 ax.axhspan(-100 * tolerance, 100 * tolerance, color=shade, zorder=0)
-            rows = [row for row in series["rows"] if row["wall_s"]]
+            rows = [row for row in series["rows"] if row[field]]
             if not rows:
                 continue
             # Quantities side by side around each time, so that their error bars do not hide each other: a shift of
             # a fixed share of the axis's decades.
-            walls = [row["wall_s"] for row in rows]
+            walls = [row[field] for row in rows]
             decades = max(math.log10(max(walls) / min(walls)), 0.3)
             for k, q in enumerate(quantities):
                 xs, ys, es = [], [], []
@@ -67,7 +73,7 @@ def plot_study(study, quantities, tolerances, out):
                     d = row["quantities"][q]
                     if d["relative"] is None:
                         continue
-                    xs.append(row["wall_s"] * 10 ** (0.012 * decades * (k - (len(quantities) - 1) / 2)))
+                    xs.append(row[field] * 10 ** (0.012 * decades * (k - (len(quantities) - 1) / 2)))
                     ys.append(100 * d["relative"])
                     es.append(100 * (d["relative_err"] or 0.0))
                 ax.errorbar(xs, ys, yerr=es, fmt=MARKERS.get(q, "o"), ms=4, capsize=2, label=LABELS.get(q, q))
@@ -75,14 +81,20 @@ def plot_study(study, quantities, tolerances, out):
                 label = f"{row['value']:g}" + (" (ref)" if row["reference"] else "")
                 if row["not_converged"]:
                     label += "*"
-                ax.annotate(label, (row["wall_s"], 0), textcoords="offset points", xytext=(0, -14), ha="center",
+                ax.annotate(label, (row[field], 0), textcoords="offset points", xytext=(0, -14), ha="center",
                             fontsize=7)
             # Log time axis when the times span a decade or so; a narrow span reads better (and labels cleanly)
             # on a linear one.
-            if math.log10(max(walls) / min(walls)) > 0.5:
+            span = math.log10(max(walls) / min(walls))
+            if span > 0.5 or span < 0.02:
                 ax.set_xscale("log")
+                if span < 0.02:  # every setting cost the same (runs that all stopped at the same strain)
+                    ax.set_xlim(min(walls) / 2, max(walls) * 2)
+                ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+                ax.xaxis.set_minor_formatter(NullFormatter())
             ax.axhline(0, color="k", lw=0.5)
-            ax.set_xlabel("wall time, s")
+            ax.set_xlabel(cost_label)
             ax.set_ylabel("deviation, %")
             ax.set_title(f"{setting}: {state_label(family['state'])}", fontsize=8)
             recs = [f"{100 * rec['tolerance']:g}%: {rec['value']:g}" if rec["value"] is not None
@@ -102,6 +114,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("json", nargs="?", default="-", help="analyze accuracy --json output (default: stdin)")
     parser.add_argument("--out", default="accuracy.png")
+    parser.add_argument("--cost", choices=sorted(COSTS), default="wall",
+                        help="the x axis: wall time (default) or particle-steps")
     args = parser.parse_args()
     document = json.load(sys.stdin if args.json == "-" else open(args.json))
     studies = document["studies"]
@@ -111,7 +125,7 @@ def main():
         if len(studies) > 1:
             stem, ext = os.path.splitext(args.out)
             out = f"{stem}_{study['study']}{ext or '.png'}"
-        if plot_study(study, document["quantities"], document["tolerances"], out):
+        if plot_study(study, document["quantities"], document["tolerances"], out, args.cost):
             print(out)
             written += 1
     if written == 0:

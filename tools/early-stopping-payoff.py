@@ -5,6 +5,7 @@ agree within error bars.
 
     python3 tools/early-stopping-payoff.py [--study studies/paper-transition.json] [--kstar-max 1e4]
         [--dir DIR] [--threads N] [--early-db DB --early-study NAME]
+    python3 tools/early-stopping-payoff.py --work-only --early-db DB --early-study NAME
 
 Both variants run into DIR/payoff.sqlite (a fresh temporary directory by default) one after the other with
 build/shearstudy, unless --early-db names a database that already holds the early-stopping study (opened read-only).
@@ -13,6 +14,8 @@ fixed-strain runs cost what `shearstudy validate` estimates, since each runs to 
 The fixed-strain variant runs on another packing seed (base seed + 1000), so that the two results of a point come
 from independent runs and their difference has the error sqrt(se_a^2 + se_b^2); with the same seed the early run
 would be the first part of the fixed one and the test would be blind to a bias of stopping early.
+--work-only runs nothing: it reports the strain and particle-steps a finished early-stopping study saved, the
+fixed-strain work being exactly N x steps per unit strain x max_strain for each run.
 Agreement: z = (a - b) / sqrt(se_a^2 + se_b^2) per point and key quantity. The counts beyond 2 and 3 are printed
 beside their Gaussian expectation, and the results agree when the largest |z| stays below the Bonferroni threshold
 of a 5% family-wise test over all comparisons (the quantities of one run are correlated, so this is conservative).
@@ -129,6 +132,40 @@ def bonferroni_threshold(comparisons, alpha=0.05):
     return hi
 
 
+def work_only(args):
+    """The payoff in strain and particle-steps of a finished early-stopping study, without running its twin."""
+    if not args.early_db or not args.early_study:
+        sys.exit("early-stopping-payoff: --work-only needs --early-db and --early-study")
+    points = load(args.early_db, args.early_study, read_only=True)
+    finished = [p for p in points.values() if p["status"] in ("done", "not_converged") and p["strain"]]
+    k_i = POINT_COLUMNS.index("kstar")
+    max_i = POINT_COLUMNS.index("max_strain")
+    rows = {}
+    for key, p in points.items():
+        if p not in finished:
+            continue
+        fixed_work = p["particle_steps"] * key[max_i] / p["strain"]
+        e = rows.setdefault(key[k_i], [0, 0.0, 0.0, 0.0, 0.0, 0])
+        e[0] += 1
+        e[1] += p["strain"]
+        e[2] += key[max_i]
+        e[3] += p["particle_steps"]
+        e[4] += fixed_work
+        e[5] += p["status"] == "not_converged"
+    print(f"early stopping's payoff in work, {args.early_study} in {args.early_db} (fixed-strain work computed, not "
+          f"run): {len(finished)} finished points")
+    print(f"{'K*':>8} {'points':>6} {'strain':>8} {'fixed':>7} {'pt-steps':>10} {'fixed':>10} {'saved':>6} "
+          f"{'not conv.':>9}")
+    totals = [0, 0.0, 0.0, 0.0, 0.0, 0]
+    for k, e in sorted(rows.items()):
+        totals = [a + b for a, b in zip(totals, e)]
+        print(f"{k:>8g} {e[0]:>6} {e[1]:>8.0f} {e[2]:>7.0f} {e[3]:>10.3g} {e[4]:>10.3g} {e[4] / e[3]:>5.1f}x "
+              f"{e[5]:>9}")
+    print(f"{'all':>8} {totals[0]:>6} {totals[1]:>8.0f} {totals[2]:>7.0f} {totals[3]:>10.3g} {totals[4]:>10.3g} "
+          f"{totals[4] / totals[3]:>5.1f}x {totals[5]:>9}")
+    return 0
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--study", default=os.path.join(ROOT, "studies", "paper-transition.json"))
@@ -140,7 +177,12 @@ def main():
     parser.add_argument("--early-db", default=None,
                         help="read the early-stopping results from this database (read-only) instead of running them")
     parser.add_argument("--early-study", default=None, help="the early-stopping study's name in --early-db")
+    parser.add_argument("--work-only", action="store_true",
+                        help="run nothing: the fixed-strain work of each early-stopping run is N x its steps per unit "
+                             "strain x max_strain, exactly; no agreement check")
     args = parser.parse_args()
+    if args.work_only:
+        return work_only(args)
 
     with open(args.study) as f:
         study = json.load(f)
