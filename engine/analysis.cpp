@@ -87,6 +87,36 @@ std::vector<ZeroCrossing> zero_crossings(std::span<const double> x, std::span<co
   return out;
 }
 
+namespace {
+
+// The root in [x0, x1] of the polynomial through (xs, ds) (Lagrange form), given that it changes sign there
+// (it equals the linear interpolant's end values d0, d1). Bisection: robust, and 60 halvings reach round-off.
+double polynomial_root(std::span<const double> xs, std::span<const double> ds, double x0, double x1) {
+  auto value = [&](double x) {
+    double sum = 0.0;
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      double term = ds[i];
+      for (std::size_t j = 0; j < xs.size(); ++j)
+        if (j != i) term *= (x - xs[j]) / (xs[i] - xs[j]);
+      sum += term;
+    }
+    return sum;
+  };
+  double lo = x0, hi = x1;
+  const bool lo_up = value(lo) >= 0.0;
+  for (int it = 0; it < 60; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    if ((value(mid) >= 0.0) == lo_up) lo = mid;
+    else hi = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// The transformed difference of two values: ln a - ln b, or a - b.
+double difference(double a, double b, bool logarithmic) { return logarithmic ? std::log(a) - std::log(b) : a - b; }
+
+}  // namespace
+
 TransitionEstimate estimate_transition(std::span<const Curve> curves, const CrossingOptions& options) {
   // Finite points of each curve in increasing x; curves in increasing label.
   struct Clean {
@@ -131,29 +161,74 @@ TransitionEstimate estimate_transition(std::span<const Curve> curves, const Cros
       if (p.x.size() >= 2) pairs.push_back(std::move(p));
     }
 
+  // Whether the pair may be interpolated in logarithms over common points [first, last].
+  auto positive = [&](const Pair& p, std::size_t first, std::size_t last) {
+    for (std::size_t i = first; i <= last; ++i)
+      if (!(clean[p.a].points[p.ia[i]].y > 0.0) || !(clean[p.b].points[p.ib[i]].y > 0.0)) return false;
+    return true;
+  };
+  auto differences = [&](const Pair& p, bool logarithmic) {
+    std::vector<double> d(p.x.size());
+    for (std::size_t i = 0; i < d.size(); ++i)
+      d[i] = difference(clean[p.a].points[p.ia[i]].y, clean[p.b].points[p.ib[i]].y, logarithmic);
+    return d;
+  };
+
   TransitionEstimate out;
-  std::vector<std::size_t> crossing_pair, crossing_interval;
+  std::vector<std::size_t> crossing_pair;
   for (std::size_t q = 0; q < pairs.size(); ++q) {
     const Pair& p = pairs[q];
-    std::vector<double> d(p.x.size());
-    for (std::size_t i = 0; i < d.size(); ++i) d[i] = clean[p.a].points[p.ia[i]].y - clean[p.b].points[p.ib[i]].y;
-    for (const ZeroCrossing& z : zero_crossings(p.x, d)) {
+    // Sign changes do not depend on the transform (ln a - ln b and a - b have the same sign for a, b > 0).
+    const std::vector<double> d_linear = differences(p, false);
+    for (const ZeroCrossing& z : zero_crossings(p.x, d_linear)) {
+      const std::size_t i = z.interval;
+      const bool logarithmic = options.interpolation != Interpolation::linear && positive(p, i, i + 1);
+      const std::vector<double> d = logarithmic ? differences(p, true) : d_linear;
       Crossing c;
       c.curve_a = clean[p.a].index;
       c.curve_b = clean[p.b].index;
       c.label_a = clean[p.a].label;
       c.label_b = clean[p.b].label;
-      c.x_low = p.x[z.interval];
-      c.x_high = p.x[z.interval + 1];
-      c.x = z.x;
+      c.x_low = p.x[i];
+      c.x_high = p.x[i + 1];
+      c.interval = i;
+      c.logarithmic = logarithmic;
+      const std::array<double, 2> xi = {p.x[i], p.x[i + 1]};
+      const std::array<double, 2> di = {d[i], d[i + 1]};
+      c.x = zero_crossings(xi, di).front().x;
+
+      if (options.model_error) {
+        // The stencil i-1 .. i+2 within the common grid, kept to points where the transform is defined.
+        std::size_t first = i > 0 ? i - 1 : i, last = std::min(i + 2, p.x.size() - 1);
+        while (logarithmic && first < i && !positive(p, first, i)) ++first;
+        while (logarithmic && last > i + 1 && !positive(p, i + 1, last)) --last;
+        std::vector<double> alternatives;
+        auto polynomial = [&](std::size_t from, std::size_t to) {
+          const std::span<const double> xs(p.x.data() + from, to - from + 1);
+          const std::span<const double> ds(d.data() + from, to - from + 1);
+          alternatives.push_back(polynomial_root(xs, ds, p.x[i], p.x[i + 1]));
+        };
+        if (last - first + 1 == 4) polynomial(first, last);
+        if (first < i) polynomial(first, i + 1);
+        if (last > i + 1) polynomial(i, last);
+        if (alternatives.empty() && logarithmic && options.interpolation == Interpolation::automatic) {
+          const std::array<double, 2> dl = {d_linear[i], d_linear[i + 1]};
+          alternatives.push_back(zero_crossings(xi, dl).front().x);
+        }
+        if (alternatives.empty()) {
+          c.x_err_model = (c.x_high - c.x_low) / std::sqrt(12.0);
+        } else {
+          for (double alternative : alternatives) c.x_err_model = std::max(c.x_err_model, std::abs(alternative - c.x));
+        }
+      }
       out.crossings.push_back(c);
       crossing_pair.push_back(q);
-      crossing_interval.push_back(z.interval);
     }
   }
   if (out.crossings.empty()) return out;
 
-  // Joint resampling: one draw of every point of every curve per resample, shared by all pairs.
+  // Joint resampling: one draw of every point of every curve per resample, shared by all pairs. A draw that
+  // leaves a logarithmic crossing's values non-positive is interpolated linearly in that resample.
   const std::size_t n_resamples = static_cast<std::size_t>(std::max(options.resamples, 0));
   const std::size_t n_crossings = out.crossings.size();
   std::vector<double> resampled(n_resamples * n_crossings, kNaN);  // [resample][crossing]
@@ -167,10 +242,14 @@ TransitionEstimate estimate_transition(std::span<const Curve> curves, const Cros
     }
     for (std::size_t c = 0; c < n_crossings; ++c) {
       const Pair& p = pairs[crossing_pair[c]];
-      const std::size_t i = crossing_interval[c];
+      const std::size_t i = out.crossings[c].interval;
+      const std::array<double, 4> y = {draw[p.a][p.ia[i]], draw[p.b][p.ib[i]], draw[p.a][p.ia[i + 1]],
+                                       draw[p.b][p.ib[i + 1]]};
+      const bool logarithmic = out.crossings[c].logarithmic && std::all_of(y.begin(), y.end(), [](double v) {
+                                 return v > 0.0;
+                               });
       const std::array<double, 2> x = {p.x[i], p.x[i + 1]};
-      const std::array<double, 2> d = {draw[p.a][p.ia[i]] - draw[p.b][p.ib[i]],
-                                       draw[p.a][p.ia[i + 1]] - draw[p.b][p.ib[i + 1]]};
+      const std::array<double, 2> d = {difference(y[0], y[1], logarithmic), difference(y[2], y[3], logarithmic)};
       const auto z = zero_crossings(x, d);
       if (!z.empty()) resampled[r * n_crossings + c] = z.front().x;
     }
@@ -183,7 +262,8 @@ TransitionEstimate estimate_transition(std::span<const Curve> curves, const Cros
       if (!std::isnan(resampled[r * n_crossings + c])) found.push_back(resampled[r * n_crossings + c]);
     Crossing& crossing = out.crossings[c];
     crossing.probability = n_resamples ? static_cast<double>(found.size()) / static_cast<double>(n_resamples) : 0.0;
-    crossing.x_err = sample_stddev(found);
+    crossing.x_err_statistical = sample_stddev(found);
+    crossing.x_err = std::hypot(crossing.x_err_statistical, crossing.x_err_model);
     crossing.used = crossing.probability >= options.min_probability && std::isfinite(crossing.x_err);
     if (crossing.used) used.push_back(c);
   }
@@ -199,17 +279,20 @@ TransitionEstimate estimate_transition(std::span<const Curve> curves, const Cros
     if (out.crossings[c].x_err == 0.0) exact.push_back(out.crossings[c].x);
   if (!exact.empty()) {
     out.C_t = std::accumulate(exact.begin(), exact.end(), 0.0) / static_cast<double>(exact.size());
-    out.C_t_err = out.C_t_err_independent = 0.0;
+    out.C_t_err = out.C_t_err_statistical = out.C_t_err_model = out.C_t_err_independent = 0.0;
+    out.birge = kNaN;
     return out;
   }
-  double sum_w = 0.0, sum_wx = 0.0;
+  double sum_w = 0.0, sum_wx = 0.0, sum_w_model = 0.0;
   for (std::size_t c : used) {
     const double w = 1.0 / (out.crossings[c].x_err * out.crossings[c].x_err);
     sum_w += w;
     sum_wx += w * out.crossings[c].x;
+    sum_w_model += w * out.crossings[c].x_err_model;
   }
   out.C_t = sum_wx / sum_w;
   out.C_t_err_independent = 1.0 / std::sqrt(sum_w);
+  out.C_t_err_model = sum_w_model / sum_w;
   std::vector<double> combined;
   for (std::size_t r = 0; r < n_resamples; ++r) {
     double den = 0.0, num = 0.0;
@@ -222,7 +305,16 @@ TransitionEstimate estimate_transition(std::span<const Curve> curves, const Cros
     }
     if (den > 0.0) combined.push_back(num / den);
   }
-  out.C_t_err = sample_stddev(combined);
+  out.C_t_err_statistical = sample_stddev(combined);
+  if (used.size() >= 2) {
+    double chi2 = 0.0;
+    for (std::size_t c : used) {
+      const double r = out.crossings[c].x - out.C_t;
+      chi2 += r * r / (out.crossings[c].x_err * out.crossings[c].x_err);
+    }
+    out.birge = std::sqrt(chi2 / static_cast<double>(used.size() - 1));
+  }
+  out.C_t_err = std::hypot(out.C_t_err_statistical, out.C_t_err_model) * std::max(1.0, std::isfinite(out.birge) ? out.birge : 1.0);
   return out;
 }
 
@@ -858,10 +950,21 @@ json transition_family_json(const TransitionFamily& f) {
   }
   j["crossings"] = json::array();
   for (const Crossing& c : f.transition.crossings)
-    j["crossings"].push_back({{"kstar_a", c.label_a}, {"kstar_b", c.label_b}, {"C", c.x}, {"C_err", c.x_err},
-                              {"probability", c.probability}, {"interval", {c.x_low, c.x_high}}, {"used", c.used}});
+    j["crossings"].push_back({{"kstar_a", c.label_a},
+                              {"kstar_b", c.label_b},
+                              {"C", c.x},
+                              {"C_err", c.x_err},
+                              {"C_err_statistical", c.x_err_statistical},
+                              {"C_err_model", c.x_err_model},
+                              {"interpolation", c.logarithmic ? "log" : "linear"},
+                              {"probability", c.probability},
+                              {"interval", {c.x_low, c.x_high}},
+                              {"used", c.used}});
   j["C_t"] = {{"value", f.transition.C_t},
               {"err", f.transition.C_t_err},
+              {"err_statistical", f.transition.C_t_err_statistical},
+              {"err_model", f.transition.C_t_err_model},
+              {"birge", f.transition.birge},
               {"err_independent", f.transition.C_t_err_independent},
               {"spread", f.transition.spread},
               {"crossings_used", f.transition.used}};
@@ -893,17 +996,24 @@ void print_transition_family(std::ostream& out, const TransitionFamily& f, Quant
   if (t.crossings.empty()) {
     out << fmt::format("  no crossings of {}(C) between the K* curves\n", name);
   } else {
-    out << fmt::format("  crossings of {}(C)\n  {:>10} {:>10} {:>9} {:>9} {:>6}  {:<16} {}\n", name, "K*_a", "K*_b",
-                       "C", "err", "prob", "interval", "used");
+    out << fmt::format("  crossings of {}(C), interpolated in ln {} where positive; err = statistical (+) model\n"
+                       "  {:>10} {:>10} {:>9} {:>9} {:>9} {:>9} {:>6}  {:<16} {:<6} {}\n",
+                       name, name, "K*_a", "K*_b", "C", "err", "stat", "model", "prob", "interval", "interp", "used");
     for (const Crossing& c : t.crossings)
-      out << fmt::format("  {:>10g} {:>10g} {:>9.5f} {:>9} {:>6.3f}  {:<16} {}\n", c.label_a, c.label_b, c.x,
-                         num(c.x_err, 3), c.probability, fmt::format("[{:g}, {:g}]", c.x_low, c.x_high),
-                         c.used ? "yes" : "no");
+      out << fmt::format("  {:>10g} {:>10g} {:>9.5f} {:>9} {:>9} {:>9} {:>6.3f}  {:<16} {:<6} {}\n", c.label_a,
+                         c.label_b, c.x, num(c.x_err, 3), num(c.x_err_statistical, 3), num(c.x_err_model, 3),
+                         c.probability, fmt::format("[{:g}, {:g}]", c.x_low, c.x_high),
+                         c.logarithmic ? "log" : "linear", c.used ? "yes" : "no");
   }
   if (t.used > 0)
-    out << fmt::format("  C_t = {:.4f} +- {} (joint resampling; {} if the pairs were independent; spread {} of {} "
-                       "crossings)\n",
-                       t.C_t, num(t.C_t_err, 2), num(t.C_t_err_independent, 2), num(t.spread, 2), t.used);
+    out << fmt::format("  C_t = {:.4f} +- {} (statistical {} from joint resampling, {} if the pairs were "
+                       "independent; interpolation model {}; scaled by the Birge ratio {} of the crossings about "
+                       "C_t when above 1); spread {} of {} crossings\n",
+                       t.C_t, num(t.C_t_err, 2), num(t.C_t_err_statistical, 2), num(t.C_t_err_independent, 2),
+                       num(t.C_t_err_model, 2), num(t.birge, 3), num(t.spread, 2), t.used);
+  if (t.used > 0 && t.birge > 2.0)
+    out << "  the crossings disagree beyond their errors: the curves do not cross at one C (the crossing drifts "
+           "with K*, or the error bars are too small); C_t is then a summary, not a point\n";
   else
     out << "  C_t: no crossing reproduced by enough resamples\n";
 

@@ -47,43 +47,81 @@ struct ZeroCrossing {
 };
 std::vector<ZeroCrossing> zero_crossings(std::span<const double> x, std::span<const double> d);
 
+// How a crossing is placed between two grid points, and how far that placement can be trusted.
+//
+// Between grid points x_i and x_{i+1} the difference of two curves, d = T(y_a) - T(y_b), is interpolated
+// linearly and its root is the crossing. T is the logarithm when every value involved is positive (and the
+// interpolation allows it) and the identity otherwise: the pressure P* of stiff systems changes by decades
+// between neighbouring C, and only its logarithm is anywhere near linear there. Linear interpolation of P
+// itself puts such a crossing at the grid point where the stiff curve is small.
+//
+// Interpolation is a model, and its error is not in the error bars of the data. The model error of a crossing
+// is the largest shift of the root under the alternatives the grid supports: the polynomials of the same d
+// through the common grid points around the interval that see the curvature the straight line ignores (the
+// cubic through i-1 .. i+2, the quadratics through i-1 .. i+1 and i .. i+2, as far as the grid has those
+// points; one curvature estimate alone can vanish by accident, e.g. at an inflection of d). With only the
+// interval's two points, the
+// alternative is the other transform (linear interpolation of y itself, when ln y was used); with none at all
+// (two points, linear forced), the crossing is taken as uniform on its interval: (x_{i+1} - x_i) / sqrt(12).
+// Each shrinks as the grid is refined around the crossing, which is what `shearstudy refine` does. The model
+// error is estimated once, from the measured means, so on noisy curves it also holds some of their noise.
+enum class Interpolation {
+  automatic,    // logarithm when every value involved is positive, else linear
+  linear,       // always the values themselves
+  logarithmic,  // the logarithm; intervals with a value <= 0 fall back to linear
+};
+
 // The uncertainty of a crossing comes from resampling: every point of every curve is drawn from a Gaussian of
 // its mean and standard error, all curves at once (so that pairs which share a curve share its draws). A
-// crossing's error is the standard deviation of the resampled crossings found in the same grid interval, and
-// its probability is the share of resamples that have one there.
+// crossing's statistical error is the standard deviation of the resampled crossings found in the same grid
+// interval, and its probability is the share of resamples that have one there. Its error is the statistical
+// and the model error in quadrature.
 struct CrossingOptions {
   int resamples = 1000;
   std::uint64_t seed = 20240601;
   // A crossing enters C_t only if at least this share of the resamples reproduces it: crossings of curves
   // that coincide within their error bars come and go with the noise and locate nothing.
   double min_probability = 0.5;
+  Interpolation interpolation = Interpolation::automatic;
+  bool model_error = true;  // false: the error bars of the data only (for tests of the resampling)
 };
 
 struct Crossing {
   std::size_t curve_a = 0, curve_b = 0;  // indices into the given curves, label_a < label_b
   double label_a = 0.0, label_b = 0.0;   // their K*
   double x_low = 0.0, x_high = 0.0;      // the grid interval
+  std::size_t interval = 0;              // its index on the pair's common grid
+  bool logarithmic = false;              // interpolated in ln y
   double x = kAnalysisNaN;               // crossing of the measured curves
-  double x_err = kAnalysisNaN;           // std of the resampled crossings in the same interval (NaN if < 2)
+  double x_err_statistical = kAnalysisNaN;  // std of the resampled crossings in the same interval (NaN if < 2)
+  double x_err_model = 0.0;                 // the interpolation model's error (0 when not estimated)
+  double x_err = kAnalysisNaN;              // the two in quadrature
   double probability = 0.0;              // share of the resamples with a crossing in that interval
   bool used = false;                     // enters the combined estimate
 };
 
 // C_t is the inverse-variance weighted mean of the used crossings, x_j with weights w_j = 1 / x_err_j^2.
 // The pair crossings are not independent: with n curves there are n (n - 1) / 2 pairs but only n curves of
-// noise, and a curve's noise moves every crossing it takes part in. So C_t_err is the standard deviation of
-// the same weighted mean (fixed weights, over the used crossings present) across the joint resamples, which
-// carries every such correlation. C_t_err_independent = 1 / sqrt(sum w_j) is what treating the pairs as
-// independent would claim, and spread is the plain sample standard deviation of the used crossings: a
-// spread well above C_t_err says the curves do not cross at one point (a drifting transition, or a
-// systematic error that the error bars do not hold).
-// If any used crossing has x_err = 0 (noiseless curves) the weights are undefined: C_t is then the plain mean
-// of those crossings and both errors are 0.
+// noise, and a curve's noise moves every crossing it takes part in. So C_t_err_statistical is the standard
+// deviation of the same weighted mean (fixed weights, over the used crossings present) across the joint
+// resamples, which carries every such correlation. The model errors of crossings in the same interval come
+// from the same interpolation and are taken as fully correlated: C_t_err_model is their weighted mean.
+// C_t_err_independent = 1 / sqrt(sum w_j) is what treating the pairs as independent would claim, and spread is
+// the plain sample standard deviation of the used crossings. When the crossings scatter about C_t more than
+// their errors allow (Birge ratio birge = sqrt(sum w_j (x_j - C_t)^2 / (n - 1)) above 1), the curves do not
+// cross at one point (a crossing that drifts with K*, or error bars that are too small), and C_t_err is
+// scaled up by it, as the regime exponents are: C_t_err = sqrt(C_t_err_statistical^2 + C_t_err_model^2)
+// max(1, birge). (The pairs are correlated, so the ratio is approximate; with one crossing it is NaN.)
+// If any used crossing has x_err = 0 (noiseless curves, no model error) the weights are undefined: C_t is then
+// the plain mean of those crossings and every error is 0.
 struct TransitionEstimate {
   std::vector<Crossing> crossings;  // every pair (by label), every crossing, in increasing x per pair
   double C_t = kAnalysisNaN;
   double C_t_err = kAnalysisNaN;
+  double C_t_err_statistical = kAnalysisNaN;
+  double C_t_err_model = kAnalysisNaN;
   double C_t_err_independent = kAnalysisNaN;
+  double birge = kAnalysisNaN;
   double spread = kAnalysisNaN;
   std::size_t used = 0;
 };

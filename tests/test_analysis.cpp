@@ -77,10 +77,21 @@ TEST(ZeroCrossings, ZeroAtGridPointIsOneCrossingAndTouchingIsNone) {
 
 const std::vector<double> kGrid = {0.40, 0.50, 0.55, 0.60, 0.62, 0.65};
 
+// The options under which the crossing of straight lines y(C) is exact and only the data's noise counts: the
+// tests of the resampling use them.
+CrossingOptions linear_statistical_only() {
+  CrossingOptions options;
+  options.interpolation = Interpolation::linear;
+  options.model_error = false;
+  return options;
+}
+
 TEST(Crossing, StraightLinesCrossAtTheirIntersection) {
   const std::vector<Curve> curves = {curve_of(1e3, kGrid, [](double C) { return 2.0 - 3.0 * (C - 0.58); }, 0.01),
                                      curve_of(1e2, kGrid, [](double C) { return 2.0 + 5.0 * (C - 0.58); }, 0.01)};
-  const TransitionEstimate t = estimate_transition(curves);
+  CrossingOptions options;
+  options.interpolation = Interpolation::linear;
+  const TransitionEstimate t = estimate_transition(curves, options);
   ASSERT_EQ(t.crossings.size(), 1u);
   const Crossing& c = t.crossings[0];
   EXPECT_NEAR(c.x, 0.58, 1e-12);
@@ -103,10 +114,12 @@ TEST(Crossing, ResampledErrorMatchesLinearPropagation) {
   const double analytic = h * std::sqrt(di * di + dj * dj) * std::sqrt(2.0) * sigma / ((di - dj) * (di - dj));
   const std::vector<Curve> curves = {curve_of(1, kGrid, [](double C) { return 1.0 + 4.0 * (C - 0.58); }, sigma),
                                      curve_of(2, kGrid, [](double C) { return 1.0 - 2.0 * (C - 0.58); }, sigma)};
-  CrossingOptions options;
+  CrossingOptions options = linear_statistical_only();
   options.resamples = 4000;
   const TransitionEstimate t = estimate_transition(curves, options);
   ASSERT_EQ(t.crossings.size(), 1u);
+  EXPECT_EQ(t.crossings[0].x_err_model, 0.0);
+  EXPECT_EQ(t.crossings[0].x_err, t.crossings[0].x_err_statistical);
   EXPECT_NEAR(t.crossings[0].x_err / analytic, 1.0, 0.06) << t.crossings[0].x_err << " vs " << analytic;
   EXPECT_NEAR(t.C_t_err / analytic, 1.0, 0.06);
   EXPECT_NEAR(t.C_t_err_independent / analytic, 1.0, 0.06);
@@ -128,14 +141,17 @@ TEST(Crossing, CurvesThatCrossTwiceReportBothAndTheirSpread) {
   Curve other{2, {}};
   for (std::size_t i = 0; i < grid.size(); ++i) other.points.push_back({grid[i], bump[i], 0.01});
   const std::vector<Curve> curves = {flat, other};
-  const TransitionEstimate t = estimate_transition(curves);
+  const TransitionEstimate t = estimate_transition(curves, linear_statistical_only());
   ASSERT_EQ(t.crossings.size(), 2u);
   EXPECT_NEAR(t.crossings[0].x, 0.5, 1e-12);
   EXPECT_NEAR(t.crossings[1].x, 3.5, 1e-12);
   EXPECT_EQ(t.used, 2u);
-  // Two transitions three units apart are no single C_t: the spread says so, far above the error.
+  // Two transitions three units apart are no single C_t: the spread says so, far above the statistical error,
+  // and the Birge ratio carries it into C_t_err (two equal-weight crossings: C_t_err = spread / sqrt(2)).
   EXPECT_NEAR(t.spread, 3.0 / std::sqrt(2.0), 1e-9);
-  EXPECT_GT(t.spread, 50.0 * t.C_t_err);
+  EXPECT_GT(t.spread, 50.0 * t.C_t_err_statistical);
+  EXPECT_GT(t.birge, 50.0);
+  EXPECT_NEAR(t.C_t_err / (t.spread / std::sqrt(2.0)), 1.0, 0.15);
 }
 
 TEST(Crossing, PairsAreComparedOnTheirCommonGridOnly) {
@@ -153,7 +169,7 @@ TEST(Crossing, PointsWithoutAMeasurementAreIgnored) {
   Curve b = curve_of(2, kGrid, [](double C) { return 1.0 - 2.0 * (C - 0.58); }, 0.01);
   a.points[3].y = kAnalysisNaN;  // C = 0.60: the crossing interval becomes [0.55, 0.62]
   const std::vector<Curve> curves = {a, b};
-  const TransitionEstimate t = estimate_transition(curves);
+  const TransitionEstimate t = estimate_transition(curves, linear_statistical_only());
   ASSERT_EQ(t.crossings.size(), 1u);
   EXPECT_EQ(t.crossings[0].x_high, 0.62);
   EXPECT_NEAR(t.crossings[0].x, 0.58, 1e-12);
@@ -168,7 +184,7 @@ TEST(Transition, CombinedErrorMatchesScatterOfRepeatedExperiments) {
   const double sigma = 0.01;
   std::mt19937_64 engine(7);
   std::normal_distribution<double> noise(0.0, sigma);
-  CrossingOptions options;
+  CrossingOptions options = linear_statistical_only();
   options.resamples = 400;
   std::vector<double> C_t, reported, independent;
   for (int experiment = 0; experiment < 300; ++experiment) {
@@ -182,7 +198,7 @@ TEST(Transition, CombinedErrorMatchesScatterOfRepeatedExperiments) {
     const TransitionEstimate t = estimate_transition(curves, options);
     ASSERT_EQ(t.used, 6u);
     C_t.push_back(t.C_t);
-    reported.push_back(t.C_t_err);
+    reported.push_back(t.C_t_err_statistical);
     independent.push_back(t.C_t_err_independent);
   }
   const double truth = stddev_of(C_t);
@@ -190,6 +206,66 @@ TEST(Transition, CombinedErrorMatchesScatterOfRepeatedExperiments) {
   EXPECT_NEAR(mean_of(reported) / truth, 1.0, 0.12) << "truth " << truth;
   // The shared curves correlate the pairs: counting six independent crossings understates the error.
   EXPECT_LT(mean_of(independent), 0.85 * truth);
+}
+
+TEST(Crossing, LogarithmicInterpolationPlacesCrossingOfExponentialCurvesExactly) {
+  // Curves that change by decades between grid points, like P* of stiff systems near C_t: straight lines in
+  // ln y, so the logarithmic interpolant is exact and its cubic check agrees; linear interpolation of y is
+  // pulled towards the grid point where both curves are small, and its model error must say so.
+  auto steep = [](double C) { return 10.0 * std::exp(80.0 * (C - 0.583)); };
+  auto falling = [](double C) { return 10.0 * std::exp(-30.0 * (C - 0.583)); };
+  const std::vector<Curve> curves = {curve_of(1e6, kGrid, steep, 1e-6), curve_of(1e3, kGrid, falling, 1e-6)};
+  const TransitionEstimate log_t = estimate_transition(curves);
+  ASSERT_EQ(log_t.crossings.size(), 1u);
+  EXPECT_TRUE(log_t.crossings[0].logarithmic);
+  EXPECT_NEAR(log_t.crossings[0].x, 0.583, 1e-12);
+  EXPECT_LT(log_t.crossings[0].x_err_model, 1e-9);
+
+  CrossingOptions linear;
+  linear.interpolation = Interpolation::linear;
+  const TransitionEstimate lin_t = estimate_transition(curves, linear);
+  ASSERT_EQ(lin_t.crossings.size(), 1u);
+  const Crossing& c = lin_t.crossings[0];
+  EXPECT_FALSE(c.logarithmic);
+  EXPECT_GT(std::abs(c.x - 0.583), 0.005) << c.x;
+  EXPECT_LE(std::abs(c.x - 0.583), 2.0 * c.x_err_model) << c.x << " +- " << c.x_err_model;
+  EXPECT_NEAR(lin_t.C_t_err, lin_t.C_t_err_model, 1e-3 * lin_t.C_t_err);
+}
+
+TEST(Crossing, ModelErrorCoversTheInterpolationErrorAndShrinksWithTheGrid) {
+  // ln y = ln K* tanh((C - 0.573) / 0.03): every pair crosses at exactly 0.573, and ln y is curved there, so
+  // no interpolant is exact. On grids of spacing h, 2h/4 ... the crossing must lie within two model errors of
+  // the truth, and both the error and the model error fall as the grid is refined.
+  const double truth = 0.573;
+  double previous_error = 1.0, previous_model = 1.0;
+  for (double h : {0.05, 0.025, 0.0125}) {
+    std::vector<double> grid;
+    for (int i = 0; 0.40 + i * h <= 0.70 + 1e-9; ++i) grid.push_back(0.40 + i * h);
+    std::vector<Curve> curves;
+    for (double kstar : {1e2, 1e4})
+      curves.push_back(curve_of(kstar, grid, [&](double C) { return std::exp(std::log(kstar) * std::tanh((C - truth) / 0.03)); },
+                                1e-9));
+    const TransitionEstimate t = estimate_transition(curves);
+    ASSERT_EQ(t.used, 1u) << h;
+    const Crossing& c = t.crossings[0];
+    const double error = std::abs(c.x - truth);
+    EXPECT_LE(error, 2.0 * c.x_err_model) << "h " << h << ": " << c.x << " +- " << c.x_err_model;
+    EXPECT_LT(error, previous_error) << h;
+    EXPECT_LT(c.x_err_model, previous_model) << h;
+    EXPECT_NEAR(t.C_t_err, c.x_err_model, 1e-3 * c.x_err_model);
+    previous_error = error;
+    previous_model = c.x_err_model;
+  }
+}
+
+TEST(Crossing, TwoGridPointsWithoutAlternativeAreUniformOnTheirInterval) {
+  const std::vector<double> grid = {0.5, 0.6};
+  const std::vector<Curve> curves = {curve_of(1, grid, [](double C) { return C - 0.55; }, 1e-9),
+                                     curve_of(2, grid, [](double C) { return 0.55 - C; }, 1e-9)};
+  const TransitionEstimate t = estimate_transition(curves);  // values <= 0: linear, no stencil, no transform
+  ASSERT_EQ(t.crossings.size(), 1u);
+  EXPECT_NEAR(t.crossings[0].x, 0.55, 1e-12);
+  EXPECT_NEAR(t.crossings[0].x_err_model, 0.1 / std::sqrt(12.0), 1e-12);
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -339,7 +415,8 @@ TEST(Balance, ClosedWithinThreeErrorBars) {
 // Grid C x K* at the reference e and mu, plus scans of mu and e at the reference C and K*. The quantities are
 // functions with known answers:
 //   sigma_xy = 0.1 K*^s(C) (0.5 + mu) (1.7 - e), s = 0, 0, 0.5, 0.5, 1, 1 at C = 0.40, ..., 0.65
-//   P = (1 + (C - 0.58) log10 K*) (0.5 + mu) (1.7 - e): every pair of K* curves crosses at exactly C = 0.58
+//   P = K*^(C - 0.58) (0.5 + mu) (1.7 - e): ln P is linear in C, so every pair of K* curves crosses at exactly
+//   C = 0.58 under the logarithmic interpolation
 //   Gamma = W = sigma_xy, Gamma_f / Gamma = mu / (mu + 0.2), P_s / P = mu / (1 + mu), T_r / T and the contact
 //   share of sigma_yy constant. Every error is 1% of its value.
 
@@ -357,7 +434,7 @@ std::array<double, kQuantityCount> synthetic_quantities(const RunSpec& spec) {
   std::array<double, kQuantityCount> v{};
   auto set = [&](Quantity q, double x) { v[static_cast<std::size_t>(q)] = x; };
   const double sxy = 0.1 * std::pow(K, s) * factor;
-  const double P = (1.0 + (C - 0.58) * std::log10(K)) * factor;
+  const double P = std::pow(K, C - 0.58) * factor;
   set(Quantity::sigma_xy, sxy);
   set(Quantity::sigma_yx, sxy);
   set(Quantity::sigma_yy, 2.0 * sxy);
