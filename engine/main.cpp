@@ -14,6 +14,7 @@
 
 #include "engine/accuracy.h"
 #include "engine/analysis.h"
+#include "engine/refine.h"
 #include "engine/run_simulation.h"
 #include "engine/snapshot.h"
 #ifdef SHEARSTUDY_WITH_MPI
@@ -206,6 +207,30 @@ int main(int argc, char** argv) {
   CLI::App* balance = add_analysis("balance", "(W - Gamma)/W for every run; runs not closed within 3 error bars", false);
   CLI::App* accuracy = add_analysis("accuracy", "cost (particle-steps, wall time) against deviation from the most accurate setting", false);
 
+  RefineOptions refine_options;
+  std::string refine_study_out;
+  CLI::App* refine = app.add_subcommand(
+      "refine", "add C points where the transition is least certain, run them, repeat until C_t's error is small");
+  refine->add_option("--db", refine_options.db_path, "results database (SQLite) holding the study")->required();
+  refine->add_option("--study", refine_options.study, "study name")->required();
+  refine->add_option("--target", refine_options.target, "stop once C_t's error is at most this (default 0.005)")
+      ->check(positive_number());
+  refine->add_option("--budget", refine_options.budget_runs, "new runs at most, over all rounds (default 40)")
+      ->check(integer_in(1, 1000000));
+  refine->add_option("--max-rounds", refine_options.max_rounds, "rounds at most (default 8)")
+      ->check(integer_in(1, 1000));
+  refine->add_option("--points-per-round", refine_options.points_per_round, "new C values per round (default 2)")
+      ->check(integer_in(1, 100));
+  refine->add_option("--min-spacing", refine_options.min_spacing,
+                     "smallest distance of a new C from the existing ones (default 0.0025)")
+      ->check(number_in(1e-6, 0.5, "a number in [1e-6, 0.5]"));
+  refine->add_option("--quantity", refine_options.quantity, "quantity whose curves cross (default P)");
+  refine->add_option("--threads", refine_options.threads, "simulations at once (default: all cores)")
+      ->check(integer_in(1, 4096));
+  refine->add_option("--study-out", refine_study_out,
+                     "where the grown study file is written (default: DB-STEM.STUDY.refined.json beside the database)");
+  refine->add_flag("--quiet", refine_options.quiet, "print only each round's summary");
+
   SnapshotOptions snapshot_options;
   double snapshot_box = 10.0;
   bool no_png = false;
@@ -267,6 +292,10 @@ int main(int argc, char** argv) {
 #else
   if (run->parsed()) return run_study_command(run_options);
 #endif
+  if (refine->parsed()) {
+    if (!refine_study_out.empty()) refine_options.study_out = refine_study_out;
+    return refine_command(refine_options);
+  }
   if (validate->parsed()) return validate_study_command(validate_path);
   if (status->parsed()) return status_command(status_db);
   if (analyze->parsed()) {

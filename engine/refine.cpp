@@ -1,0 +1,312 @@
+// `shearstudy refine`: rounds of (analyse the transition, propose new C values, grow the study by a grid of
+// them, run it with the ordinary study runner). The study grows as a study file does when a user adds a grid:
+// same name and base settings, so the new points are ordinary runs of it and `shearstudy run` of the grown
+// study file (written before each round) reproduces the whole study.
+#include "engine/refine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/store.h"
+#include "engine/study.h"
+
+namespace shearstudy {
+
+namespace {
+
+using nlohmann::json;
+
+constexpr int kExitMet = 0;
+constexpr int kExitNotMet = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitInterrupted = 130;
+
+// New C values are rounded to this, so that a grown study file reads 0.59, 0.585, 0.5875.
+constexpr double kRounding = 1e-4;
+
+double rounded(double x) { return std::round(x / kRounding) * kRounding; }
+
+// A midpoint of [low, high] that keeps min_spacing from both ends, if the interval has room for one.
+std::optional<double> midpoint(double low, double high, double min_spacing) {
+  const double mid = rounded(0.5 * (low + high));
+  if (mid - low < min_spacing - 1e-12 || high - mid < min_spacing - 1e-12) return std::nullopt;
+  return mid;
+}
+
+struct Candidate {
+  double score = 0.0;
+  double C = 0.0;
+  std::string reason;
+};
+
+std::vector<Candidate> crossing_candidates(const TransitionFamily& family, double min_spacing) {
+  struct Interval {
+    double score = 0.0;
+    std::vector<std::string> pairs;
+    double model = 0.0;
+  };
+  std::map<std::pair<double, double>, Interval> intervals;
+  for (const Crossing& c : family.transition.crossings) {
+    if (!c.used || !(c.x_err > 0.0)) continue;
+    Interval& in = intervals[{c.x_low, c.x_high}];
+    in.score += c.x_err_model / (c.x_err * c.x_err);
+    in.model = std::max(in.model, c.x_err_model);
+    in.pairs.push_back(fmt::format("{:g}/{:g}", c.label_a, c.label_b));
+  }
+  std::vector<Candidate> out;
+  for (const auto& [range, in] : intervals) {
+    const auto C = midpoint(range.first, range.second, min_spacing);
+    if (!C || !(in.score > 0.0)) continue;
+    std::string pairs;
+    for (std::size_t i = 0; i < in.pairs.size() && i < 3; ++i) pairs += (i ? ", " : "") + in.pairs[i];
+    if (in.pairs.size() > 3) pairs += fmt::format(" and {} more", in.pairs.size() - 3);
+    out.push_back({in.score, *C,
+                   fmt::format("crossings of K* {} in [{:g}, {:g}], model error up to {:.2g}", pairs, range.first,
+                               range.second, in.model)});
+  }
+  std::sort(out.begin(), out.end(), [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+  return out;
+}
+
+std::vector<Candidate> regime_candidates(const TransitionFamily& family, double min_spacing) {
+  const QuantitySlopes* stress = nullptr;
+  for (const QuantitySlopes& s : family.slopes)
+    if (s.quantity == Quantity::sigma_xy) stress = &s;
+  std::vector<Candidate> out;
+  if (!stress) return out;
+  const RegimeSlope* previous = nullptr;
+  for (const RegimeSlope& r : stress->per_C) {
+    if (!r.regime || *r.regime == Regime::undetermined) continue;
+    if (previous && *previous->regime != *r.regime) {
+      if (const auto C = midpoint(previous->C, r.C, min_spacing))
+        out.push_back({r.C - previous->C, *C,
+                       fmt::format("regime boundary: sigma_xy is {} at C = {:g} and {} at C = {:g}",
+                                   regime_name(*previous->regime), previous->C, regime_name(*r.regime), r.C)});
+    }
+    previous = &r;
+  }
+  std::sort(out.begin(), out.end(), [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+  return out;
+}
+
+// The study's stored file, its replica count, and the grid keys of one of the family's runs.
+struct StudyFile {
+  std::int64_t id = 0;
+  json spec;
+  int replicas = 1;
+};
+
+std::optional<StudyFile> stored_study(Database& db, const std::string& name) {
+  Statement row = db.prepare("select id, spec from studies where name = ?");
+  row.bind(name);
+  if (!row.step()) return std::nullopt;
+  StudyFile out;
+  out.id = row.column_int64(0);
+  out.spec = json::parse(row.column_text(1));
+  out.replicas = out.spec.value("replicas", 1);
+  return out;
+}
+
+// Whether a run belongs to the family: equal in every point parameter but C and K*.
+bool in_family(const RunColumns& run, const RunColumns& fixed) {
+  for (const PointParameter& p : point_parameters()) {
+    if (p.name == "C" || p.name == "kstar") continue;
+    const auto a = parameter_values(run, p), b = parameter_values(fixed, p);
+    for (std::size_t i = 0; i < a.size(); ++i)
+      if (!(a[i] == b[i] || std::abs(a[i] - b[i]) <= 1e-9 * std::max(std::abs(a[i]), std::abs(b[i])))) return false;
+  }
+  return true;
+}
+
+// A grid holding the new C values at every K* of the family, every other grid key at the family's value (taken
+// from one of its runs, so that a family of an e or mu scan is grown in its own e or mu).
+std::optional<json> refinement_grid(Database& db, std::int64_t study_id, const TransitionFamily& family,
+                                    const std::vector<double>& Cs) {
+  Statement runs = db.prepare("select spec from runs where study_id = ? order by id");
+  runs.bind(study_id);
+  while (runs.step()) {
+    const RunSpec spec = run_spec_from_json(json::parse(runs.column_text(0)));
+    if (!in_family(columns_of(spec), family.fixed)) continue;
+    const json keys = run_spec_to_json(spec);
+    json grid = json::object();
+    for (const std::string& key : study_grid_keys())
+      if (keys.contains(key)) grid[key] = json::array({keys[key]});
+    grid["C"] = Cs;
+    grid["kstar"] = family.kstars;
+    return grid;
+  }
+  return std::nullopt;
+}
+
+std::string default_study_out(const RefineOptions& options) {
+  std::filesystem::path db(options.db_path);
+  return (db.parent_path() / fmt::format("{}.{}.refined.json", db.stem().string(), options.study)).string();
+}
+
+void write_atomically(const std::string& path, const std::string& text) {
+  const std::string temporary = path + ".tmp";
+  {
+    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
+    out << text;
+    out.close();
+    if (!out) throw std::runtime_error(fmt::format("cannot write {}", temporary));
+  }
+  std::error_code ec;
+  std::filesystem::rename(temporary, path, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot write {}: {}", path, ec.message()));
+}
+
+std::string bad_option(const RefineOptions& o) {
+  if (!(o.target > 0.0) || !std::isfinite(o.target)) return fmt::format("--target must be a positive number, got {}", o.target);
+  if (o.budget_runs < 1) return fmt::format("--budget must be at least 1 run, got {}", o.budget_runs);
+  if (o.max_rounds < 1) return fmt::format("--max-rounds must be at least 1, got {}", o.max_rounds);
+  if (o.points_per_round < 1) return fmt::format("--points-per-round must be at least 1, got {}", o.points_per_round);
+  if (!(o.min_spacing > 0.0) || !std::isfinite(o.min_spacing))
+    return fmt::format("--min-spacing must be a positive number, got {}", o.min_spacing);
+  if (o.threads < 0) return fmt::format("--threads must be 0 (every core) or a positive number, got {}", o.threads);
+  return {};
+}
+
+}  // namespace
+
+std::vector<RefinePoint> propose_refinement(const TransitionFamily& family, const RefineOptions& options) {
+  const std::vector<Candidate> crossings = crossing_candidates(family, options.min_spacing);
+  const std::vector<Candidate> regimes = regime_candidates(family, options.min_spacing);
+  std::vector<RefinePoint> out;
+  std::set<double> taken;
+  std::size_t i = 0, j = 0;
+  while (static_cast<int>(out.size()) < options.points_per_round && (i < crossings.size() || j < regimes.size())) {
+    // Alternate, crossing first; when one list runs out the other fills the round.
+    const bool crossing_turn = (out.size() % 2 == 0 && i < crossings.size()) || j >= regimes.size();
+    const Candidate& c = crossing_turn ? crossings[i++] : regimes[j++];
+    if (taken.insert(c.C).second) out.push_back({c.C, c.reason});
+  }
+  return out;
+}
+
+int refine_command(const RefineOptions& options) { return refine_command(options, StudyRunHooks{}); }
+
+int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
+  if (const std::string message = bad_option(options); !message.empty()) {
+    fmt::print(stderr, "shearstudy refine: {}\n", message);
+    return kExitUsage;
+  }
+  const auto quantity = quantity_from_name(options.quantity);
+  if (!quantity) {
+    fmt::print(stderr, "shearstudy refine: unknown quantity \"{}\" for --quantity\n", options.quantity);
+    return kExitUsage;
+  }
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(options.db_path, ec)) {
+    fmt::print(stderr, "shearstudy refine: no database \"{}\" (run the study first)\n", options.db_path);
+    return kExitUsage;
+  }
+  const std::string study_out = options.study_out.value_or(default_study_out(options));
+  int budget = options.budget_runs;
+  bool failures = false;
+
+  for (int round = 1;; ++round) {
+    // Analyse what the database holds now. The store is closed again before the runner opens its own.
+    std::optional<TransitionFamily> family;
+    std::optional<StudyFile> study;
+    std::optional<json> grid;
+    std::vector<RefinePoint> points;
+    try {
+      ResultsStore store(options.db_path);
+      study = stored_study(store.database(), options.study);
+      if (!study) {
+        fmt::print(stderr, "shearstudy refine: no study \"{}\" in {}\n", options.study, options.db_path);
+        return kExitUsage;
+      }
+      const auto all = load_grid_points(store.database(), options.study);
+      const auto families = analyze_transition(all, *quantity);
+      if (families.empty()) {
+        fmt::print(stderr, "shearstudy refine: study \"{}\" has no C x K* grid with two or more K* values\n",
+                   options.study);
+        return kExitUsage;
+      }
+      family = families.front();
+      const TransitionEstimate& t = family->transition;
+      if (!options.quiet || round == 1)
+        fmt::print("refine \"{}\" round {}: {} points over C = {:g} .. {:g}; C_t = {:.4f} +- {:.2g} (statistical "
+                   "{:.2g}, model {:.2g}, Birge ratio {:.3g}); target {:g}\n",
+                   options.study, round, family->points, family->Cs.front(), family->Cs.back(), t.C_t, t.C_t_err,
+                   t.C_t_err_statistical, t.C_t_err_model, t.birge, options.target);
+      if (t.used > 0 && t.C_t_err <= options.target) {
+        fmt::print("refine: target met: C_t = {:.4f} +- {:.2g} from {} crossings\n", t.C_t, t.C_t_err, t.used);
+        return failures ? kExitNotMet : kExitMet;
+      }
+      if (t.used > 0 && std::hypot(t.C_t_err_statistical, t.C_t_err_model) <= options.target) {
+        fmt::print("refine: target not met, and refining cannot meet it: the crossings scatter about C_t "
+                   "(spread {:.2g}, Birge ratio {:.3g}) more than their errors allow; they drift with K* or the "
+                   "runs' error bars are too small. C_t = {:.4f} +- {:.2g}\n",
+                   t.spread, t.birge, t.C_t, t.C_t_err);
+        return kExitNotMet;
+      }
+      if (round > options.max_rounds) {
+        fmt::print("refine: target not met after {} rounds: C_t = {:.4f} +- {:.2g}\n", options.max_rounds, t.C_t,
+                   t.C_t_err);
+        return kExitNotMet;
+      }
+      points = propose_refinement(*family, options);
+      const int runs_per_point = static_cast<int>(family->kstars.size()) * study->replicas;
+      const int affordable = budget / std::max(1, runs_per_point);
+      if (static_cast<int>(points.size()) > affordable) points.resize(static_cast<std::size_t>(affordable));
+      if (points.empty()) {
+        fmt::print("refine: target not met, {}: C_t = {:.4f} +- {:.2g}\n",
+                   affordable == 0 ? fmt::format("the budget is spent ({} runs left, a new C costs {})", budget,
+                                                 runs_per_point)
+                                   : fmt::format("no interval is left to refine at --min-spacing {:g}",
+                                                 options.min_spacing),
+                   t.C_t, t.C_t_err);
+        return kExitNotMet;
+      }
+      std::vector<double> Cs;
+      for (const RefinePoint& p : points) Cs.push_back(p.C);
+      std::sort(Cs.begin(), Cs.end());
+      grid = refinement_grid(store.database(), study->id, *family, Cs);
+      if (!grid) {
+        fmt::print(stderr, "shearstudy refine: no run of study \"{}\" belongs to its C x K* family\n", options.study);
+        return kExitUsage;
+      }
+      budget -= static_cast<int>(points.size()) * runs_per_point;
+    } catch (const std::exception& e) {
+      fmt::print(stderr, "shearstudy refine: {}\n", e.what());
+      return kExitNotMet;
+    }
+
+    for (const RefinePoint& p : points) fmt::print("  + C = {:g}: {}\n", p.C, p.reason);
+    json grown = study->spec;
+    grown["grids"].push_back(*grid);
+    try {
+      write_atomically(study_out, grown.dump(2) + "\n");
+    } catch (const std::exception& e) {
+      fmt::print(stderr, "shearstudy refine: {}\n", e.what());
+      return kExitUsage;
+    }
+    fmt::print("  running {} new runs (study file {})\n", static_cast<int>(points.size()) *
+                                                               static_cast<int>(family->kstars.size()) * study->replicas,
+               study_out);
+    std::fflush(stdout);
+    RunCommandOptions run;
+    run.study_path = study_out;
+    run.db_path = options.db_path;
+    run.threads = options.threads;
+    run.yes = true;
+    run.quiet = options.quiet;
+    const int status = run_study_command(run, hooks);
+    if (status == kExitInterrupted) return kExitInterrupted;
+    if (status == kExitUsage) return kExitUsage;
+    failures = failures || status != 0;
+  }
+}
+
+}  // namespace shearstudy
