@@ -75,6 +75,14 @@ RunCheckpoint RunCheckpoint::deserialize(const std::string& bytes) {
   return c;
 }
 
+double ledger_open_fraction(const Sample& s, const EnergyLedger& ledger) {
+  const double remainder = s[Quantity::E] - ledger.initial_energy - (ledger.work_input - ledger.dissipated());
+  const double scale = std::max({std::abs(ledger.work_input), ledger.dissipated(), std::abs(s[Quantity::E]),
+                                 std::abs(ledger.initial_energy)});
+  return scale > 0.0 ? std::abs(remainder) / scale : 0.0;
+}
+
+
 std::int64_t steps_per_sample(const RunSpec& spec, const Simulation& sim) {
   return std::max<std::int64_t>(1, std::llround(spec.sample_interval_strain / (sim.dt() * sim.box().shear_rate)));
 }
@@ -132,6 +140,19 @@ RunOutcome run_simulation(const RunSpec& spec, const RunControl& control) {
         out.samples.push_back(s);
         out.steps = sim->steps();
         out.strain = sim->strain();
+        out.shearing_seconds += seconds_since(chunk_start);
+        return out;
+      }
+      if (const double open = ledger_open_fraction(s, sim->ledger()); open > kUnstableLedgerFraction) {
+        out.end = RunEnd::failed;
+        out.error = fmt::format("unstable: the energy ledger is open by {:.3g} of the energy handled at step {} "
+                                "(strain {:.4g}; a healthy run stays below {:g}): the time step is too large for "
+                                "this scene, raise n_dt",
+                                open, sim->steps(), sim->strain(), kHealthyLedgerFraction);
+        out.samples.push_back(s);
+        out.steps = sim->steps();
+        out.strain = sim->strain();
+        out.ledger = sim->ledger();
         out.shearing_seconds += seconds_since(chunk_start);
         return out;
       }

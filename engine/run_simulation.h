@@ -23,8 +23,25 @@ enum class RunEnd {
   max_strain,     // reached the maximum strain first: stored as not converged, with honest error bars
   fixed_strain,   // ran to the strain it was asked for (simulate --strain)
   interrupted,    // stopped on request; the last checkpoint holds its state
-  failed,         // unstable (NaN or Inf) or could not be packed; see RunOutcome::error
+  failed,         // unstable (NaN or Inf, or the energy ledger blown open) or could not be packed; see error
 };
+
+// The energy-ledger check run after every sample: a run whose |E(t) - E(0) - integral (W - Gamma) dt| exceeds
+// kUnstableLedgerFraction of the largest energy it has handled (work input, dissipation, E(t), E(0)) has gone
+// numerically unstable and is stopped as failed, with the step. Healthy runs stay below kHealthyLedgerFraction:
+// measured at every sample, at most 0.032 over the 16 corner scenes of tests/test_hard_cases.cpp (early in a
+// dilute soft gas of 48 particles, when little energy has been handled; 1e-4 to 5e-3 by strain 2), 0.03 for the
+// dense strongly damped flow at the minimum n_dt. Unstable runs open it to 1 and beyond within a few samples
+// (1.2 at n_dt = 3; 130 for that damped flow at n_dt = 10), so the threshold keeps a factor 10 from both.
+inline constexpr double kHealthyLedgerFraction = 0.05;
+inline constexpr double kUnstableLedgerFraction = 0.5;
+
+// How far the energy ledger is open at a sample: |E(t) - E(0) - integral (W - Gamma) dt| over the largest energy
+// the run has handled. In a healthy run the remainder is the integrator's O(dt^2) error; an unstable
+// integration opens it long before anything becomes NaN: a dense, strongly damped flow below the minimum n_dt
+// books 130 times its work input as dissipation while E(t) stays bounded, and a time step too large for the
+// stiffest modes pumps in energy that no work paid for.
+double ledger_open_fraction(const Sample& s, const EnergyLedger& ledger);
 
 struct RunOutcome {
   RunEnd end = RunEnd::failed;

@@ -13,8 +13,10 @@
 #include <utility>
 #include <vector>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/run_simulation.h"
 #include "engine/study.h"
 #include "sim/packing.h"
 #include "sim/random.h"
@@ -180,6 +182,7 @@ struct MatrixRow {
   double overlap_limit = 0.0;
   double momentum = 0.0;          // largest relative peculiar momentum over the samples
   double ledger = 0.0;            // |remainder| / max(work input, dissipated) at the end
+  double ledger_worst = 0.0;      // the largest ledger_open_fraction over the samples (the instability check)
   double packing_seconds = 0.0;
   double shear_seconds = 0.0;
 };
@@ -190,14 +193,14 @@ std::vector<MatrixRow>& matrix_rows() {
 }
 
 void print_matrix_header() {
-  std::printf("%-6s %-5s %-4s %-5s %4s %7s %9s %7s %9s %9s %6s %6s\n", "K*", "C", "e", "mu", "N", "steps",
-              "max x_n/D", "bound", "|P|/m|u|", "ledger", "pack s", "shear s");
+  std::printf("%-6s %-5s %-4s %-5s %4s %7s %9s %7s %9s %9s %9s %6s %6s\n", "K*", "C", "e", "mu", "N", "steps",
+              "max x_n/D", "bound", "|P|/m|u|", "ledger", "worst", "pack s", "shear s");
 }
 
 void print_matrix_row(const MatrixRow& r) {
-  std::printf("%-6.0e %-5.2f %-4.1f %-5.2f %4zu %7lld %9.2e %7.3f %9.1e %9.1e %6.2f %6.2f\n", r.scene.kstar,
-              r.scene.volume_fraction, r.scene.restitution, r.scene.friction, r.particles,
-              static_cast<long long>(r.steps), r.max_overlap, r.overlap_limit, r.momentum, r.ledger,
+  std::printf("%-6.0e %-5.2f %-4.1f %-5.2f %4zu %7lld %9.2e %7.3f %9.1e %9.1e %9.1e %6.2f %6.2f\n",
+              r.scene.kstar, r.scene.volume_fraction, r.scene.restitution, r.scene.friction, r.particles,
+              static_cast<long long>(r.steps), r.max_overlap, r.overlap_limit, r.momentum, r.ledger, r.ledger_worst,
               r.packing_seconds, r.shear_seconds);
 }
 
@@ -250,6 +253,7 @@ TEST_P(HardCasesMatrix, CornerSceneShearsStablyWithClosedLedger) {
     ASSERT_TRUE(ids_are_a_permutation(p)) << "strain " << sim.strain();
     row.momentum = std::max(row.momentum, relative_peculiar_momentum(p));
     row.max_overlap = std::max(row.max_overlap, largest_overlap(p, sim.box()));
+    row.ledger_worst = std::max(row.ledger_worst, ledger_open_fraction(last, sim.ledger()));
   }
   row.steps = sim.steps();
   const EnergyLedger& ledger = sim.ledger();
@@ -266,6 +270,8 @@ TEST_P(HardCasesMatrix, CornerSceneShearsStablyWithClosedLedger) {
   EXPECT_LT(row.momentum, 1e-10);
   EXPECT_LT(row.max_overlap, row.overlap_limit);
   EXPECT_LT(row.ledger, 0.01);
+  // At no sample would run_simulation's instability check have stopped this run.
+  EXPECT_LT(row.ledger_worst, kHealthyLedgerFraction);
 }
 
 std::vector<CornerScene> corner_scenes() {
@@ -514,6 +520,32 @@ TEST(HardCases, FarBelowTheMinimumStepsPerContactADenseElasticSceneGainsEnergy) 
               100.0 * dense_elastic_energy_drift(kMinStepsPerContact), 100.0 * ledger);
   EXPECT_GT(drift, 0.10);
   EXPECT_GT(ledger, 0.10);
+}
+
+// A run whose time step is too large goes unstable; run_simulation stops it at the sample where the energy
+// ledger opens, stores the reason and the step, long before the maximum strain (n_dt = 3 bypasses the study
+// file's refusal of n_dt < 20, as a scene that is stiffer than its parameters say would). At the minimum n_dt
+// the strongly damped dense flow, the hardest scene for the ledger, is not flagged.
+TEST(HardCases, AnUnstableRunStopsAsFailedWithTheReasonAndTheStep) {
+  RunSpec unstable;
+  unstable.scene = reference_scene_at(3);
+  unstable.steady.max_strain = 20.0;
+  const RunOutcome failed = run_simulation(unstable);
+  std::printf("n_dt = 3: %s\n", failed.error.c_str());
+  EXPECT_EQ(failed.end, RunEnd::failed);
+  EXPECT_NE(failed.error.find("energy ledger"), std::string::npos) << failed.error;
+  EXPECT_NE(failed.error.find(fmt::format("at step {}", failed.steps)), std::string::npos) << failed.error;
+  EXPECT_GT(failed.steps, 0);
+  EXPECT_LT(failed.strain, 0.5 * unstable.steady.max_strain);
+
+  RunSpec damped;
+  damped.scene = reference_scene_at(kMinStepsPerContact);
+  damped.scene.restitution = 0.1;
+  damped.scene.friction = 0.0;
+  RunControl control;
+  control.fixed_strain = 2.0;
+  const RunOutcome healthy = run_simulation(damped, control);
+  EXPECT_EQ(healthy.end, RunEnd::fixed_strain) << healthy.error;
 }
 
 }  // namespace
