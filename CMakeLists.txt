@@ -67,6 +67,13 @@ target_compile_definitions(shearstudy_engine PUBLIC
 target_link_libraries(shearstudy_engine PUBLIC shearstudy_sim TBB::tbb Eigen3::Eigen SQLite::SQLite3
   nlohmann_json::nlohmann_json fmt::fmt CLI11::CLI11)
 target_compile_options(shearstudy_engine PRIVATE ${SHEARSTUDY_WARNINGS})
+# The results schema is compiled in (engine/store.cpp includes it as a raw string), so that the binary works
+# without the source tree; editing schemas/results.sql reconfigures and rebuilds.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/schemas/results.sql)
+file(READ ${CMAKE_SOURCE_DIR}/schemas/results.sql SHEARSTUDY_RESULTS_SCHEMA)
+file(CONFIGURE OUTPUT ${CMAKE_BINARY_DIR}/generated/results_schema.inc
+  CONTENT "R\"schema_sql(@SHEARSTUDY_RESULTS_SCHEMA@)schema_sql\"\n" @ONLY)
+target_include_directories(shearstudy_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
 
 add_executable(shearstudy engine/main.cpp)
 target_link_libraries(shearstudy PRIVATE shearstudy_engine)

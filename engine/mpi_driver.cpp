@@ -50,6 +50,7 @@
 
 #include "engine/run_simulation.h"
 #include "engine/study.h"
+#include "engine/writer_lock.h"
 #include "sim/simulation.h"
 
 namespace shearstudy {
@@ -174,58 +175,6 @@ class StopSignals {
   static constexpr std::array<int, 3> kSignals{SIGINT, SIGTERM, SIGUSR1};
   std::array<struct sigaction, 3> previous_{};
   struct sigaction previous_xfsz_ {};
-};
-
-// ---------------------------------------------------------------------------------------------------------
-// One writer per results store: the lock file protocol of study_runner.cpp's WriterLock (an exclusive flock(2)
-// on "<db>.lock", the holder's pid in it, removed by the holder), so that a one-process `run` and an MPI `run`
-// on one database refuse each other. The kernel drops the lock when its holder dies, even by kill -9.
-
-class WriterLock {
- public:
-  explicit WriterLock(const std::string& db_path) : path_(db_path + ".lock") {
-    for (;;) {
-      fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-      if (fd_ < 0)
-        throw StoreError(fmt::format("cannot create the lock file '{}' of results store '{}': {}", path_, db_path,
-                                     std::strerror(errno)));
-      if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-        const int error = errno;
-        char holder[32] = {};
-        const ssize_t n = ::pread(fd_, holder, sizeof holder - 1, 0);
-        std::string pid(holder, n > 0 ? static_cast<std::size_t>(n) : 0);
-        while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
-        ::close(fd_);
-        fd_ = -1;
-        if (error == EWOULDBLOCK)
-          throw StoreError(fmt::format("results store '{}' is being written by another `shearstudy run`{}; wait for "
-                                       "it to finish (or stop it with Ctrl-C), or use another --db",
-                                       db_path, pid.empty() ? "" : fmt::format(" (pid {})", pid)));
-        throw StoreError(fmt::format("cannot lock '{}' for results store '{}': {}", path_, db_path,
-                                     std::strerror(error)));
-      }
-      // The holder before us may have removed the file after we opened it: then lock the new one.
-      struct stat locked {}, named {};
-      if (::fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &named) == 0 && locked.st_dev == named.st_dev &&
-          locked.st_ino == named.st_ino)
-        break;
-      ::close(fd_);
-    }
-    const std::string pid = std::to_string(::getpid()) + "\n";
-    if (::ftruncate(fd_, 0) == 0) {
-      [[maybe_unused]] const ssize_t written = ::write(fd_, pid.data(), pid.size());
-    }
-  }
-  ~WriterLock() {
-    ::unlink(path_.c_str());
-    ::close(fd_);
-  }
-  WriterLock(const WriterLock&) = delete;
-  WriterLock& operator=(const WriterLock&) = delete;
-
- private:
-  std::string path_;
-  int fd_ = -1;
 };
 
 // ---------------------------------------------------------------------------------------------------------

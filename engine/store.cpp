@@ -279,16 +279,15 @@ std::string placeholders(int count) {
   return text;
 }
 
-std::string read_text_file(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::ostringstream text;
-  text << file.rdbuf();
-  if (!file) throw StoreError(fmt::format("cannot read the results schema '{}'", path));
-  return text.str();
-}
+// schemas/results.sql, compiled in by CMake (generated/results_schema.inc), so that the binary needs no source
+// tree; editing the file reconfigures and rebuilds.
+constexpr std::string_view kResultsSchema =
+#include "results_schema.inc"
+    ;
+constexpr std::string_view kResultsSchemaName = "schemas/results.sql";
 
 // The N of the schema's `pragma user_version = N` line (a statement, not a mention in a comment).
-int schema_version_of(const std::string& schema, const std::string& schema_path) {
+int schema_version_of(const std::string& schema) {
   std::istringstream lines(schema);
   std::string line;
   while (std::getline(lines, line)) {
@@ -298,7 +297,7 @@ int schema_version_of(const std::string& schema, const std::string& schema_path)
     constexpr std::string_view prefix = "pragmauser_version=";
     if (lower.starts_with(prefix)) return std::stoi(lower.substr(prefix.size()));
   }
-  throw StoreError(fmt::format("the results schema '{}' has no 'pragma user_version = N' line", schema_path));
+  throw StoreError(fmt::format("the results schema {} has no 'pragma user_version = N' line", kResultsSchemaName));
 }
 
 // An existing file that is not a results store is refused before the read-write open, which would switch it
@@ -435,6 +434,13 @@ bool schema_is_applied(Database& db, const std::string& schema, int file_version
   return schema_state(db, filled) == schema_state(fresh, filled);
 }
 
+bool table_exists(Database& db, std::string_view name) {
+  auto found = db.prepare("select count(*) from sqlite_master where type = 'table' and name = ?");
+  found.bind(name);
+  found.step();
+  return found.column_int64(0) > 0;
+}
+
 bool is_finished(std::string_view status) { return status == run_status::done || status == run_status::not_converged; }
 
 }  // namespace
@@ -498,9 +504,8 @@ ResultsStore::ResultsStore(const std::string& path, StoreOptions options)
 }
 
 void ResultsStore::apply_schema() {
-  const std::string schema_path = results_schema_path();
-  const std::string schema = read_text_file(schema_path);
-  const int file_version = schema_version_of(schema, schema_path);
+  const std::string schema(kResultsSchema);
+  const int file_version = schema_version_of(schema);
 
   // Opening a store that is up to date writes nothing: `status` and `analyze` then never wait for a study's
   // write lock, and a refused `run` (a changed base, another writer) leaves the file exactly as it was.
@@ -508,13 +513,15 @@ void ResultsStore::apply_schema() {
 
   // Inside the write lock, so that two processes creating the same store do not both see it empty.
   Transaction transaction(db_);
-  auto version = db_.prepare("pragma user_version");
-  version.step();
-  const std::int64_t db_version = version.column_int64(0);
+  const std::int64_t db_version = [&] {
+    auto version = db_.prepare("pragma user_version");  // finalized at once: a pending read blocks a drop
+    version.step();
+    return version.column_int64(0);
+  }();
   if (db_version > file_version)
     throw StoreError(fmt::format("results store '{}' has schema version {}, newer than version {} of {}: use the "
                                  "shearstudy that wrote it, or another database",
-                                 path(), db_version, file_version, schema_path));
+                                 path(), db_version, file_version, kResultsSchemaName));
   if (db_version == 0) {
     auto objects = db_.prepare("select count(*) from sqlite_master where name not like 'sqlite_%'");
     objects.step();
@@ -526,12 +533,25 @@ void ResultsStore::apply_schema() {
     // Migrations, one per version bump; the schema below then brings views and user_version up to date.
     // 1 -> 2: the quantity contact_time_number (a column of samples; results rows need nothing).
     if (db_version < 2) db_.exec("alter table samples add column contact_time_number real");
-    if (file_version > 2)
+    // 2 -> 3: the analyses kind 'accuracy' in a CHECK constraint, which SQLite cannot alter: the table is
+    // renamed here, made anew by the schema below, refilled and dropped.
+    if (db_version < 3 && table_exists(db_, "analyses")) db_.exec("alter table analyses rename to analyses_before_v3");
+    if (file_version > 3)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));
   }
   db_.exec(schema);
+  if (table_exists(db_, "analyses_before_v3")) {
+    std::string columns;
+    {
+      auto names = db_.prepare("select name from pragma_table_info('analyses_before_v3')");
+      while (names.step()) columns += (columns.empty() ? "\"" : ", \"") + names.column_text(0) + "\"";
+    }  // finalized: a pending statement would lock the table against the drop
+    db_.exec(fmt::format("insert into analyses ({0}) select {0} from analyses_before_v3; drop table analyses_before_v3;",
+                         columns));
+    db_.exec(schema);  // the index went with the renamed table
+  }
   fill_quantities(db_);
   transaction.commit();
 }

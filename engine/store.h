@@ -1,5 +1,5 @@
 // The SQLite results store: studies, runs, per-quantity results, downsampled time series and checkpoints.
-// schemas/results.sql is the only definition of the database; ResultsStore applies it at every open and
+// schemas/results.sql is the only definition of the database (compiled in); ResultsStore applies it at open and
 // writes the rows. Database, Statement and Transaction are thin RAII wrappers over the SQLite C API, in the
 // spirit of Nix's SQLite layer: WAL, foreign keys and a busy timeout at open, chained binding, and
 // transactions that roll back unless committed.
@@ -283,7 +283,8 @@ class ResultsStore {
   std::mutex mutex_;
 };
 
-// Where the schema is read from: SHEARSTUDY_SOURCE_DIR "/schemas/results.sql".
+// The schema's source file, SHEARSTUDY_SOURCE_DIR "/schemas/results.sql". The store does not read it: CMake
+// compiles it in. Tests read it to check the compiled-in copy against the file.
 std::string results_schema_path();
 
 // The JSON text in the one form the store keys runs by (nlohmann::json's dump: sorted keys, no spaces,

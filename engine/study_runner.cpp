@@ -42,6 +42,7 @@
 #include <oneapi/tbb/task_arena.h>
 
 #include "engine/store.h"
+#include "engine/writer_lock.h"
 #include "engine/study.h"
 #include "sim/simulation.h"
 
@@ -185,65 +186,6 @@ class StopSignals {
   struct sigaction previous_int_ {};
   struct sigaction previous_term_ {};
   struct sigaction previous_xfsz_ {};
-};
-
-// ---------------------------------------------------------------------------------------------------------
-// One writer per results store. Two `run`s on one database would each take the other's running runs for
-// what a killed process left (recover_stale_runs) and run them twice, so a `run` holds an exclusive flock(2)
-// on "<db>.lock" while it writes and a second one is refused. The kernel drops the lock when its holder dies,
-// even by kill -9, so no stale lock outlives a crash. The holder removes the file as it lets go; a taker
-// checks that the file it locked is still the one at the path, so that removal races no one.
-
-class WriterLock {
- public:
-  explicit WriterLock(const std::string& db_path) : path_(db_path + ".lock") {
-    for (;;) {
-      fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-      if (fd_ < 0)
-        throw StoreError(fmt::format("cannot create the lock file '{}' of results store '{}': {}", path_, db_path,
-                                     std::strerror(errno)));
-      if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-        const int error = errno;
-        const std::string holder = read_holder();
-        ::close(fd_);
-        fd_ = -1;
-        if (error == EWOULDBLOCK)
-          throw StoreError(fmt::format("results store '{}' is being written by another `shearstudy run`{}; wait for "
-                                       "it to finish (or stop it with Ctrl-C), or use another --db",
-                                       db_path, holder.empty() ? "" : fmt::format(" (pid {})", holder)));
-        throw StoreError(fmt::format("cannot lock '{}' for results store '{}': {}", path_, db_path,
-                                     std::strerror(error)));
-      }
-      struct stat locked {}, named {};
-      if (::fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &named) == 0 && locked.st_dev == named.st_dev &&
-          locked.st_ino == named.st_ino)
-        break;
-      ::close(fd_);  // the holder before us removed the file after we opened it: lock the new one
-    }
-    // The holder's pid, for the message of a refused `run`.
-    const std::string pid = std::to_string(::getpid()) + "\n";
-    if (::ftruncate(fd_, 0) == 0) {
-      [[maybe_unused]] const ssize_t written = ::write(fd_, pid.data(), pid.size());
-    }
-  }
-  ~WriterLock() {
-    ::unlink(path_.c_str());
-    ::close(fd_);
-  }
-  WriterLock(const WriterLock&) = delete;
-  WriterLock& operator=(const WriterLock&) = delete;
-
- private:
-  std::string read_holder() const {
-    char buffer[32] = {};
-    const ssize_t n = ::pread(fd_, buffer, sizeof buffer - 1, 0);
-    std::string text(buffer, n > 0 ? static_cast<std::size_t>(n) : 0);
-    while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
-    return text;
-  }
-
-  std::string path_;
-  int fd_ = -1;
 };
 
 // ---------------------------------------------------------------------------------------------------------

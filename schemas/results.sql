@@ -1,5 +1,6 @@
 -- The results database of shearstudy: the ONE definition of its tables and views.
--- engine/store.cpp reads this file at run time and applies it in one transaction at every open; it also works
+-- CMake compiles this file into the binary (engine/store.cpp), which applies it in one transaction at every
+-- open that finds the database out of date; it also works
 -- by hand: `sqlite3 new.sqlite < schemas/results.sql` makes an empty store. It must stay idempotent (if not
 -- exists, views dropped and recreated) and must not contain begin/commit: the caller owns the transaction.
 -- WAL mode and foreign keys are connection settings, set by the code at open, not here.
@@ -498,4 +499,4 @@ group by p.study_id,
   p.diameter, p.shear_rate;
 -- END GENERATED
 
-pragma user_version = 2;
+pragma user_version = 3;

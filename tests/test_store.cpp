@@ -4,6 +4,7 @@
 #include "engine/store.h"
 
 #include <gtest/gtest.h>
+#include <fmt/format.h>
 #include <sqlite3.h>
 #include <unistd.h>
 
@@ -647,6 +648,45 @@ TEST_F(ResultsStoreTest, MigratesAVersionOneStoreToTheCurrentSchema) {
   Database db(db_path(), std::chrono::milliseconds(0));
   EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
   EXPECT_EQ(count(db, "select count(*) from pragma_table_info('samples') where name = 'contact_time_number'"), 1);
+}
+
+TEST_F(ResultsStoreTest, MigratesAVersionTwoStoreWhoseAnalysesLackTheAccuracyKind) {
+  // Version 2 stores made before `analyze accuracy` have an analyses table whose CHECK refuses that kind.
+  std::int64_t study = 0;
+  {
+    ResultsStore store(db_path());
+    study = store.register_study("s", R"({"name": "s"})", "{}");
+  }
+  {
+    Database db(db_path(), std::chrono::milliseconds(0));
+    std::string old_sql;
+    {
+      Statement sql = db.prepare("select sql from sqlite_master where name = 'analyses'");
+      ASSERT_TRUE(sql.step());
+      old_sql = sql.column_text(0);
+    }
+    const std::string kind = ", 'accuracy'";
+    ASSERT_NE(old_sql.find(kind), std::string::npos) << old_sql;
+    old_sql.erase(old_sql.find(kind), kind.size());
+    db.exec("drop table analyses");
+    db.exec(old_sql);
+    db.exec("create index analyses_by_study on analyses(study_id, kind, id)");
+    db.exec(fmt::format("insert into analyses (kind, study_id, result, code_version) values ('balance', {}, '{{}}', "
+                        "'old')",
+                        study));
+    db.exec("pragma user_version = 2");
+    EXPECT_ANY_THROW(db.exec(fmt::format(
+        "insert into analyses (kind, study_id, result, code_version) values ('accuracy', {}, '{{}}', 'x')", study)));
+  }
+  { ResultsStore store(db_path()); }
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
+  EXPECT_EQ(count(db, "select count(*) from analyses where kind = 'balance' and code_version = 'old'"), 1);
+  db.exec(fmt::format("insert into analyses (kind, study_id, result, code_version) values ('accuracy', {}, '{{}}', "
+                      "'x')",
+                      study));
+  EXPECT_EQ(count(db, "select count(*) from sqlite_master where name = 'analyses_by_study'"), 1);
+  EXPECT_EQ(count(db, "select count(*) from sqlite_master where name = 'analyses_before_v3'"), 0);
 }
 
 }  // namespace

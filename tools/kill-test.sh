@@ -63,10 +63,12 @@ if (( reference_status != 0 && reference_status != 1 )); then
   exit 1
 fi
 
-# Kill moments uniform in [10 ms, reference time / KILLS]: about half the study is done when the kills end,
-# so that every kill lands on a running process, at any phase (start-up, mid-run, checkpoint, commit).
+# Kill moments uniform in [10 ms, reference time / (2 KILLS)]: about a quarter of the study is done when the
+# kills end, so that every kill lands on a running process, at any phase (start-up, mid-run, checkpoint,
+# commit), even when the machine runs the restarts faster than it ran the timed reference (a shared machine's
+# load changes by a factor 2 within a minute).
 RANDOM=$seed
-window_ms=$(( reference_ms / (kills > 0 ? kills : 1) ))
+window_ms=$(( reference_ms / (2 * (kills > 0 ? kills : 1)) ))
 (( window_ms > 20 )) || window_ms=20
 landed=0 missed=0 with_checkpoints=0 attempts=0
 db=$work/killed.sqlite
