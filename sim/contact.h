@@ -62,8 +62,6 @@ template <class Model, bool Sample>
 ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesEdwardsBox& box,
                                    const ContactConstants& k, double now = 0.0) {
   ContactSums sums;
-  const std::size_t pairs = list.size();
-  const std::uint32_t* first = list.first.data();
   const std::uint32_t* second = list.second.data();
   const double* x = p.x.data();
   const double* y = p.y.data();
@@ -95,41 +93,52 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   // branch here would be mispredicted often.
   // Raw pointers, hoisted: the byte stores below may alias anything, so members would be reloaded each pair.
   std::uint32_t* touching_pair = list.touching_pair.data();
+  std::uint32_t* touching_i = list.touching_i.data();
+  std::uint32_t* touching_j = list.touching_j.data();
   double* touching_rx = list.touching_rx.data();
   double* touching_ry = list.touching_ry.data();
   double* touching_rz = list.touching_rz.data();
   double* touching_r2 = list.touching_r2.data();
   std::uint8_t* touching_fresh = list.touching_fresh.data();
   std::uint8_t* in_contact = list.in_contact.data();
+  const std::uint32_t* row_start = list.row_start.data();
+  const std::size_t rows = list.row_start.empty() ? 0 : list.row_start.size() - 1;
   const LeesEdwardsBox image = box;
   std::size_t touching = 0;
-  for (std::size_t pair = 0; pair < pairs; ++pair) {
-    const std::uint32_t i = first[pair];
-    const std::uint32_t j = second[pair];
-    double rx = x[i] - x[j], ry = y[i] - y[j], rz = z[i] - z[j];
-    image.minimum_image_in_box(rx, ry, rz);
-    const double r2 = rx * rx + ry * ry + rz * rz;
-    const double contact_distance = radius[i] + radius[j];
-    const bool is_touching = r2 < contact_distance * contact_distance;
-    touching_pair[touching] = static_cast<std::uint32_t>(pair);
-    touching_rx[touching] = rx;
-    touching_ry[touching] = ry;
-    touching_rz[touching] = rz;
-    touching_r2[touching] = r2;
-    if constexpr (Model::needs_contact_flags) {
-      const bool was_touching = in_contact[pair];
-      touching_fresh[touching] = !was_touching;
-      in_contact[pair] = is_touching;
-      if constexpr (Model::needs_contact_time) {
-        // A contact's duration runs from the first evaluation that sees it touch to the first that does not.
-        if (is_touching && !was_touching) list.contact_start[pair] = now;
-        if (!is_touching && was_touching) {
-          ++sums.ended_contacts;
-          sums.ended_contact_time += now - list.contact_start[pair];
+  // By rows of the list (pairs sorted by first): particle i is loaded once for all its pairs.
+  for (std::size_t row = 0; row < rows; ++row) {
+    const auto i = static_cast<std::uint32_t>(row);
+    const double xi = x[i], yi = y[i], zi = z[i], ri = radius[i];
+    const std::uint32_t row_end = row_start[row + 1];
+    for (std::uint32_t pair = row_start[row]; pair < row_end; ++pair) {
+      const std::uint32_t j = second[pair];
+      double rx = xi - x[j], ry = yi - y[j], rz = zi - z[j];
+      image.minimum_image_in_box(rx, ry, rz);
+      const double r2 = rx * rx + ry * ry + rz * rz;
+      const double contact_distance = ri + radius[j];
+      const bool is_touching = r2 < contact_distance * contact_distance;
+      touching_pair[touching] = pair;
+      touching_i[touching] = i;
+      touching_j[touching] = j;
+      touching_rx[touching] = rx;
+      touching_ry[touching] = ry;
+      touching_rz[touching] = rz;
+      touching_r2[touching] = r2;
+      if constexpr (Model::needs_contact_flags) {
+        const bool was_touching = in_contact[pair];
+        touching_fresh[touching] = !was_touching;
+        in_contact[pair] = is_touching;
+        if constexpr (Model::needs_contact_time) {
+          // A contact's duration runs from the first evaluation that sees it touch to the first that does not.
+          if (is_touching && !was_touching) list.contact_start[pair] = now;
+          if (!is_touching && was_touching) {
+            ++sums.ended_contacts;
+            sums.ended_contact_time += now - list.contact_start[pair];
+          }
         }
       }
+      touching += is_touching;
     }
-    touching += is_touching;
   }
 
   // Pass 2 over the touching pairs, in blocks: gather each contact's inputs into contiguous arrays, evaluate the
@@ -157,7 +166,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
 
     for (std::size_t b = 0; b < count; ++b) {
       const std::uint32_t pair = touching_pair[block + b];
-      const std::uint32_t i = first[pair], j = second[pair];
+      const std::uint32_t i = touching_i[block + b], j = touching_j[block + b];
       radius_i[b] = radius[i];
       radius_j[b] = radius[j];
       if constexpr (Model::needs_dashpot) {
@@ -264,7 +273,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
 
     // Scatter. Contacts come sorted by i, so i's share is summed in registers until i changes: no chain of
     // stores and reloads through fx[i].
-    std::uint32_t current = first[touching_pair[block]];
+    std::uint32_t current = touching_i[block];
     double sum_fx = 0.0, sum_fy = 0.0, sum_fz = 0.0, sum_tx = 0.0, sum_ty = 0.0, sum_tz = 0.0;
     auto flush = [&] {
       fx[current] += sum_fx;
@@ -280,7 +289,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     };
     for (std::size_t b = 0; b < count; ++b) {
       const std::uint32_t pair = touching_pair[block + b];
-      const std::uint32_t i = first[pair], j = second[pair];
+      const std::uint32_t i = touching_i[block + b], j = touching_j[block + b];
       if (i != current) {
         flush();
         current = i;

@@ -154,10 +154,8 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
   in_contact.assign(keep_contacts ? first.size() : 0, 0);
   contact_start.assign(keep_contact_start ? first.size() : 0, 0.0);
   if (keep_contacts && !history.empty()) {
-    // Row start of each first particle in the new list, then a short scan of that row per surviving contact.
-    std::vector<std::uint32_t> row_start(n + 1, 0);
-    for (std::uint32_t i : first) ++row_start[i + 1];
-    for (std::size_t i = 0; i < n; ++i) row_start[i + 1] += row_start[i];
+    // A short scan of the first particle's row per surviving contact.
+    size_scratch(n);
     for (const History& h : history) {
       for (std::uint32_t k = row_start[h.first]; k < row_start[h.first + 1]; ++k) {
         if (second[k] != h.second) continue;
@@ -182,7 +180,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     }
   }
 
-  size_scratch();
+  size_scratch(n);
 
   std::fill(p.drift_x.begin(), p.drift_x.end(), 0.0);
   std::fill(p.drift_y.begin(), p.drift_y.end(), 0.0);

@@ -28,9 +28,13 @@ struct NeighborList {
   std::vector<double> contact_start;
   // Dashpot coefficient C_n of each pair, 2 zeta sqrt(m_eff K_n); kept only when e < 1.
   std::vector<double> damping;
-  // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step,
-  // their branch vectors, and whether each has just come into contact.
-  std::vector<std::uint32_t> touching_pair;
+  // Where each particle's pairs start: the pairs of first particle i are row_start[i] .. row_start[i + 1]
+  // (derived from first, so never saved). The force loop walks the list by rows and loads particle i once.
+  std::vector<std::uint32_t> row_start;
+  // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step, their
+  // two particles (so the gather needs no second indirection), their branch vectors, and whether each has just
+  // come into contact.
+  std::vector<std::uint32_t> touching_pair, touching_i, touching_j;
   std::vector<double> touching_rx, touching_ry, touching_rz, touching_r2;
   std::vector<std::uint8_t> touching_fresh;
   double time_since_build = 0.0;  // gammadot * (time since build) is the strain the affine stretch is bounded by
@@ -38,11 +42,15 @@ struct NeighborList {
   std::int64_t builds = 0;
 
   std::size_t size() const { return first.size(); }
-  // Sizes the force loop's scratch arrays to the pair list (after a build or a restore).
-  void size_scratch() {
+  // Derives row_start from first and sizes the force loop's scratch arrays to the pair list, for particles
+  // 0 .. particles - 1 (after a build or a restore).
+  void size_scratch(std::size_t particles) {
     for (auto* v : {&touching_rx, &touching_ry, &touching_rz, &touching_r2}) v->resize(first.size());
-    touching_pair.resize(first.size());
+    for (auto* v : {&touching_pair, &touching_i, &touching_j}) v->resize(first.size());
     touching_fresh.resize(first.size());
+    row_start.assign(particles + 1, 0);
+    for (std::uint32_t i : first) ++row_start[i + 1];
+    for (std::size_t i = 0; i < particles; ++i) row_start[i + 1] += row_start[i];
   }
 
   // True when the list may miss a contact: see the header comment.

@@ -98,70 +98,108 @@ std::int64_t Simulation::steps_per_unit_strain() const {
   return std::llround(1.0 / (dt() * box_.shear_rate));
 }
 
-template <class Model, bool SampleNow>
-void Simulation::step(ContactSums& sums) {
+// One pass over the particles: the second half kick of the step before (when finish_previous; its kinetic power
+// is returned for the ledger), then the first half kick of this step, the prediction for the dashpot, the drift
+// and the wrap. Fusing the two kicks, which use the same forces, halves the passes over the particle arrays: in a
+// large box those arrays live in main memory and the passes cost more than the contact loop.
+// The kick solves du'/dt = a - gammadot u'_y x_hat exactly for a constant a; the drift integrates the mean flow
+// at the mid-point height. It also finds the two largest peculiar displacements since the list was built: no
+// pair's separation can have changed by more than their sum.
+template <class Model, bool FinishPrevious>
+double Simulation::kick_and_drift() {
   Particles& p = particles_;
   const std::size_t n = p.size();
   const double dt = constants_.contact.dt;
   const double h = 0.5 * dt;
   const double gd = box_.shear_rate;
-  box_.advance(dt);
-
-  // First half kick, prediction for the dashpot, drift, wrap. The kick solves du'/dt = a - gammadot u'_y x_hat
-  // exactly for a constant a; the drift integrates the mean flow at the mid-point height.
-  // The two largest peculiar displacements: no pair's separation can have changed by more than their sum.
+  const LeesEdwardsBox box = box_;
+  double* __restrict x = p.x.data();
+  double* __restrict y = p.y.data();
+  double* __restrict z = p.z.data();
+  double* __restrict ux = p.ux.data();
+  double* __restrict uy = p.uy.data();
+  double* __restrict uz = p.uz.data();
+  double* __restrict wx = p.wx.data();
+  double* __restrict wy = p.wy.data();
+  double* __restrict wz = p.wz.data();
+  double* __restrict fx = p.fx.data();
+  double* __restrict fy = p.fy.data();
+  double* __restrict fz = p.fz.data();
+  double* __restrict tx = p.tx.data();
+  double* __restrict ty = p.ty.data();
+  double* __restrict tz = p.tz.data();
+  double* __restrict predicted_ux = p.predicted_ux.data();
+  double* __restrict predicted_uy = p.predicted_uy.data();
+  double* __restrict predicted_uz = p.predicted_uz.data();
+  double* __restrict drift_x = p.drift_x.data();
+  double* __restrict drift_y = p.drift_y.data();
+  double* __restrict drift_z = p.drift_z.data();
+  const double* __restrict mass = p.mass.data();
+  const double* __restrict inv_mass = p.inv_mass.data();
+  const double* __restrict inv_inertia = p.inv_inertia.data();
+  double streaming = 0.0;
   double largest2 = largest_drift_ * largest_drift_, second2 = second_drift_ * second_drift_;
   for (std::size_t i = 0; i < n; ++i) {
-    const double ax = p.fx[i] * p.inv_mass[i], ay = p.fy[i] * p.inv_mass[i], az = p.fz[i] * p.inv_mass[i];
-    const double ux = p.ux[i] + h * (ax - gd * (p.uy[i] + ay * (0.5 * h)));
-    const double uy = p.uy[i] + h * ay;
-    const double uz = p.uz[i] + h * az;
-    if constexpr (Model::needs_dashpot) {
-      p.predicted_ux[i] = ux + h * (ax - gd * (uy + ay * (0.5 * h)));
-      p.predicted_uy[i] = uy + h * ay;
-      p.predicted_uz[i] = uz + h * az;
+    const double ax = fx[i] * inv_mass[i], ay = fy[i] * inv_mass[i], az = fz[i] * inv_mass[i];
+    double vx = ux[i], vy = uy[i], vz = uz[i];
+    if constexpr (FinishPrevious) {
+      const double full_x = vx + h * (ax - gd * (vy + ay * (0.5 * h)));
+      vy += h * ay;
+      vz += h * az;
+      vx = full_x;
+      streaming += mass[i] * vx * vy;
     }
-    p.ux[i] = ux;
-    p.uy[i] = uy;
-    p.uz[i] = uz;
-    p.x[i] += dt * (ux + gd * (p.y[i] + h * uy));
-    p.y[i] += dt * uy;
-    p.z[i] += dt * uz;
-    box_.wrap(p.x[i], p.y[i], p.z[i]);
-    const double ddx = p.drift_x[i] + dt * ux, ddy = p.drift_y[i] + dt * uy, ddz = p.drift_z[i] + dt * uz;
-    p.drift_x[i] = ddx;
-    p.drift_y[i] = ddy;
-    p.drift_z[i] = ddz;
+    const double half_x = vx + h * (ax - gd * (vy + ay * (0.5 * h)));
+    const double half_y = vy + h * ay;
+    const double half_z = vz + h * az;
+    if constexpr (Model::needs_dashpot) {
+      predicted_ux[i] = half_x + h * (ax - gd * (half_y + ay * (0.5 * h)));
+      predicted_uy[i] = half_y + h * ay;
+      predicted_uz[i] = half_z + h * az;
+    }
+    ux[i] = half_x;
+    uy[i] = half_y;
+    uz[i] = half_z;
+    x[i] += dt * (half_x + gd * (y[i] + h * half_y));
+    y[i] += dt * half_y;
+    z[i] += dt * half_z;
+    box.wrap(x[i], y[i], z[i]);
+    const double ddx = drift_x[i] + dt * half_x, ddy = drift_y[i] + dt * half_y, ddz = drift_z[i] + dt * half_z;
+    drift_x[i] = ddx;
+    drift_y[i] = ddy;
+    drift_z[i] = ddz;
     const double d2 = ddx * ddx + ddy * ddy + ddz * ddz;
     if (d2 > second2) {
       second2 = std::min(d2, largest2);
       largest2 = std::max(d2, largest2);
     }
-    p.fx[i] = 0.0;
-    p.fy[i] = 0.0;
-    p.fz[i] = 0.0;
+    fx[i] = 0.0;
+    fy[i] = 0.0;
+    fz[i] = 0.0;
     if constexpr (Model::needs_spin) {
-      p.wx[i] += h * p.tx[i] * p.inv_inertia[i];
-      p.wy[i] += h * p.ty[i] * p.inv_inertia[i];
-      p.wz[i] += h * p.tz[i] * p.inv_inertia[i];
-      p.tx[i] = 0.0;
-      p.ty[i] = 0.0;
-      p.tz[i] = 0.0;
+      // Two half kicks with the same torque: the second alone when the step before is already finished.
+      const double kick = (FinishPrevious ? 2.0 : 1.0) * h;
+      wx[i] += kick * tx[i] * inv_inertia[i];
+      wy[i] += kick * ty[i] * inv_inertia[i];
+      wz[i] += kick * tz[i] * inv_inertia[i];
+      tx[i] = 0.0;
+      ty[i] = 0.0;
+      tz[i] = 0.0;
     }
   }
   largest_drift_ = std::sqrt(largest2);
   second_drift_ = std::sqrt(second2);
-  neighbors_.time_since_build += dt;
-  if (neighbors_.needs_rebuild(largest_drift_ + second_drift_, box_)) rebuild_neighbors();
+  return streaming;
+}
 
-  sums = compute_contact_forces<Model, SampleNow>(p, neighbors_, box_, constants_.contact,
-                                                  static_cast<double>(steps_ + 1) * dt);
-  if constexpr (Model::needs_contact_time) {
-    ended_contacts_ += sums.ended_contacts;
-    ended_contact_time_ += sums.ended_contact_time;
-  }
-
-  // Second half kick, and the kinetic part of the power: -gammadot sum m u'_x u'_y.
+// The second half kick of the last step alone, so that velocities and spins are at the full step between calls
+// (samples and checkpoints see them there). Returns the kinetic part of the power, sum m u'_x u'_y.
+template <class Model>
+double Simulation::final_kick() {
+  Particles& p = particles_;
+  const std::size_t n = p.size();
+  const double h = 0.5 * constants_.contact.dt;
+  const double gd = box_.shear_rate;
   double streaming = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
     const double ax = p.fx[i] * p.inv_mass[i], ay = p.fy[i] * p.inv_mass[i], az = p.fz[i] * p.inv_mass[i];
@@ -177,9 +215,15 @@ void Simulation::step(ContactSums& sums) {
       p.wz[i] += h * p.tz[i] * p.inv_inertia[i];
     }
   }
+  return streaming;
+}
 
+// Books a finished step in the ledger: its power and dissipation, from the contact sums of its force evaluation
+// and the kinetic power at its end.
+void Simulation::close_step(const ContactSums& sums, double streaming) {
+  const double h = 0.5 * constants_.contact.dt;
   const double inv_volume = 1.0 / box_.volume();
-  const double power = gd * (sums.power_contact - streaming) * inv_volume;
+  const double power = box_.shear_rate * (sums.power_contact - streaming) * inv_volume;
   const double collision_rate = sums.collision_dissipation_rate * inv_volume;
   ledger_.work_input += h * (last_power_ + power);
   ledger_.dissipated_collision += h * (last_collision_rate_ + collision_rate);
@@ -187,6 +231,25 @@ void Simulation::step(ContactSums& sums) {
   last_power_ = power;
   last_collision_rate_ = collision_rate;
   ++steps_;
+}
+
+// One step up to its force evaluation: (the end of the step before,) the kicks and drift, a rebuild when the
+// list may miss a contact, and the forces. The second half kick is left to the next step or to final_kick().
+template <class Model, bool SampleNow, bool FinishPrevious>
+void Simulation::step(ContactSums& sums) {
+  const double dt = constants_.contact.dt;
+  box_.advance(dt);
+  const double streaming = kick_and_drift<Model, FinishPrevious>();
+  if constexpr (FinishPrevious) close_step(sums, streaming);
+  neighbors_.time_since_build += dt;
+  if (neighbors_.needs_rebuild(largest_drift_ + second_drift_, box_)) rebuild_neighbors();
+
+  sums = compute_contact_forces<Model, SampleNow>(particles_, neighbors_, box_, constants_.contact,
+                                                  static_cast<double>(steps_ + 1) * dt);
+  if constexpr (Model::needs_contact_time) {
+    ended_contacts_ += sums.ended_contacts;
+    ended_contact_time_ += sums.ended_contact_time;
+  }
 }
 
 template <class Model>
@@ -249,14 +312,21 @@ Sample Simulation::make_sample(const ContactSums& sums) const {
 
 template <class Model>
 Sample Simulation::advance_with(std::int64_t steps, bool sample) {
-  ContactSums sums;
-  for (std::int64_t k = 0; k + 1 < steps; ++k) step<Model, false>(sums);
   if (steps <= 0) return measure();
-  if (!sample) {
-    step<Model, false>(sums);
-    return Sample{};
+  ContactSums sums;
+  // The first step starts from full-step velocities; every later one first finishes the step before.
+  if (steps == 1 && sample) {
+    step<Model, true, false>(sums);
+  } else {
+    step<Model, false, false>(sums);
+    for (std::int64_t k = 1; k + 1 < steps; ++k) step<Model, false, true>(sums);
+    if (steps > 1) {
+      if (sample) step<Model, true, true>(sums);
+      else step<Model, false, true>(sums);
+    }
   }
-  step<Model, true>(sums);
+  close_step(sums, final_kick<Model>());
+  if (!sample) return Sample{};
   const Sample s = make_sample<Model>(sums);
   ended_contacts_ = 0;
   ended_contact_time_ = 0.0;
@@ -432,9 +502,9 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   s.ended_contacts_ = r.get<std::int64_t>();
   s.ended_contact_time_ = r.get<double>();
   r.get_vector(s.neighbors_.damping);
-  s.neighbors_.size_scratch();
   for (std::vector<double>* v : s.particles_.arrays()) r.get_vector(*v);
   r.get_vector(s.particles_.id);
+  s.neighbors_.size_scratch(s.particles_.size());
   if (!r.done()) throw std::runtime_error("checkpoint has trailing bytes");
   return s;
 }

@@ -118,8 +118,13 @@ class Simulation {
   Simulation() = default;
   void initialise_forces();
   void rebuild_neighbors();
-  template <class Model, bool SampleNow>
+  template <class Model, bool SampleNow, bool FinishPrevious>
   void step(ContactSums& sums);
+  template <class Model, bool FinishPrevious>
+  double kick_and_drift();
+  template <class Model>
+  double final_kick();
+  void close_step(const ContactSums& sums, double streaming);
   template <class Model>
   Sample make_sample(const ContactSums& sums) const;
 
