@@ -405,6 +405,8 @@ std::optional<RegimeExponents> regime_exponents(Quantity q) {
       return RegimeExponents{-0.5, 1.0};
     case coordination:
       return RegimeExponents{-0.5, 0.0};
+    case contact_time_number:
+      return RegimeExponents{0.0, 0.5};
     default:
       return std::nullopt;
   }
@@ -642,7 +644,7 @@ std::vector<GridPoint> load_grid_points(Database& db, const std::optional<std::s
 std::vector<Quantity> slope_quantities(Quantity requested) {
   std::vector<Quantity> out;
   for (Quantity q : {Quantity::sigma_xy, Quantity::sigma_yy, Quantity::P, requested, Quantity::coordination,
-                     Quantity::mu_eff})
+                     Quantity::mu_eff, Quantity::contact_time_number})
     if (std::find(out.begin(), out.end(), q) == out.end()) out.push_back(q);
   return out;
 }
@@ -1005,17 +1007,18 @@ void print_transition_family(std::ostream& out, const TransitionFamily& f, Quant
                          c.probability, fmt::format("[{:g}, {:g}]", c.x_low, c.x_high),
                          c.logarithmic ? "log" : "linear", c.used ? "yes" : "no");
   }
-  if (t.used > 0)
+  if (t.used > 0) {
     out << fmt::format("  C_t = {:.4f} +- {} (statistical {} from joint resampling, {} if the pairs were "
                        "independent; interpolation model {}; scaled by the Birge ratio {} of the crossings about "
                        "C_t when above 1); spread {} of {} crossings\n",
                        t.C_t, num(t.C_t_err, 2), num(t.C_t_err_statistical, 2), num(t.C_t_err_independent, 2),
                        num(t.C_t_err_model, 2), num(t.birge, 3), num(t.spread, 2), t.used);
-  if (t.used > 0 && t.birge > 2.0)
-    out << "  the crossings disagree beyond their errors: the curves do not cross at one C (the crossing drifts "
-           "with K*, or the error bars are too small); C_t is then a summary, not a point\n";
-  else
+    if (t.birge > 2.0)
+      out << "  the crossings disagree beyond their errors: the curves do not cross at one C (the crossing drifts "
+             "with K*, or the error bars are too small); C_t is then a summary, not a point\n";
+  } else {
     out << "  C_t: no crossing reproduced by enough resamples\n";
+  }
 
   out << "  exponents d ln y / d ln K* per C (weighted least squares in logarithms; error scaled by the Birge "
          "ratio when above 1)\n";

@@ -169,7 +169,9 @@ std::string_view regime_name(Regime regime);
 // The exponents a quantity has in each regime, where the physics fixes them:
 //  stresses (every total and contact component), W, Gamma, E: 0 inertial, 1 quasi-static;
 //  P, P_n, P_s: -1/2 inertial (collisions last t_c ~ K*^-1/2 and store m v^2 each), 1 quasi-static (sigma^2/K*);
-//  coordination: -1/2 inertial (binary collisions, Z ~ collision rate t_c), 0 quasi-static (an enduring network).
+//  coordination: -1/2 inertial (binary collisions, Z ~ collision rate t_c), 0 quasi-static (an enduring network);
+//  contact_time_number: 0 inertial (binary collisions last t_c), 1/2 quasi-static (contacts last a strain of
+//  order one, 1/gammadot, and t_c ~ K*^-1/2).
 // Other quantities (mu_eff, the kinetic stresses, T, the sliding fraction, ...) get no label: mu_eff, for one,
 // is a ratio of two stresses with the same exponent in both regimes.
 struct RegimeExponents {
@@ -290,7 +292,8 @@ struct TransitionFamily {
 };
 
 // The quantities whose exponents the transition analysis reports: sigma_xy, sigma_yy, P, the requested one,
-// coordination and mu_eff (each once, in this order).
+// coordination, mu_eff and contact_time_number (each once, in this order; the last has points only in studies
+// that measure it).
 std::vector<Quantity> slope_quantities(Quantity requested);
 
 // Families with two or more K* values, in order of decreasing point count (the first is the study's main

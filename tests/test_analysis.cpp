@@ -361,6 +361,8 @@ TEST(Regime, LabelsFollowTheExponentsWithinTwoSigmaOrTolerance) {
   EXPECT_EQ(classify_regime(0.0, 0.02, P), Regime::intermediate);
   EXPECT_EQ(classify_regime(1.1, 0.02, P), Regime::quasi_static);
   EXPECT_EQ(regime_exponents(Quantity::coordination)->quasi_static, 0.0);
+  EXPECT_EQ(regime_exponents(Quantity::contact_time_number)->inertial, 0.0);
+  EXPECT_EQ(regime_exponents(Quantity::contact_time_number)->quasi_static, 0.5);
   EXPECT_FALSE(regime_exponents(Quantity::mu_eff).has_value());
 }
 
