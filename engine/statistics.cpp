@@ -103,6 +103,7 @@ double statistical_inefficiency(std::span<const double> x, const InefficiencyOpt
   const std::size_t t_last = n - 2;
   const std::size_t mintime = options.mintime;
   double sum = 0.0;  // sum_t (1 - t/N) C(t)
+  std::size_t last_lag = 0;  // the largest lag in the sum: the window of the mean-subtraction correction
   std::size_t t = 1;
   std::size_t increment = 1;
   double c = autocorrelation(t);
@@ -110,6 +111,7 @@ double statistical_inefficiency(std::span<const double> x, const InefficiencyOpt
   for (;;) {
     if (t >= t_last) {
       sum += weight(t) * c;
+      last_lag = t;
       break;
     }
     const std::size_t t_next = std::min(t + increment, t_last);
@@ -122,13 +124,18 @@ double statistical_inefficiency(std::span<const double> x, const InefficiencyOpt
       const double ck = c + (c_next - c) * static_cast<double>(k) / static_cast<double>(width);
       if (last_segment && !(ck > 0.0) && t + k > mintime) break;
       sum += weight(t + k) * ck;
+      last_lag = t + k;
     }
     if (last_segment) break;
     t = t_next;
     c = c_next;
     if (options.growing_lag_increment && t >= mintime) ++increment;
   }
-  return std::max(1.0, 1.0 + 2.0 * sum);
+  // Each autocovariance about the sample mean is low by about Var(mean) (see statistics.h), so the window of
+  // 2 M + 1 lags misses (2 M + 1) / N of the variance of the mean. A window of half the series or more cannot
+  // be corrected this way; the factor is capped at 2 there.
+  const double missed = std::min(0.5, static_cast<double>(2 * last_lag + 1) / dn);
+  return std::max(1.0, (1.0 + 2.0 * sum) / (1.0 - missed));
 }
 
 Estimate estimate(std::span<const double> x) {
@@ -169,9 +176,12 @@ double block_standard_error(std::span<const double> x, std::size_t nblocks) {
 
 TransientCut detect_transient(std::span<const double> x, const TransientOptions& options) {
   const std::size_t n = x.size();
-  TransientCut best;
-  best.g = statistical_inefficiency(x);
-  best.n_eff = static_cast<double>(n) / best.g;
+  const auto cut_at = [&](std::size_t t0) {
+    const double g = statistical_inefficiency(x.subspan(t0));
+    return TransientCut{t0, g, static_cast<double>(n - t0) / g};
+  };
+  const TransientCut whole = cut_at(0);
+  TransientCut best = whole;
   const double fraction = std::clamp(options.max_cut_fraction, 0.0, 1.0);
   // Keep at least two samples after any cut, so that every candidate has a fluctuation to measure.
   const std::size_t max_cut =
@@ -182,10 +192,19 @@ TransientCut detect_transient(std::span<const double> x, const TransientOptions&
     const std::size_t t0 = (k * max_cut + intervals / 2) / intervals;
     if (t0 == previous) continue;
     previous = t0;
-    const double g = statistical_inefficiency(x.subspan(t0));
-    const double n_eff = static_cast<double>(n - t0) / g;
-    if (n_eff > best.n_eff) best = {t0, g, n_eff};
+    const TransientCut candidate = cut_at(t0);
+    if (candidate.n_eff > best.n_eff) best = candidate;
   }
+  if (best.cut == 0) return best;
+
+  // The significance gate. Null hypothesis: the dropped samples belong to the steady state, so their mean
+  // scatters with the kept samples' spread and statistical inefficiency (the dropped part's own spread would
+  // include the transient it is meant to test, and a short piece cannot measure its own correlation).
+  const Estimate kept = estimate(x.subspan(best.cut));
+  const double dropped_mean = mean_of(x.first(best.cut));
+  const double dropped_se = kept.stddev * std::sqrt(std::min(1.0, best.g / static_cast<double>(best.cut)));
+  const double difference = std::abs(dropped_mean - kept.mean);
+  if (!(difference > kTransientSignificanceSigmas * std::hypot(dropped_se, kept.standard_error))) return whole;
   return best;
 }
 
@@ -222,8 +241,13 @@ SteadyStateAssessment assess_steady_state(std::span<const Sample> samples, const
 
   const auto steady = samples.subspan(a.cut);
   a.estimates.reserve(kQuantityCount);
-  for (std::size_t i = 0; i < kQuantityCount; ++i)
-    a.estimates.push_back(estimate(column(steady, static_cast<Quantity>(i))));
+  for (std::size_t i = 0; i < kQuantityCount; ++i) {
+    std::vector<double> series = column(steady, static_cast<Quantity>(i));
+    // The contact time number has no value for an interval in which no contact ended: skip those samples.
+    if (static_cast<Quantity>(i) == Quantity::contact_time_number)
+      std::erase_if(series, [](double v) { return !std::isfinite(v); });
+    a.estimates.push_back(estimate(series));
+  }
 
   std::vector<std::string> reasons;
   const double strain_reached = samples.back().strain;

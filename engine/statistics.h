@@ -1,8 +1,9 @@
 // Steady-state statistics of a run's time series: the statistical inefficiency of correlated samples, error
 // bars that say how many independent samples stand behind them, the start-up transient cut, the rule that
 // decides when a run may stop, the energy balance, and the Student-t interval across replicas.
-// The methods follow Chodera, Swope, Pitera, Seok & Dill, J. Chem. Theory Comput. 3, 26 (2007) and
-// Chodera, J. Chem. Theory Comput. 12, 1799 (2016), as in pymbar's timeseries module (own implementation).
+// The methods follow Chodera, Swope, Pitera, Seok & Dill, J. Chem. Theory Comput. 3, 26 (2007)
+// and Chodera, J. Chem. Theory Comput. 12, 1799 (2016), as in pymbar's timeseries module (own implementation),
+// with a correction for short series and a significance gate on the transient cut.
 #pragma once
 
 #include <cstddef>
@@ -24,7 +25,18 @@ namespace shearstudy {
 //   g = 1 + 2 sum_{t=1}^{t_max} (1 - t/N) C(t),
 // where t_max is the last lag before C first drops to <= 0 (lags up to `mintime` are always summed, so a
 // noisy C(1) <= 0 does not end the sum). The variance of the mean is then s2 g / N: g samples make one
-// independent sample. The result is clamped to g >= 1 (the truncated sum cannot resolve g < 1).
+// independent sample.
+//
+// Short series. Every autocovariance about the sample mean is low by about the variance of that mean, s2 g / N
+// (the mean follows the data), so the 2 t_max + 1 summed lags miss (2 t_max + 1) / N of the variance of the
+// mean. The sum above is therefore divided by 1 - (2 t_max + 1) / N (capped at a factor 2: a window of half the
+// series cannot be corrected). At N / g = 15-30 independent samples this raises g by about 20-35%, at
+// N / g = 1000 by a fraction of a percent. Measured on AR(1) series with g = 50: at 15 independent samples the
+// squared error bar averages 0.87 of the true variance of the mean uncorrected and 1.14 corrected; at 30, 1.0
+// and 1.2 (the fast mode's interpolation overestimates a little there). The small excess is wanted: an error
+// bar that is itself an estimate makes the errors scatter more than the bars (E[1/se^2] > 1/E[se^2]), and at
+// 30 independent samples the corrected bars scatter 1.04 (tests/test_statistics.cpp).
+// The result is clamped to g >= 1 (the truncated sum cannot resolve g < 1).
 //
 // Cost. Each lag costs one O(N) dot product. With `growing_lag_increment` (pymbar's "fast" mode) the lag
 // step grows by one after every evaluated lag from mintime on, so lags 1, 2, 3, 5, 8, 12, 17, ... are evaluated:
@@ -64,11 +76,23 @@ Estimate estimate(std::span<const double> x);
 double block_standard_error(std::span<const double> x, std::size_t nblocks);
 
 // ---------------------------------------------------------------------------------------------------------
-// Start-up transient (Chodera 2016, pymbar's detectEquilibration): the cut t0 that maximises the number of
-// effectively independent samples after it, n_eff(t0) = (N - t0) / g(x[t0:]). Cutting too early keeps the
-// transient, which inflates the variance and g; cutting too late throws samples away. Candidates lie on an
-// even grid of about `candidates` points over [0, max_cut_fraction * N]; the first maximum wins, so a
-// stationary series keeps its early samples.
+// Start-up transient (Chodera 2016, pymbar's detectEquilibration), with a significance gate. Chodera's rule
+// takes the cut t0 that maximises the number of effectively independent samples after it,
+// n_eff(t0) = (N - t0) / g(x[t0:]). Cutting too early keeps the transient, which inflates the variance and g;
+// cutting too late throws samples away. Candidates lie on an even grid of about `candidates` points over
+// [0, max_cut_fraction * N]; the first maximum wins.
+//
+// The gate: the cut stands only if the mean of the dropped samples differs from the kept samples' mean by more
+// than kTransientSignificanceSigmas combined standard errors, the dropped part's error computed as if it
+// belonged to the steady state (the kept part's spread and g); otherwise nothing is cut. Why: on a stationary
+// series n_eff(t0) is noisy, and its maximum over the candidates picks the window whose g fluctuated lowest,
+// usually just after an excursion that the cut throws away. That window's error bar is too small: at 30
+// independent samples (where the stopping rule usually ends a run) stationary AR(1) series cut this way scatter
+// 1.4 times their error bars (1.1 uncut), and early-stopped DEM runs scattered 1.3 times theirs. Because the
+// dropped part is the best of ~100 candidates, its difference is not one Gaussian test: on stationary series it
+// passes 3 sigma often, hence the high threshold. A real start-up transient (stresses building up from an
+// unsheared packing) differs by tens of sigma and is cut as before (tests/test_statistics.cpp,
+// tools/error-bar-coverage.py).
 struct TransientCut {
   std::size_t cut = 0;  // first sample of the steady state
   double g = 1.0;       // statistical inefficiency of x[cut:]
@@ -80,6 +104,9 @@ struct TransientOptions {
   double max_cut_fraction = 0.75;  // never cut more than this share of the samples
 };
 
+inline constexpr double kTransientSignificanceSigmas = 5.0;
+
+// A series with a non-finite value is not cut.
 TransientCut detect_transient(std::span<const double> x, const TransientOptions& options = {});
 
 // ---------------------------------------------------------------------------------------------------------
@@ -114,7 +141,8 @@ HalvesComparison compare_halves(std::span<const double> x);
 //     families is measured against its own |mean|.
 //  5. the halves agree (compare_halves) for every key quantity;
 //  6. every key quantity is finite.
-// The estimates of every quantity are over samples [cut, end). `reason` lists every failed condition,
+// The estimates of every quantity are over samples [cut, end); for the contact time number, over those of them
+// that have a value (it is NaN for an interval in which no contact ended, and in runs that do not measure it). `reason` lists every failed condition,
 // separated by "; ", and is empty when converged. The samples must be in increasing strain, equally spaced.
 struct SteadyStateAssessment {
   bool converged = false;

@@ -153,6 +153,23 @@ TEST(Estimate, DegenerateSeriesHaveDefinedErrors) {
   EXPECT_EQ(constant.n_eff, 50.0);
 }
 
+TEST(StatisticalInefficiency, ShortSeriesVarianceOfMeanIsNotUnderestimated) {
+  // 400 AR(1) series of 750 samples with g = 50: 15 independent samples each. The autocovariances about the
+  // sample mean are low by the variance of that mean, so the uncorrected sum gives an error bar whose square
+  // averages 0.89 of the true variance of the mean; corrected for its window it averages about 1.15.
+  const double phi = std::exp(-1.0 / 25.0);
+  constexpr std::size_t n = 750;
+  const double exact_variance_of_mean = ar1_stddev(phi) * ar1_stddev(phi) * ar1_inefficiency(phi) / n;
+  double ratio_sum = 0.0;
+  for (std::uint64_t seed = 0; seed < 400; ++seed) {
+    const Estimate e = estimate(ar1_series(phi, n, 4000 + seed));
+    ratio_sum += e.standard_error * e.standard_error / exact_variance_of_mean;
+  }
+  const double mean_ratio = ratio_sum / 400.0;
+  EXPECT_GE(mean_ratio, 0.95);
+  EXPECT_LE(mean_ratio, 1.4);
+}
+
 // ----------------------------------------------------------------------------------------------------------
 // Transient detection
 
@@ -203,18 +220,44 @@ TEST(DetectTransient, StationarySeriesKeepsItsEarlySamples) {
   EXPECT_GE(early, 16);
 }
 
+TEST(DetectTransient, StationarySeriesErrorBarIsNotOptimistic) {
+  // 400 stationary AR(1) series of 1500 samples with g = 50 (30 independent samples, where the stopping rule
+  // usually ends a run), each cut by detect_transient and averaged after the cut; the true mean is 0. A cut
+  // chosen where n_eff(t0) = (N - t0) / g(x[t0:]) is largest (Chodera's rule) picks the window whose g
+  // fluctuated low: its error bars cover 0 in 56% of these series and the errors scatter 1.42 times the bars.
+  // Honest bars cover about 68% with a scatter near 1 (a little above: the bars are themselves estimates); the
+  // gated cut gives about 68% and 1.04.
+  const double phi = std::exp(-1.0 / 25.0);
+  constexpr int trials = 400;
+  int covered = 0;
+  double sum_z2 = 0.0;
+  for (int trial = 0; trial < trials; ++trial) {
+    const std::vector<double> x = ar1_series(phi, 1500, 7000 + static_cast<std::uint64_t>(trial));
+    const TransientCut cut = detect_transient(x);
+    const Estimate e = estimate(std::span<const double>(x).subspan(cut.cut));
+    const double z = e.mean / e.standard_error;
+    sum_z2 += z * z;
+    if (std::abs(z) <= 1.0) ++covered;
+  }
+  EXPECT_GE(covered, static_cast<int>(0.62 * trials));
+  EXPECT_LE(covered, static_cast<int>(0.76 * trials));
+  EXPECT_LE(std::sqrt(sum_z2 / trials), 1.2);
+}
+
 TEST(DetectTransient, NeverCutsMoreThanTheCap) {
   // A steady ramp: every later cut looks better, so the cut runs into the cap of 75%.
   std::vector<double> x(1000);
   for (std::size_t i = 0; i < x.size(); ++i) x[i] = static_cast<double>(i);
   EXPECT_EQ(detect_transient(x).cut, 750u);
-  EXPECT_EQ(detect_transient(x, {.candidates = 11, .max_cut_fraction = 0.5}).cut, 500u);
+  // With half the ramp kept, its own g (the trend correlates every lag) is so large that the dropped half is no
+  // longer significant against it, and the gate keeps everything; either way the cut stays within the cap.
+  EXPECT_LE(detect_transient(x, {.candidates = 11, .max_cut_fraction = 0.5}).cut, 500u);
 }
 
 // ----------------------------------------------------------------------------------------------------------
 // The stopping rule
 
-TEST(SteadyState, LongStationarySeriesConverges) {
+TEST(SteadyState, StationarySeriesOfManySamplesConverges) {
   // 40 strain units, 1% noise, phi = 0.5.
   const auto samples = key_samples(2000, 0.5, 0.01, 1, [](double) { return 1.0; });
   const SteadyStateAssessment a = assess_steady_state(samples, SteadyStateSettings{});
@@ -277,6 +320,46 @@ TEST(SteadyState, HalvesCheckCatchesSlowDrift) {
   EXPECT_TRUE(assess_steady_state(steady, SteadyStateSettings{}).converged);
 }
 
+// Replays the stopping rule as run_simulation applies it (a check every 2 strain units) on a stationary series
+// of key quantities with true means 2, 3, ..., 7 and returns z = (mean - true mean) / standard_error of every key
+// quantity at the check where the run stopped.
+std::vector<double> stopped_run_z(double phi, double noise, std::uint64_t seed) {
+  const SteadyStateSettings settings;
+  const auto samples = key_samples(10000, phi, noise, seed, [](double) { return 1.0; });
+  constexpr std::size_t samples_per_check = 100;
+  std::vector<double> z;
+  for (std::size_t n = samples_per_check; n <= samples.size(); n += samples_per_check) {
+    const SteadyStateAssessment a = assess_steady_state(std::span(samples).first(n), settings);
+    if (!a.converged && n < samples.size()) continue;
+    for (std::size_t k = 0; k < kKeyQuantities.size(); ++k) {
+      const Estimate& e = key_estimate(a, kKeyQuantities[k]);
+      z.push_back((e.mean - (2.0 + static_cast<double>(k))) / e.standard_error);
+    }
+    break;
+  }
+  return z;
+}
+
+TEST(SteadyState, LongStoppedRunsHaveCalibratedErrorBars) {
+  // 200 stationary runs of six independent AR(1) key quantities with g = 50 and 5% noise, each stopped by the
+  // rule (typically at strain 40-50, n_eff just above 30 for the slowest quantity). Pooled over the 1200 key
+  // estimates, the error bars must cover the true mean in about 68% of the cases and the errors must scatter
+  // about once the bars. With the ungated cut and the uncorrected g: coverage 60%, scatter 1.20 times the bars.
+  const double phi = std::exp(-1.0 / 25.0);
+  int covered = 0, count = 0;
+  double sum_z2 = 0.0;
+  for (std::uint64_t seed = 0; seed < 200; ++seed) {
+    for (double z : stopped_run_z(phi, 0.05, 9000 + seed)) {
+      sum_z2 += z * z;
+      covered += std::abs(z) <= 1.0;
+      ++count;
+    }
+  }
+  ASSERT_EQ(count, 1200);
+  EXPECT_GE(covered, static_cast<int>(0.64 * count));
+  EXPECT_LE(std::sqrt(sum_z2 / count), 1.08);
+}
+
 TEST(CompareHalves, DetectsDriftAndAcceptsStationarySeries) {
   std::vector<double> x = ar1_series(0.5, 4000, 21);
   EXPECT_TRUE(compare_halves(x).agree);
@@ -309,6 +392,27 @@ TEST(SteadyState, NonFiniteSampleIsNotConverged) {
   EXPECT_FALSE(a.converged);
   EXPECT_NE(a.reason.find("E: no finite estimate"), std::string::npos) << a.reason;
   EXPECT_FALSE(assess_steady_state({}, SteadyStateSettings{}).converged);
+}
+
+TEST(SteadyState, ContactTimeNumberIsEstimatedOverTheIntervalsInWhichContactsEnded) {
+  // Every fourth interval saw no contact end (NaN); the others measured 2 + noise. One NaN must not void the
+  // estimate, and the skipped intervals must not count as samples.
+  auto samples = key_samples(2000, 0.5, 0.01, 9, [](double) { return 1.0; });
+  for (std::size_t i = 0; i < samples.size(); ++i)
+    samples[i][Quantity::contact_time_number] =
+        i % 4 == 3 ? std::numeric_limits<double>::quiet_NaN() : 2.0 + 0.01 * std::sin(static_cast<double>(i));
+  const SteadyStateAssessment a = assess_steady_state(samples, SteadyStateSettings{});
+  const Estimate& e = a.estimates[static_cast<std::size_t>(Quantity::contact_time_number)];
+  EXPECT_NEAR(e.mean, 2.0, 0.01);
+  EXPECT_TRUE(std::isfinite(e.standard_error));
+  std::size_t finite = 0;
+  for (std::size_t i = a.cut; i < samples.size(); ++i) finite += std::isfinite(samples[i][Quantity::contact_time_number]);
+  EXPECT_EQ(e.n, finite);
+  // A run that does not measure it keeps it NaN.
+  for (Sample& s : samples) s[Quantity::contact_time_number] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(std::isnan(assess_steady_state(samples, SteadyStateSettings{})
+                             .estimates[static_cast<std::size_t>(Quantity::contact_time_number)]
+                             .mean));
 }
 
 // ----------------------------------------------------------------------------------------------------------

@@ -297,8 +297,9 @@ def main():
         print(f"  {q:<9} {math.sqrt(chi2 / len(values)):.2f}  p = {p:.3g}  ({len(values)} points)")
     if worst < 0.05 / len(KEY_QUANTITIES):
         print("  the scatter exceeds the error bars beyond chance (Bonferroni over the quantities): the error bars "
-              "are too small, most likely those of the short early-stopped runs, whose stopping rule ends a run when "
-              "its error estimate happens to be small")
+              "are too small, most likely those of the short early-stopped runs; tools/error-bar-coverage.py "
+              "measures the stopping rule's coverage on long DEM series (an ungated transient cut made them "
+              "1.3 times too small before the fix of engine/statistics.cpp)")
     print("the results agree within error bars (no difference beyond the family-wise threshold)" if agree
           else "the results DISAGREE beyond their error bars")
     print(f"databases and study files in {work}")
