@@ -50,6 +50,7 @@
 
 #include "engine/run_simulation.h"
 #include "engine/study.h"
+#include "engine/study_text.h"
 #include "engine/writer_lock.h"
 #include "sim/simulation.h"
 
@@ -89,50 +90,9 @@ bool is_run_end(std::string_view k) {
 
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
-// Three significant digits, exponents without "+" and leading zeros (10000 -> "1e4"), as in one process.
-std::string short_number(double v) {
-  std::string text = fmt::format("{:.3g}", v);
-  const auto e = text.find('e');
-  if (e == std::string::npos) return text;
-  std::string exponent = text.substr(e + 1);
-  const bool negative = exponent.front() == '-';
-  exponent.erase(0, exponent.find_first_not_of("+-0"));
-  return text.substr(0, e) + "e" + (negative ? "-" : "") + (exponent.empty() ? "0" : exponent);
-}
 
-// A short name for each run: the grid settings that vary among the study's runs ("C=0.6 kstar=1e4"), or
-// describe_run() when nothing varies.
-std::vector<std::string> run_labels(const Study& study) {
-  std::vector<json> specs;
-  for (const RunSpec& run : study.runs) specs.push_back(run_spec_to_json(run));
-  std::vector<std::string> varying;
-  for (const std::string& key : study_grid_keys())
-    if (std::any_of(specs.begin(), specs.end(), [&](const json& spec) { return spec.at(key) != specs.front().at(key); }))
-      varying.push_back(key);
-  std::vector<std::string> labels;
-  for (std::size_t i = 0; i < study.runs.size(); ++i) {
-    std::string label;
-    for (const std::string& key : varying) {
-      const json& value = specs[i].at(key);
-      std::string text = value.is_number() ? short_number(value.get<double>()) : value.dump();
-      label += fmt::format("{}{}={}", label.empty() ? "" : " ", key, text);
-    }
-    if (study.replicas > 1) label += fmt::format(" replica={}", study.runs[i].replica);
-    labels.push_back(varying.empty() ? describe_run(study.runs[i]) : label);
-  }
-  return labels;
-}
 
-std::string timestamp() { return fmt::format("{:%Y-%m-%d %H:%M:%S}", fmt::localtime(std::time(nullptr))); }
 
-std::string duration_text(double seconds) {
-  if (!std::isfinite(seconds) || seconds < 0) return "?";
-  const auto s = static_cast<long long>(std::llround(seconds));
-  if (s < 60) return fmt::format("{}s", s);
-  if (s < 3600) return fmt::format("{}m{:02}s", s / 60, s % 60);
-  if (s < 86400 * 2) return fmt::format("{}h{:02}m", s / 3600, (s % 3600) / 60);
-  return fmt::format("{:.1f} days", seconds / 86400.0);
-}
 
 // ---------------------------------------------------------------------------------------------------------
 // Signals, as in one process (study_runner.cpp), plus SIGUSR1: the one signal mpirun forwards without killing
@@ -450,33 +410,7 @@ int run_worker(const RunCommandOptions& options, std::atomic<bool>& stop, Transp
 // ---------------------------------------------------------------------------------------------------------
 // Rank 0.
 
-struct Counts {
-  std::size_t pending = 0, interrupted = 0, done = 0, not_converged = 0, failed = 0, other = 0;
-  void add(std::string_view status) {
-    if (status == run_status::pending) ++pending;
-    else if (status == run_status::interrupted) ++interrupted;
-    else if (status == run_status::done) ++done;
-    else if (status == run_status::not_converged) ++not_converged;
-    else if (status == run_status::failed) ++failed;
-    else ++other;
-  }
-  std::string text() const {
-    std::string line = fmt::format("{} done, {} not_converged, {} failed", done, not_converged, failed);
-    if (interrupted) line += fmt::format(", {} interrupted", interrupted);
-    if (pending) line += fmt::format(", {} pending", pending);
-    if (other) line += fmt::format(", {} running", other);
-    return line;
-  }
-};
 
-std::string result_text(const FinishedRun& run) {
-  auto quantity = [&](Quantity q) {
-    const QuantityResult& r = run.quantities[static_cast<std::size_t>(q)];
-    return fmt::format("{} {:.3g} +- {:.2g}", quantity_name(q), r.mean, r.standard_error);
-  };
-  return fmt::format("strain {:.1f}, steady from {:.1f}; {}, {}, {}", run.total_strain, run.steady_state_start_strain,
-                     quantity(Quantity::sigma_yy), quantity(Quantity::mu_eff), quantity(Quantity::P));
-}
 
 class Coordinator {
  public:
@@ -690,7 +624,7 @@ class Coordinator {
   }
 
   int summarize(double wall) {
-    Counts counts;
+    RunTally counts;
     for (const std::string& status : status_) counts.add(status);
     int threads = 0;
     for (int t : rank_threads_) threads += t;

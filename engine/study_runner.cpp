@@ -44,6 +44,7 @@
 #include "engine/store.h"
 #include "engine/writer_lock.h"
 #include "engine/study.h"
+#include "engine/study_text.h"
 #include "sim/simulation.h"
 
 namespace shearstudy {
@@ -61,27 +62,7 @@ constexpr int kExitInterrupted = 130;
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 // ---------------------------------------------------------------------------------------------------------
-// Formatting
-
-// Three significant digits, exponents without "+" and leading zeros: 10000 -> "1e4", 0.55 -> "0.55".
-std::string short_number(double v) {
-  std::string text = fmt::format("{:.3g}", v);
-  const auto e = text.find('e');
-  if (e == std::string::npos) return text;
-  std::string exponent = text.substr(e + 1);
-  const bool negative = exponent.front() == '-';
-  exponent.erase(0, exponent.find_first_not_of("+-0"));
-  return text.substr(0, e) + "e" + (negative ? "-" : "") + (exponent.empty() ? "0" : exponent);
-}
-
-std::string duration_text(double seconds) {
-  if (!std::isfinite(seconds) || seconds < 0) return "?";
-  const auto s = static_cast<long long>(std::llround(seconds));
-  if (s < 60) return fmt::format("{}s", s);
-  if (s < 3600) return fmt::format("{}m{:02}s", s / 60, s % 60);
-  if (s < 86400 * 2) return fmt::format("{}h{:02}m", s / 3600, (s % 3600) / 60);
-  return fmt::format("{:.1f} days", seconds / 86400.0);
-}
+// Formatting (the rest is shared with the MPI driver: study_text.h)
 
 // A cost in particle-steps as time on one core at the reference speed, rounded as the estimate deserves.
 std::string single_core_time_text(double particle_steps) {
@@ -92,49 +73,8 @@ std::string single_core_time_text(double particle_steps) {
   return fmt::format("{:.1f} days", minutes / (24 * 60));
 }
 
-std::string timestamp() {
-  return fmt::format("{:%Y-%m-%d %H:%M:%S}", fmt::localtime(std::time(nullptr)));
-}
 
-std::string json_value_text(const json& v) {
-  if (v.is_number()) return short_number(v.get<double>());
-  if (v.is_array() && v.size() == 3 && v[0] == v[1] && v[1] == v[2]) return json_value_text(v[0]);
-  if (v.is_array()) {
-    std::string text;
-    for (const json& item : v) text += (text.empty() ? "" : "x") + json_value_text(item);
-    return text;
-  }
-  return v.dump();
-}
 
-// A short name for each run of a study: the settings that vary among its runs ("C=0.6 kstar=1e4"), or the
-// full describe_run() line when nothing varies.
-std::vector<std::string> run_labels(const Study& study) {
-  std::vector<json> specs;
-  specs.reserve(study.runs.size());
-  for (const RunSpec& run : study.runs) specs.push_back(run_spec_to_json(run));
-  std::vector<std::string> varying;
-  for (const std::string& key : study_grid_keys())
-    for (const json& spec : specs)
-      if (spec.at(key) != specs.front().at(key)) {
-        varying.push_back(key);
-        break;
-      }
-  std::vector<std::string> labels;
-  labels.reserve(study.runs.size());
-  for (std::size_t i = 0; i < study.runs.size(); ++i) {
-    if (varying.empty()) {
-      labels.push_back(describe_run(study.runs[i]));
-      continue;
-    }
-    std::string label;
-    for (const std::string& key : varying)
-      label += fmt::format("{}{}={}", label.empty() ? "" : " ", key, json_value_text(specs[i].at(key)));
-    if (study.replicas > 1) label += fmt::format(" replica={}", study.runs[i].replica);
-    labels.push_back(std::move(label));
-  }
-  return labels;
-}
 
 void print_study_errors(const std::string& path, const std::vector<StudyError>& errors) {
   for (const StudyError& error : errors) fmt::print(stderr, "{}: {}\n", path, error.to_string());
@@ -394,37 +334,10 @@ std::optional<FinishedRun> finished_run(std::int64_t run_id, const RunOutcome& o
 
 namespace {
 
-std::string result_text(const FinishedRun& run) {
-  auto quantity = [&](Quantity q) {
-    const QuantityResult& r = run.quantities[static_cast<std::size_t>(q)];
-    return fmt::format("{} {} +- {}", quantity_name(q), short_number(r.mean), short_number(r.standard_error));
-  };
-  return fmt::format("strain {:.1f}, steady from {:.1f}; {}, {}, {}, (W - Gamma)/W {} +- {}", run.total_strain,
-                     run.steady_state_start_strain, quantity(Quantity::sigma_yy), quantity(Quantity::mu_eff),
-                     quantity(Quantity::P), short_number(run.energy_balance), short_number(run.energy_balance_err));
-}
 
 // ---------------------------------------------------------------------------------------------------------
 // One `run` command.
 
-struct Counts {
-  std::size_t pending = 0, interrupted = 0, done = 0, not_converged = 0, failed = 0, other = 0;
-  void add(std::string_view status) {
-    if (status == run_status::pending) ++pending;
-    else if (status == run_status::interrupted) ++interrupted;
-    else if (status == run_status::done) ++done;
-    else if (status == run_status::not_converged) ++not_converged;
-    else if (status == run_status::failed) ++failed;
-    else ++other;
-  }
-  std::string text() const {
-    std::string line = fmt::format("{} done, {} not_converged, {} failed", done, not_converged, failed);
-    if (interrupted) line += fmt::format(", {} interrupted", interrupted);
-    if (pending) line += fmt::format(", {} pending", pending);
-    if (other) line += fmt::format(", {} running", other);
-    return line;
-  }
-};
 
 class StudyRun {
  public:
@@ -644,7 +557,7 @@ class StudyRun {
   }
 
   int summarize(std::size_t jobs, double wall) {
-    Counts counts;
+    RunTally counts;
     for (const std::string& status : status_) counts.add(status);
     std::string summary = fmt::format("{}: {} runs: {}\n", study_.name, study_.runs.size(), counts.text());
     if (jobs == 0) {

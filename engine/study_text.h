@@ -1,0 +1,35 @@
+// The text the study commands print, shared by the one-process runner (study_runner.cpp) and the MPI driver
+// (mpi_driver.cpp), so that both say the same thing the same way: numbers, durations, run labels, run counts by
+// status, and a finished run's one-line result.
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "engine/store.h"
+#include "engine/study.h"
+
+namespace shearstudy {
+
+// Three significant digits, exponents without "+" and leading zeros: 10000 -> "1e4", 0.55 -> "0.55".
+std::string short_number(double v);
+// "42s", "3m07s", "5h02m", "2.5 days"; "?" for a negative or non-finite time.
+std::string duration_text(double seconds);
+// Local wall-clock time, "2026-12-13 17:30:00".
+std::string timestamp();
+// A short name for each run of a study: the settings that vary among its runs ("C=0.6 kstar=1e4"), or the
+// full describe_run() line when nothing varies.
+std::vector<std::string> run_labels(const Study& study);
+// "strain 20.0, steady from 0.3; sigma_yy 151 +- 1.7, mu_eff 0.393 +- 0.004, P 5.85 +- 0.1, (W - Gamma)/W ...".
+std::string result_text(const FinishedRun& run);
+
+// Runs counted by status, and the summary line "19 done, 2 not_converged, 0 failed[, ...]".
+struct RunTally {
+  std::size_t pending = 0, interrupted = 0, done = 0, not_converged = 0, failed = 0, other = 0;
+  void add(std::string_view status);
+  std::string text() const;
+};
+
+}  // namespace shearstudy
