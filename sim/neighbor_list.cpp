@@ -80,14 +80,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     // grid.members lists the particles in cell order: make that the storage order.
     std::vector<std::uint32_t> new_index(n);
     for (std::size_t k = 0; k < n; ++k) new_index[grid.members[k]] = static_cast<std::uint32_t>(k);
-    std::vector<double> scratch(n);
-    for (std::vector<double>* v : p.arrays()) {
-      for (std::size_t k = 0; k < n; ++k) scratch[k] = (*v)[grid.members[k]];
-      v->swap(scratch);
-    }
-    std::vector<std::uint32_t> ids(n);
-    for (std::size_t k = 0; k < n; ++k) ids[k] = p.id[grid.members[k]];
-    p.id.swap(ids);
+    p.permute(grid.members);
     for (History& h : history) {
       h.first = new_index[h.first];
       h.second = new_index[h.second];
@@ -102,7 +95,8 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     for (std::size_t k = 0; k < n; ++k) grid.members[k] = static_cast<std::uint32_t>(k);
   }
 
-  std::vector<std::uint32_t> new_first, new_second;
+  // The new list is built beside the old one in buffers with the same staggers, then moved in.
+  StaggeredVector<std::uint32_t> new_first(first.get_allocator()), new_second(second.get_allocator());
   new_first.reserve(first.size() + n);
   new_second.reserve(second.size() + n);
   std::vector<std::uint32_t> candidates;

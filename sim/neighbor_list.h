@@ -11,32 +11,44 @@
 
 #include "sim/lees_edwards.h"
 #include "sim/particles.h"
+#include "sim/staggered_array.h"
 
 namespace shearstudy {
+
+// A per-pair array. The pair arrays take the odd staggers (2 k + 1 cache lines), apart from the particle arrays'
+// even ones: the force loop touches up to eight of them at one index.
+template <class T>
+StaggeredVector<T> pair_array(unsigned k) {
+  return staggered<T>(2 * k + 1);
+}
 
 struct NeighborList {
   double skin = 0.3;  // in mean diameters
   bool reorder_particles = true;  // sort the particle arrays along the cells at every build (cache locality)
   // Pairs sorted by (first, second), first < second.
-  std::vector<std::uint32_t> first, second;
+  StaggeredVector<std::uint32_t> first = pair_array<std::uint32_t>(0), second = pair_array<std::uint32_t>(1);
   // Tangential spring x_s of each pair (zero when the pair is not in contact); kept only when mu > 0.
-  std::vector<double> tangential_spring_x, tangential_spring_y, tangential_spring_z;
+  StaggeredVector<double> tangential_spring_x = pair_array<double>(2), tangential_spring_y = pair_array<double>(3),
+                          tangential_spring_z = pair_array<double>(4);
   // Whether each pair was in contact at the last force evaluation: a pair entering contact starts its spring
   // at zero. Kept when mu > 0 or contact durations are measured.
-  std::vector<std::uint8_t> in_contact;
+  StaggeredVector<std::uint8_t> in_contact = pair_array<std::uint8_t>(5);
   // When each pair's current contact began (simulation time); kept only when contact durations are measured.
-  std::vector<double> contact_start;
+  StaggeredVector<double> contact_start = pair_array<double>(6);
   // Dashpot coefficient C_n of each pair, 2 zeta sqrt(m_eff K_n); kept only when e < 1.
-  std::vector<double> damping;
+  StaggeredVector<double> damping = pair_array<double>(7);
   // Where each particle's pairs start: the pairs of first particle i are row_start[i] .. row_start[i + 1]
   // (derived from first, so never saved). The force loop walks the list by rows and loads particle i once.
-  std::vector<std::uint32_t> row_start;
+  StaggeredVector<std::uint32_t> row_start = pair_array<std::uint32_t>(8);
   // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step, their
   // two particles (so the gather needs no second indirection), their branch vectors, and whether each has just
   // come into contact.
-  std::vector<std::uint32_t> touching_pair, touching_i, touching_j;
-  std::vector<double> touching_rx, touching_ry, touching_rz, touching_r2;
-  std::vector<std::uint8_t> touching_fresh;
+  StaggeredVector<std::uint32_t> touching_pair = pair_array<std::uint32_t>(9),
+                                 touching_i = pair_array<std::uint32_t>(10),
+                                 touching_j = pair_array<std::uint32_t>(11);
+  StaggeredVector<double> touching_rx = pair_array<double>(12), touching_ry = pair_array<double>(13),
+                          touching_rz = pair_array<double>(14), touching_r2 = pair_array<double>(15);
+  StaggeredVector<std::uint8_t> touching_fresh = pair_array<std::uint8_t>(16);
   double time_since_build = 0.0;  // gammadot * (time since build) is the strain the affine stretch is bounded by
   double max_contact_distance = 0.0;  // 2 * largest radius
   std::int64_t builds = 0;

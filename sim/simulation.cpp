@@ -381,8 +381,8 @@ class Writer {
     static_assert(std::is_trivially_copyable_v<T>);
     bytes_.append(reinterpret_cast<const char*>(&value), sizeof(T));
   }
-  template <class T>
-  void put_vector(const std::vector<T>& v) {
+  template <class T, class Allocator>
+  void put_vector(const std::vector<T, Allocator>& v) {
     put<std::uint64_t>(v.size());
     bytes_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
   }
@@ -403,8 +403,8 @@ class Reader {
     at_ += sizeof(T);
     return value;
   }
-  template <class T>
-  void get_vector(std::vector<T>& v) {
+  template <class T, class Allocator>
+  void get_vector(std::vector<T, Allocator>& v) {
     const auto n = get<std::uint64_t>();
     need(n * sizeof(T));
     v.resize(n);
@@ -458,7 +458,7 @@ std::string Simulation::save_state() const {
   w.put(ended_contacts_);
   w.put(ended_contact_time_);
   w.put_vector(neighbors_.damping);
-  for (const std::vector<double>* v : const_cast<Particles&>(particles_).arrays()) w.put_vector(*v);
+  for (const ParticleArray* v : const_cast<Particles&>(particles_).arrays()) w.put_vector(*v);
   w.put_vector(particles_.id);
   return w.take();
 }
@@ -502,7 +502,7 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   s.ended_contacts_ = r.get<std::int64_t>();
   s.ended_contact_time_ = r.get<double>();
   r.get_vector(s.neighbors_.damping);
-  for (std::vector<double>* v : s.particles_.arrays()) r.get_vector(*v);
+  for (ParticleArray* v : s.particles_.arrays()) r.get_vector(*v);
   r.get_vector(s.particles_.id);
   s.neighbors_.size_scratch(s.particles_.size());
   if (!r.done()) throw std::runtime_error("checkpoint has trailing bytes");

@@ -28,7 +28,7 @@ namespace {
 // ---- Independent checks of a state ----
 
 bool every_particle_array_is_finite(Particles& p) {
-  for (const std::vector<double>* v : p.arrays())
+  for (const auto* v : p.arrays())
     for (double value : *v)
       if (!std::isfinite(value)) return false;
   return true;

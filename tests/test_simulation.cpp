@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numeric>
 #include <set>
 #include <utility>
 
@@ -13,6 +14,7 @@
 #include "sim/packing.h"
 #include "sim/random.h"
 #include "sim/simulation.h"
+#include "sim/staggered_array.h"
 
 namespace shearstudy {
 namespace {
@@ -101,6 +103,42 @@ TEST(EnergyLedger, SteadyPowerInputEqualsDissipationWithinErrorBars) {
   EXPECT_LT(std::abs(ew.mean - eg.mean), 3.0 * std::hypot(ew.standard_error, eg.standard_error));
   // And the paper's ordering at C = 0.6: friction dissipates more than the dashpot.
   EXPECT_GT(ew.mean, 0.0);
+}
+
+// ---- Storage ----
+
+// The 25 particle arrays start in distinct cache lines of a 4 KiB page (no 4 KiB aliasing in the loops that
+// touch them all at one index), and keep doing so through the reorders at list builds and through a copy,
+// while the reorder moves every value where it belongs.
+TEST(StaggeredArrays, ParticleArraysKeepDistinctPageOffsetsThroughReorders) {
+  constexpr std::size_t n = 100000;  // large enough for every buffer to come from mmap
+  Particles p;
+  p.resize(n);
+  auto distinct_offsets = [](Particles& q) {
+    std::set<unsigned> offsets;
+    for (auto* v : q.arrays()) offsets.insert(stagger_of(v->data()));
+    return offsets.size();
+  };
+  EXPECT_EQ(distinct_offsets(p), p.arrays().size());
+  for (std::size_t i = 0; i < n; ++i) {
+    p.x[i] = static_cast<double>(i);
+    p.radius[i] = 0.5 + static_cast<double>(i);
+  }
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  Random random(5);
+  for (std::size_t i = n - 1; i > 0; --i) std::swap(order[i], order[static_cast<std::size_t>(random.uniform() * static_cast<double>(i + 1)) % (i + 1)]);
+  std::vector<double> expected(n);
+  for (int round = 0; round < 3; ++round) {
+    for (std::size_t k = 0; k < n; ++k) expected[k] = p.x[order[k]];
+    p.permute(order);
+    EXPECT_EQ(distinct_offsets(p), p.arrays().size()) << "after reorder " << round;
+    for (std::size_t k = 0; k < n; k += 997) ASSERT_EQ(p.x[k], expected[k]) << k;
+    for (std::size_t k = 0; k < n; k += 997) ASSERT_EQ(p.radius[k], p.x[k] + 0.5) << k;
+  }
+  Particles copy = p;
+  EXPECT_EQ(distinct_offsets(copy), copy.arrays().size());
+  EXPECT_EQ(copy.x, p.x);
 }
 
 // ---- Neighbour search against brute force ----
