@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "brute_force.h"
 #include "engine/run_simulation.h"
 #include "engine/study.h"
 #include "sim/packing.h"
@@ -96,28 +97,8 @@ double largest_overlap(const Particles& p, const LeesEdwardsBox& box) {
   return largest;
 }
 
-using IdPairs = std::set<std::pair<std::uint32_t, std::uint32_t>>;
-
-// Every touching pair, by ids, found by trying every image explicitly: y images -1..1 with their x shift,
-// x images -2..2 (a shifted image can sit up to one box beyond), z images -1..1.
-IdPairs brute_force_contacts(const Particles& p, const LeesEdwardsBox& box) {
-  IdPairs pairs;
-  for (std::size_t i = 0; i < p.size(); ++i)
-    for (std::size_t j = i + 1; j < p.size(); ++j) {
-      double best = 1e300;
-      for (int iy = -1; iy <= 1; ++iy)
-        for (int ix = -2; ix <= 2; ++ix)
-          for (int iz = -1; iz <= 1; ++iz) {
-            const double dx = p.x[i] - (p.x[j] + ix * box.a + iy * box.offset);
-            const double dy = p.y[i] - (p.y[j] + iy * box.b);
-            const double dz = p.z[i] - (p.z[j] + iz * box.c);
-            best = std::min(best, dx * dx + dy * dy + dz * dz);
-          }
-      const double contact = p.radius[i] + p.radius[j];
-      if (best < contact * contact) pairs.insert({std::min(p.id[i], p.id[j]), std::max(p.id[i], p.id[j])});
-    }
-  return pairs;
-}
+using testing_support::brute_force_contacts;
+using testing_support::IdPairs;
 
 // Every pair the Verlet list holds, by ids, whether touching or not.
 IdPairs listed_pairs(const Particles& p, const NeighborList& list) {

@@ -10,6 +10,7 @@
 #include <set>
 #include <utility>
 
+#include "brute_force.h"
 #include "engine/statistics.h"
 #include "sim/packing.h"
 #include "sim/random.h"
@@ -143,25 +144,7 @@ TEST(StaggeredArrays, ParticleArraysKeepDistinctPageOffsetsThroughReorders) {
 
 // ---- Neighbour search against brute force ----
 
-// Every pair closer than r_i + r_j, found by trying all images explicitly (not through minimum_image).
-std::set<std::pair<std::uint32_t, std::uint32_t>> brute_force_contacts(const Particles& p, const LeesEdwardsBox& box) {
-  std::set<std::pair<std::uint32_t, std::uint32_t>> pairs;
-  for (std::size_t i = 0; i < p.size(); ++i)
-    for (std::size_t j = i + 1; j < p.size(); ++j) {
-      double best = 1e300;
-      for (int iy = -1; iy <= 1; ++iy)
-        for (int ix = -2; ix <= 2; ++ix)
-          for (int iz = -1; iz <= 1; ++iz) {
-            const double dx = p.x[i] - (p.x[j] + ix * box.a + iy * box.offset);
-            const double dy = p.y[i] - (p.y[j] + iy * box.b);
-            const double dz = p.z[i] - (p.z[j] + iz * box.c);
-            best = std::min(best, dx * dx + dy * dy + dz * dz);
-          }
-      const double d = p.radius[i] + p.radius[j];
-      if (best < d * d) pairs.insert({std::min(p.id[i], p.id[j]), std::max(p.id[i], p.id[j])});
-    }
-  return pairs;
-}
+using testing_support::brute_force_contacts;
 
 std::set<std::pair<std::uint32_t, std::uint32_t>> listed_contacts(const Particles& p, const NeighborList& list,
                                                                   const LeesEdwardsBox& box) {
