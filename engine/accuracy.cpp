@@ -19,9 +19,6 @@
 
 #include "engine/run_spec.h"
 
-#ifndef SHEARSTUDY_VERSION
-#define SHEARSTUDY_VERSION "unknown"
-#endif
 
 namespace shearstudy {
 
@@ -586,19 +583,9 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
       row["sigmas"] = kAccuracySigmas;
       row["quantities"] = quantity_names;
       try {
-        Transaction transaction(db);
-        db.prepare("insert into analyses (kind, study_id, quantity, C_t, C_t_err, result, code_version) "
-                   "values ('accuracy', ?, NULL, NULL, NULL, ?, ?)")
-            .bind(study.id)
-            .bind(row.dump())
-            .bind(SHEARSTUDY_VERSION)
-            .run();
-        transaction.commit();
+        record_analysis(db, "accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
       } catch (const StoreError& e) {
-        if (!warned)
-          err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({}); its "
-                             "kind check must allow 'accuracy'\n",
-                             e.what());
+        if (!warned) err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({})\n", e.what());
         warned = true;
       }
       document["studies"].push_back(std::move(section));

@@ -874,7 +874,14 @@ Session open_session(const AnalyzeOptions& options, std::string_view command, st
 
 void record(Session& s, std::string_view kind, std::int64_t study_id, std::optional<std::string_view> quantity,
             double C_t, double C_t_err, const json& result) {
-  Database& db = s.store->database();
+  record_analysis(s.store->database(), kind, study_id, quantity, C_t, C_t_err, result.dump());
+}
+
+}  // namespace
+
+void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
+                     std::optional<std::string_view> quantity, double C_t, double C_t_err,
+                     const std::string& result_json) {
   Transaction transaction(db);
   Statement insert = db.prepare(
       "insert into analyses (kind, study_id, quantity, C_t, C_t_err, result, code_version) "
@@ -884,9 +891,11 @@ void record(Session& s, std::string_view kind, std::int64_t study_id, std::optio
     insert.bind(*quantity);
   else
     insert.bind(nullptr);
-  insert.bind(C_t).bind(C_t_err).bind(result.dump()).bind(SHEARSTUDY_VERSION).run();
+  insert.bind(C_t).bind(C_t_err).bind(result_json).bind(SHEARSTUDY_VERSION).run();
   transaction.commit();
 }
+
+namespace {
 
 // A number for the tables: "-" for NaN, so that missing values stand out from small ones.
 std::string num(double x, int digits = 4) {

@@ -362,6 +362,11 @@ struct AnalyzeOptions {
   bool json = false;
 };
 
+// One row of the analyses table, in its own transaction (every analyze command writes through this).
+void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
+                     std::optional<std::string_view> quantity, double C_t, double C_t_err,
+                     const std::string& result_json);
+
 int analyze_transition_command(const AnalyzeOptions& options);
 int analyze_sensitivity_command(const AnalyzeOptions& options);
 int analyze_balance_command(const AnalyzeOptions& options);
