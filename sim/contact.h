@@ -90,16 +90,15 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
 
   // Pass 1 over every listed pair: branch vector (minimum image across the sheared images) and whether the
   // pair touches, compacted without a branch into the scratch arrays. Roughly half the listed pairs touch, so a
-  // branch here would be mispredicted often.
+  // branch here would be mispredicted often. Every listed pair pays this pass's stores, so it stores only what
+  // pass 2 cannot cheaply find again: the pair (with its "fresh" flag in the top bit) and the branch vector;
+  // pass 2 reads the two particles from the list itself.
   // Raw pointers, hoisted: the byte stores below may alias anything, so members would be reloaded each pair.
+  const std::uint32_t* first = list.first.data();
   std::uint32_t* touching_pair = list.touching_pair.data();
-  std::uint32_t* touching_i = list.touching_i.data();
-  std::uint32_t* touching_j = list.touching_j.data();
   double* touching_rx = list.touching_rx.data();
   double* touching_ry = list.touching_ry.data();
   double* touching_rz = list.touching_rz.data();
-  double* touching_r2 = list.touching_r2.data();
-  std::uint8_t* touching_fresh = list.touching_fresh.data();
   std::uint8_t* in_contact = list.in_contact.data();
   const std::uint32_t* row_start = list.row_start.data();
   const std::size_t rows = list.row_start.empty() ? 0 : list.row_start.size() - 1;
@@ -117,16 +116,10 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
       const double r2 = rx * rx + ry * ry + rz * rz;
       const double contact_distance = ri + radius[j];
       const bool is_touching = r2 < contact_distance * contact_distance;
-      touching_pair[touching] = pair;
-      touching_i[touching] = i;
-      touching_j[touching] = j;
-      touching_rx[touching] = rx;
-      touching_ry[touching] = ry;
-      touching_rz[touching] = rz;
-      touching_r2[touching] = r2;
+      std::uint32_t entry = pair;
       if constexpr (Model::needs_contact_flags) {
         const bool was_touching = in_contact[pair];
-        touching_fresh[touching] = !was_touching;
+        entry |= static_cast<std::uint32_t>(!was_touching) << 31;
         in_contact[pair] = is_touching;
         if constexpr (Model::needs_contact_time) {
           // A contact's duration runs from the first evaluation that sees it touch to the first that does not.
@@ -137,6 +130,10 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
           }
         }
       }
+      touching_pair[touching] = entry;
+      touching_rx[touching] = rx;
+      touching_ry[touching] = ry;
+      touching_rz[touching] = rz;
       touching += is_touching;
     }
   }
@@ -145,13 +142,14 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   // contact law in a loop without indirect access (the compiler vectorises it: square roots and divisions four
   // at a time), then scatter forces and torques and add up the sums in contact order (deterministic).
   constexpr std::size_t kBlock = 128;
+  constexpr std::uint32_t kPairMask = 0x7fffffffu;  // below the "fresh" bit (size_scratch caps the list)
   for (std::size_t block = 0; block < touching; block += kBlock) {
     const std::size_t count = std::min(kBlock, touching - block);
     const double* block_rx = touching_rx + block;
     const double* block_ry = touching_ry + block;
     const double* block_rz = touching_rz + block;
-    const double* block_r2 = touching_r2 + block;
     // Inputs.
+    std::uint32_t pair_of[kBlock], particle_i[kBlock], particle_j[kBlock];
     double radius_i[kBlock], radius_j[kBlock];
     double closing_x[kBlock], closing_y[kBlock], closing_z[kBlock], damping[kBlock];  // dashpot
     double relative_x[kBlock], relative_y[kBlock], relative_z[kBlock];               // friction
@@ -165,8 +163,12 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     double normal_energy[kBlock], tangential_energy[kBlock];
 
     for (std::size_t b = 0; b < count; ++b) {
-      const std::uint32_t pair = touching_pair[block + b];
-      const std::uint32_t i = touching_i[block + b], j = touching_j[block + b];
+      const std::uint32_t entry = touching_pair[block + b];
+      const std::uint32_t pair = entry & kPairMask;
+      const std::uint32_t i = first[pair], j = second[pair];
+      pair_of[b] = pair;
+      particle_i[b] = i;
+      particle_j[b] = j;
       radius_i[b] = radius[i];
       radius_j[b] = radius[j];
       if constexpr (Model::needs_dashpot) {
@@ -184,7 +186,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
         spin_x[b] = radius[i] * wx[i] + radius[j] * wx[j];
         spin_y[b] = radius[i] * wy[i] + radius[j] * wy[j];
         spin_z[b] = radius[i] * wz[i] + radius[j] * wz[j];
-        const bool fresh = touching_fresh[block + b];
+        const bool fresh = entry >> 31;
         spring_in_x[b] = fresh ? 0.0 : spring_x[pair];
         spring_in_y[b] = fresh ? 0.0 : spring_y[pair];
         spring_in_z[b] = fresh ? 0.0 : spring_z[pair];
@@ -192,7 +194,9 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     }
 
     for (std::size_t b = 0; b < count; ++b) {
-      const double distance = std::sqrt(block_r2[b]);
+      // |r_ij|^2 again rather than a fourth stored array: pass 1's stores are paid by every listed pair.
+      const double distance =
+          std::sqrt(block_rx[b] * block_rx[b] + block_ry[b] * block_ry[b] + block_rz[b] * block_rz[b]);
       const double inv_distance = 1.0 / distance;
       const double nx = block_rx[b] * inv_distance, ny = block_ry[b] * inv_distance, nz = block_rz[b] * inv_distance;
       const double overlap = radius_i[b] + radius_j[b] - distance;
@@ -273,7 +277,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
 
     // Scatter. Contacts come sorted by i, so i's share is summed in registers until i changes: no chain of
     // stores and reloads through fx[i].
-    std::uint32_t current = touching_i[block];
+    std::uint32_t current = first[touching_pair[block] & kPairMask];
     double sum_fx = 0.0, sum_fy = 0.0, sum_fz = 0.0, sum_tx = 0.0, sum_ty = 0.0, sum_tz = 0.0;
     auto flush = [&] {
       fx[current] += sum_fx;
@@ -288,8 +292,8 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
       }
     };
     for (std::size_t b = 0; b < count; ++b) {
-      const std::uint32_t pair = touching_pair[block + b];
-      const std::uint32_t i = touching_i[block + b], j = touching_j[block + b];
+      const std::uint32_t pair = pair_of[b];
+      const std::uint32_t i = particle_i[b], j = particle_j[b];
       if (i != current) {
         flush();
         current = i;

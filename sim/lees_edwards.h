@@ -30,7 +30,11 @@ struct LeesEdwardsBox {
   }
 
   // The same for two positions that are both inside the box (|dx| < a, |dy| < b, |dz| < c), as in the force
-  // loop: one comparison per axis instead of a rounding, and almost never taken.
+  // loop and the list build: one comparison for the y image (almost never taken), then x and z rounded to the
+  // nearest period by multiplying with the inverse. In the 10 D box about one touching pair in seven crosses a
+  // face, in a pattern the branch predictor cannot learn, so branches there cost more than the rounding
+  // (measured: the force loop's first pass 17% faster). The result is the nearest image as before; it can
+  // differ from subtracting a period twice only in the last bit, when the sheared image moved dx past 1.5 a.
   void minimum_image_in_box(double& dx, double& dy, double& dz) const {
     if (dy > 0.5 * b) {
       dy -= b;
@@ -39,13 +43,8 @@ struct LeesEdwardsBox {
       dy += b;
       dx += offset;
     }
-    // After the y shift |dx| < 2a; two conditional corrections bring it into [-a/2, a/2].
-    if (dx > 0.5 * a) dx -= a;
-    if (dx > 0.5 * a) dx -= a;
-    if (dx < -0.5 * a) dx += a;
-    if (dx < -0.5 * a) dx += a;
-    if (dz > 0.5 * c) dz -= c;
-    else if (dz < -0.5 * c) dz += c;
+    dx -= a * std::nearbyint(dx * (1.0 / a));
+    dz -= c * std::nearbyint(dz * (1.0 / c));
   }
 
   // Brings a position back into [0, a) x [0, b) x [0, c). Crossing y shifts x by the offset; the peculiar

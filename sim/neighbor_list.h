@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <stdexcept>
 #include <vector>
 
 #include "sim/lees_edwards.h"
@@ -40,15 +41,11 @@ struct NeighborList {
   // Where each particle's pairs start: the pairs of first particle i are row_start[i] .. row_start[i + 1]
   // (derived from first, so never saved). The force loop walks the list by rows and loads particle i once.
   StaggeredVector<std::uint32_t> row_start = pair_array<std::uint32_t>(8);
-  // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step, their
-  // two particles (so the gather needs no second indirection), their branch vectors, and whether each has just
-  // come into contact.
-  StaggeredVector<std::uint32_t> touching_pair = pair_array<std::uint32_t>(9),
-                                 touching_i = pair_array<std::uint32_t>(10),
-                                 touching_j = pair_array<std::uint32_t>(11);
+  // Scratch of the force loop, sized at build so the loop never allocates: the pairs in contact this step (the
+  // top bit set when the pair has just come into contact) and their branch vectors.
+  StaggeredVector<std::uint32_t> touching_pair = pair_array<std::uint32_t>(9);
   StaggeredVector<double> touching_rx = pair_array<double>(12), touching_ry = pair_array<double>(13),
-                          touching_rz = pair_array<double>(14), touching_r2 = pair_array<double>(15);
-  StaggeredVector<std::uint8_t> touching_fresh = pair_array<std::uint8_t>(16);
+                          touching_rz = pair_array<double>(14);
   double time_since_build = 0.0;  // gammadot * (time since build) is the strain the affine stretch is bounded by
   double max_contact_distance = 0.0;  // 2 * largest radius
   std::int64_t builds = 0;
@@ -57,9 +54,10 @@ struct NeighborList {
   // Derives row_start from first and sizes the force loop's scratch arrays to the pair list, for particles
   // 0 .. particles - 1 (after a build or a restore).
   void size_scratch(std::size_t particles) {
-    for (auto* v : {&touching_rx, &touching_ry, &touching_rz, &touching_r2}) v->resize(first.size());
-    for (auto* v : {&touching_pair, &touching_i, &touching_j}) v->resize(first.size());
-    touching_fresh.resize(first.size());
+    for (auto* v : {&touching_rx, &touching_ry, &touching_rz}) v->resize(first.size());
+    // The force loop keeps a flag in the top bit of a pair's index.
+    if (first.size() >= (std::size_t{1} << 31)) throw std::length_error("neighbour list too long");
+    touching_pair.resize(first.size());
     row_start.assign(particles + 1, 0);
     for (std::uint32_t i : first) ++row_start[i + 1];
     for (std::size_t i = 0; i < particles; ++i) row_start[i + 1] += row_start[i];
