@@ -124,11 +124,14 @@ json tiny_study(const std::string& name, const json& C_values, const json& kstar
 
 // Runs of about a second that cannot converge before strain 7 and checkpoint every 50 ms, so that a stop sent
 // once the first checkpoint is stored lands mid-run.
+// Runs of about a second each (strain 30): long enough that a signal sent after the first checkpoint, and
+// mpiexec's SIGKILL a second after its SIGTERM, land while runs are still going, even on an idle machine (at
+// strain 8 a fast machine finished all three before the kill).
 json interruptible_study() {
   json study = tiny_study("resume", {0.55, 0.58, 0.6}, {2e4});
   study["base"]["box"] = 6;
-  study["base"]["max_strain"] = 8;
-  study["base"]["min_strain"] = 7;
+  study["base"]["max_strain"] = 30;
+  study["base"]["min_strain"] = 29;
   study["base"]["checkpoint_interval_s"] = 0.05;
   return study;
 }
