@@ -438,7 +438,20 @@ std::string Simulation::save_state() const {
   w.put(scene_.measure_contact_time);
   w.put(box_);
   w.put(ledger_);
-  w.put(packing_);
+  {
+    // PackingReport has padding bytes (after `jammed`): write a copy whose padding is zero, so that a
+    // checkpoint's bytes depend only on the state (the layout, and so the format, are unchanged).
+    PackingReport report;
+    std::memset(static_cast<void*>(&report), 0, sizeof report);
+    report.particles = packing_.particles;
+    report.volume_fraction = packing_.volume_fraction;
+    report.max_overlap = packing_.max_overlap;
+    report.mean_overlap = packing_.mean_overlap;
+    report.coordination = packing_.coordination;
+    report.jammed = packing_.jammed;
+    report.iterations = packing_.iterations;
+    w.put(report);
+  }
   w.put(steps_);
   w.put(last_power_);
   w.put(last_collision_rate_);
