@@ -568,23 +568,8 @@ class StudyRun {
                              duration_text(wall), threads_, threads_ == 1 ? "" : "s", duration_text(run_seconds_),
                              100 * efficiency);
     }
-    summary += fmt::format("results in {}: sqlite3 {} 'select C, kstar, P, P_err from summary'\n", options_.db_path,
-                           options_.db_path);
-    if (counts.failed)
-      summary += fmt::format("{} run(s) failed: their reasons are in `shearstudy status --db {}`\n", counts.failed,
-                             options_.db_path);
-    // A stop that came after the last run had ended leaves nothing to continue: the study is complete.
-    const bool stopped = stop_.load() && counts.interrupted + counts.pending > 0;
-    if (stopped && store_error_.empty())
-      summary += fmt::format("stopped: {} interrupted and {} pending run(s) continue when the same command runs "
-                             "again\n",
-                             counts.interrupted, counts.pending);
-    if (!store_error_.empty()) summary += fmt::format("stopped by a results store error: {}\n", store_error_);
-    fmt::print("{}", summary);
-    std::fflush(stdout);
-    if (!store_error_.empty()) return kExitFailures;
-    if (stopped) return kExitInterrupted;
-    return counts.failed ? kExitFailures : kExitOk;
+    return finish_study_summary(std::move(summary), counts, options_.db_path, stop_.load(), store_error_,
+                                "");
   }
 
   const RunCommandOptions& options_;
