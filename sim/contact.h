@@ -162,34 +162,50 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     double collision_rate[kBlock], slip_work[kBlock], sliding[kBlock];
     double normal_energy[kBlock], tangential_energy[kBlock];
 
+    // The gather, in loops of few streams each: one loop over all of them runs out of registers and reloads its
+    // base pointers from the stack at every contact.
     for (std::size_t b = 0; b < count; ++b) {
-      const std::uint32_t entry = touching_pair[block + b];
-      const std::uint32_t pair = entry & kPairMask;
-      const std::uint32_t i = first[pair], j = second[pair];
+      const std::uint32_t pair = touching_pair[block + b] & kPairMask;
       pair_of[b] = pair;
-      particle_i[b] = i;
-      particle_j[b] = j;
-      radius_i[b] = radius[i];
-      radius_j[b] = radius[j];
-      if constexpr (Model::needs_dashpot) {
-        // Relative velocity at the force time, lab frame: the mean flow adds gammadot r_y along x.
+      particle_i[b] = first[pair];
+      particle_j[b] = second[pair];
+    }
+    for (std::size_t b = 0; b < count; ++b) {
+      radius_i[b] = radius[particle_i[b]];
+      radius_j[b] = radius[particle_j[b]];
+    }
+    if constexpr (Model::needs_dashpot) {
+      // Relative velocity at the force time, lab frame: the mean flow adds gammadot r_y along x.
+      for (std::size_t b = 0; b < count; ++b) {
+        const std::uint32_t i = particle_i[b], j = particle_j[b];
         closing_x[b] = predicted_ux[i] - predicted_ux[j] + gd * block_ry[b];
         closing_y[b] = predicted_uy[i] - predicted_uy[j];
         closing_z[b] = predicted_uz[i] - predicted_uz[j];
-        damping[b] = pair_damping[pair];
       }
-      if constexpr (Model::needs_tangential_history) {
-        // Half-step velocities: the spring's increment is then exactly the step's tangential displacement.
+      for (std::size_t b = 0; b < count; ++b) damping[b] = pair_damping[pair_of[b]];
+    }
+    if constexpr (Model::needs_tangential_history) {
+      // Half-step velocities: the spring's increment is then exactly the step's tangential displacement.
+      for (std::size_t b = 0; b < count; ++b) {
+        const std::uint32_t i = particle_i[b], j = particle_j[b];
         relative_x[b] = ux[i] - ux[j] + gd * block_ry[b];
         relative_y[b] = uy[i] - uy[j];
         relative_z[b] = uz[i] - uz[j];
-        spin_x[b] = radius[i] * wx[i] + radius[j] * wx[j];
-        spin_y[b] = radius[i] * wy[i] + radius[j] * wy[j];
-        spin_z[b] = radius[i] * wz[i] + radius[j] * wz[j];
-        const bool fresh = entry >> 31;
-        spring_in_x[b] = fresh ? 0.0 : spring_x[pair];
-        spring_in_y[b] = fresh ? 0.0 : spring_y[pair];
-        spring_in_z[b] = fresh ? 0.0 : spring_z[pair];
+      }
+      for (std::size_t b = 0; b < count; ++b) {
+        const std::uint32_t i = particle_i[b], j = particle_j[b];
+        spin_x[b] = radius_i[b] * wx[i] + radius_j[b] * wx[j];
+        spin_y[b] = radius_i[b] * wy[i] + radius_j[b] * wy[j];
+        spin_z[b] = radius_i[b] * wz[i] + radius_j[b] * wz[j];
+      }
+      for (std::size_t b = 0; b < count; ++b) {
+        // Loaded unconditionally, then selected: a conditional load keeps this loop from vectorising.
+        const std::uint32_t pair = pair_of[b];
+        const bool fresh = touching_pair[block + b] >> 31;
+        const double stored_x = spring_x[pair], stored_y = spring_y[pair], stored_z = spring_z[pair];
+        spring_in_x[b] = fresh ? 0.0 : stored_x;
+        spring_in_y[b] = fresh ? 0.0 : stored_y;
+        spring_in_z[b] = fresh ? 0.0 : stored_z;
       }
     }
 

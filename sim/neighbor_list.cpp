@@ -1,6 +1,8 @@
-// Verlet list construction: bin particles into cells at least one list range wide, then search, for each
-// particle, the 27 neighbouring cells; the rows across the y boundary are searched at the x position shifted by
-// the Lees-Edwards offset, so sheared images are found at any strain.
+// Verlet list construction: bin particles into cells at least half a list range wide, then search, for each
+// particle, the cells within one range (5 x 5 in y and z, and the x cells its range spans); the rows across the y
+// boundary are searched at the x position shifted by the Lees-Edwards offset, so sheared images are found at any
+// strain. Half-range cells test about half as many candidates as cells one range wide, which makes a build cheap
+// enough that the list rarely dominates a step.
 #include "sim/neighbor_list.h"
 
 #include <algorithm>
@@ -22,13 +24,21 @@ struct CellGrid {
   int index(int ix, int iy, int iz) const { return (iy * nz + iz) * nx + ix; }
 };
 
-int wrap_index(int i, int n) { return ((i % n) + n) % n; }
+// The periodic cell index, for i within a few periods of [0, n) (no division: this runs once per searched cell).
+int wrap_index(int i, int n) {
+  while (i < 0) i += n;
+  while (i >= n) i -= n;
+  return i;
+}
+
+constexpr int kCellsPerRange = 2;  // cells are at least range / kCellsPerRange wide
 
 CellGrid bin_particles(const Particles& p, const LeesEdwardsBox& box, double range) {
   CellGrid g;
-  g.nx = std::max(1, static_cast<int>(box.a / range));
-  g.ny = std::max(1, static_cast<int>(box.b / range));
-  g.nz = std::max(1, static_cast<int>(box.c / range));
+  const double cell = range / kCellsPerRange;
+  g.nx = std::max(1, static_cast<int>(box.a / cell));
+  g.ny = std::max(1, static_cast<int>(box.b / cell));
+  g.nz = std::max(1, static_cast<int>(box.c / cell));
   g.size_x = box.a / g.nx;
   g.size_y = box.b / g.ny;
   g.size_z = box.c / g.nz;
@@ -42,6 +52,7 @@ CellGrid bin_particles(const Particles& p, const LeesEdwardsBox& box, double ran
   for (std::size_t c = 0; c < cells; ++c) g.start[c + 1] += g.start[c];
   g.members.resize(p.size());
   std::vector<std::uint32_t> fill(g.start.begin(), g.start.end() - 1);
+  // In increasing index order: each cell's members are sorted, so its last member is its largest.
   for (std::size_t i = 0; i < p.size(); ++i) g.members[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
   return g;
 }
@@ -104,7 +115,7 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     candidates.clear();
     const int iy = grid.cell_y(p.y[i]);
     const int iz = grid.cell_z(p.z[i]);
-    for (int dy = -1; dy <= 1; ++dy) {
+    for (int dy = -kCellsPerRange; dy <= kCellsPerRange; ++dy) {
       // The row above the top is the bottom row seen through the image shifted by +offset: a particle j there
       // sits at x_j + offset, so search it at x_i - offset. Symmetrically below the bottom.
       const int row = iy + dy;
@@ -116,11 +127,24 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
       const int x_lo = static_cast<int>(std::floor((xs - range) / grid.size_x));
       const int x_hi = static_cast<int>(std::floor((xs + range) / grid.size_x));
       const int x_count = std::min(x_hi - x_lo + 1, grid.nx);
-      for (int dz = -1; dz <= 1; ++dz) {
+      // The x cells of one (y, z) row are consecutive, and so are their members: search each row's span of x
+      // cells as one or (where it wraps around x) two ranges of members, not cell by cell.
+      const int x_first = wrap_index(x_lo, grid.nx);
+      const int x_last = x_count == grid.nx ? (x_first + grid.nx - 1) % grid.nx : wrap_index(x_hi, grid.nx);
+      for (int dz = -kCellsPerRange; dz <= kCellsPerRange; ++dz) {
         const int jz = wrap_index(iz + dz, grid.nz);
-        for (int k = 0; k < x_count; ++k) {
-          const int cell = grid.index(wrap_index(x_lo + k, grid.nx), jy, jz);
-          for (std::uint32_t m = grid.start[cell]; m < grid.start[cell + 1]; ++m) {
+        const std::uint32_t row_begin = grid.start[grid.index(0, jy, jz)];
+        const std::uint32_t row_end = grid.start[grid.index(grid.nx - 1, jy, jz) + 1];
+        const std::uint32_t span_begin = grid.start[grid.index(x_first, jy, jz)];
+        const std::uint32_t span_end = grid.start[grid.index(x_last, jy, jz) + 1];
+        const bool wraps = x_first > x_last;
+        const std::uint32_t ranges[2][2] = {{span_begin, wraps ? row_end : span_end}, {row_begin, wraps ? span_end : row_begin}};
+        for (const auto& range_of_members : ranges) {
+          // Every pair (i, j) is listed once, with j > i. In cell order member m is particle m, so the search
+          // starts past i.
+          std::uint32_t m = range_of_members[0];
+          if (reorder_particles) m = std::max(m, static_cast<std::uint32_t>(i + 1));
+          for (; m < range_of_members[1]; ++m) {
             const std::uint32_t j = grid.members[m];
             if (j <= i) continue;
             double rx = p.x[i] - p.x[j], ry = p.y[i] - p.y[j], rz = p.z[i] - p.z[j];
