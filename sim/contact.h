@@ -140,7 +140,8 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
 
   // Pass 2 over the touching pairs, in blocks: gather each contact's inputs into contiguous arrays, evaluate the
   // contact law in a loop without indirect access (the compiler vectorises it: square roots and divisions four
-  // at a time with AVX2, eight with AVX-512), then scatter forces and torques and add up the sums in contact order (deterministic).
+  // at a time with AVX2, eight with AVX-512), then scatter forces and torques and add up the sums in contact
+  // order (deterministic).
   constexpr std::size_t kBlock = 128;
   constexpr std::uint32_t kPairMask = 0x7fffffffu;  // below the "fresh" bit (size_scratch caps the list)
   for (std::size_t block = 0; block < touching; block += kBlock) {

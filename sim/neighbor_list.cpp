@@ -52,7 +52,6 @@ CellGrid bin_particles(const Particles& p, const LeesEdwardsBox& box, double ran
   for (std::size_t c = 0; c < cells; ++c) g.start[c + 1] += g.start[c];
   g.members.resize(p.size());
   std::vector<std::uint32_t> fill(g.start.begin(), g.start.end() - 1);
-  // In increasing index order: each cell's members are sorted, so its last member is its largest.
   for (std::size_t i = 0; i < p.size(); ++i) g.members[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
   return g;
 }
@@ -129,16 +128,19 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
       const int x_count = std::min(x_hi - x_lo + 1, grid.nx);
       // The x cells of one (y, z) row are consecutive, and so are their members: search each row's span of x
       // cells as one or (where it wraps around x) two ranges of members, not cell by cell.
-      const int x_first = wrap_index(x_lo, grid.nx);
-      const int x_last = x_count == grid.nx ? (x_first + grid.nx - 1) % grid.nx : wrap_index(x_hi, grid.nx);
+      const bool whole_row = x_count == grid.nx;
+      const int x_first = whole_row ? 0 : wrap_index(x_lo, grid.nx);
+      const int x_last = whole_row ? grid.nx - 1 : wrap_index(x_hi, grid.nx);
       for (int dz = -kCellsPerRange; dz <= kCellsPerRange; ++dz) {
         const int jz = wrap_index(iz + dz, grid.nz);
         const std::uint32_t row_begin = grid.start[grid.index(0, jy, jz)];
         const std::uint32_t row_end = grid.start[grid.index(grid.nx - 1, jy, jz) + 1];
         const std::uint32_t span_begin = grid.start[grid.index(x_first, jy, jz)];
         const std::uint32_t span_end = grid.start[grid.index(x_last, jy, jz) + 1];
+        // A span that wraps is its part up to the row's end plus its part from the row's start.
         const bool wraps = x_first > x_last;
-        const std::uint32_t ranges[2][2] = {{span_begin, wraps ? row_end : span_end}, {row_begin, wraps ? span_end : row_begin}};
+        const std::uint32_t ranges[2][2] = {{span_begin, wraps ? row_end : span_end},
+                                            {row_begin, wraps ? span_end : row_begin}};
         for (const auto& range_of_members : ranges) {
           // Every pair (i, j) is listed once, with j > i. In cell order member m is particle m, so the search
           // starts past i.
