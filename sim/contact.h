@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
 
 #include "sim/lees_edwards.h"
 #include "sim/neighbor_list.h"
@@ -53,6 +54,28 @@ struct ContactSums {
   std::int64_t ended_contacts = 0;
   double ended_contact_time = 0.0;
 };
+
+constexpr std::size_t kContactBlock = 128;  // contacts evaluated together in the force loop's pass 2
+
+// Prefetching in the force loop. In a box too large for the cache (40 D: some 35 MB of particles and pairs), a
+// particle's data come from main memory when it first becomes the partner j of a row i, the row
+// NeighborList::partner_reach before its own. Those first touches form a dozen short streams, one per row of
+// cells ahead, which the hardware prefetcher does not follow; so each pass asks for the particle a little past
+// that reach, one cache line (8 particles) at a time, in every array it gathers from or scatters into. The
+// tangential springs and dashpot constants, read by pair for the touching pairs only (a sparse stream), are
+// asked for a block ahead. Measured in bench/README.md, item 7: 9-17% less time at 40 D in alternating runs.
+// Below kPrefetchFromBytes of particle and pair data everything stays in the cache and the prefetches would only
+// cost instructions (3% at 10 and 20 D): the 25 D box (7 MB) still ran at the 10 D cost, the 30 D box (13 MB)
+// no longer did.
+constexpr std::size_t kPrefetchBeyondReach = 16;      // particles past the reach
+constexpr std::size_t kParticlesPerLine = 8;          // doubles per 64-byte line
+constexpr std::size_t kPrefetchFromBytes = 8u << 20;  // of particle arrays plus pair arrays
+constexpr std::size_t kParticleBytes = 25 * sizeof(double);  // Particles::arrays()
+constexpr std::size_t kPairBytes = 2 * sizeof(std::uint32_t) + 4 * sizeof(double) + 1;  // pair, spring, C_n, flag
+
+inline void prefetch_lines(std::initializer_list<const double*> arrays, std::size_t index) {
+  for (const double* a : arrays) __builtin_prefetch(a + index);
+}
 
 // Computes the contact forces (and torques with friction) for every listed pair into p.fx.. (and p.tx..),
 // which must be zero on entry. Tangential springs are advanced with the half-step velocities in p.ux.. and
@@ -104,9 +127,14 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   const std::size_t rows = list.row_start.empty() ? 0 : list.row_start.size() - 1;
   const LeesEdwardsBox image = box;
   std::size_t touching = 0;
+  const std::size_t reach = list.partner_reach + kPrefetchBeyondReach;
+  const bool prefetch =
+      list.always_prefetch || p.size() * kParticleBytes + list.size() * kPairBytes > kPrefetchFromBytes;
   // By rows of the list (pairs sorted by first): particle i is loaded once for all its pairs.
   for (std::size_t row = 0; row < rows; ++row) {
     const auto i = static_cast<std::uint32_t>(row);
+    if (prefetch && row % kParticlesPerLine == 0 && row + reach < rows)
+      prefetch_lines({x, y, z, radius}, row + reach);
     const double xi = x[i], yi = y[i], zi = z[i], ri = radius[i];
     const std::uint32_t row_end = row_start[row + 1];
     for (std::uint32_t pair = row_start[row]; pair < row_end; ++pair) {
@@ -142,10 +170,28 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   // contact law in a loop without indirect access (the compiler vectorises it: square roots and divisions four
   // at a time with AVX2, eight with AVX-512), then scatter forces and torques and add up the sums in contact
   // order (deterministic).
-  constexpr std::size_t kBlock = 128;
+  constexpr std::size_t kBlock = kContactBlock;
   constexpr std::uint32_t kPairMask = 0x7fffffffu;  // below the "fresh" bit (size_scratch caps the list)
+  std::size_t prefetched = prefetch ? reach : rows;  // particles below this (from the reach on) were asked for
+  std::size_t prefetched_pair = prefetch ? 0 : list.size();
   for (std::size_t block = 0; block < touching; block += kBlock) {
     const std::size_t count = std::min(kBlock, touching - block);
+    // Ask for what the coming rows' partners and the next block's springs need (see kPrefetchBeyondReach).
+    const std::size_t last_row = first[touching_pair[block + count - 1] & kPairMask];
+    for (; prefetched < std::min(rows, last_row + reach); prefetched += kParticlesPerLine) {
+      prefetch_lines({radius, fx, fy, fz}, prefetched);
+      if constexpr (Model::needs_dashpot) prefetch_lines({predicted_ux, predicted_uy, predicted_uz}, prefetched);
+      if constexpr (Model::needs_tangential_history)
+        prefetch_lines({ux, uy, uz, wx, wy, wz, tx, ty, tz}, prefetched);
+    }
+    if constexpr (Model::needs_tangential_history || Model::needs_dashpot) {
+      const std::size_t last_pair = touching_pair[std::min(block + count + kBlock, touching) - 1] & kPairMask;
+      for (; prefetched_pair < last_pair; prefetched_pair += kParticlesPerLine) {
+        if constexpr (Model::needs_tangential_history)
+          prefetch_lines({spring_x, spring_y, spring_z}, prefetched_pair);
+        if constexpr (Model::needs_dashpot) prefetch_lines({pair_damping}, prefetched_pair);
+      }
+    }
     const double* block_rx = touching_rx + block;
     const double* block_ry = touching_ry + block;
     const double* block_rz = touching_rz + block;

@@ -6,6 +6,7 @@
 // the mean shear flow moves particles far without bringing any pair much closer.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <stdexcept>
 #include <vector>
@@ -46,6 +47,11 @@ struct NeighborList {
   StaggeredVector<std::uint32_t> touching_pair = pair_array<std::uint32_t>(9);
   StaggeredVector<double> touching_rx = pair_array<double>(12), touching_ry = pair_array<double>(13),
                           touching_rz = pair_array<double>(14);
+  // How far the partners j of a row i reach ahead in the particle order, max (j - i), over the pairs that do not
+  // wrap around the box (j - i <= N / 2; the few that do reach the far end). The force loop prefetches there.
+  // Derived from the list, so never saved.
+  std::size_t partner_reach = 0;
+  bool always_prefetch = false;  // prefetch in the force loop whatever the box's size (for tests)
   double time_since_build = 0.0;  // gammadot * (time since build) is the strain the affine stretch is bounded by
   double max_contact_distance = 0.0;  // 2 * largest radius
   std::int64_t builds = 0;
@@ -61,6 +67,11 @@ struct NeighborList {
     row_start.assign(particles + 1, 0);
     for (std::uint32_t i : first) ++row_start[i + 1];
     for (std::size_t i = 0; i < particles; ++i) row_start[i + 1] += row_start[i];
+    partner_reach = 0;
+    for (std::size_t k = 0; k < first.size(); ++k) {
+      const std::size_t ahead = second[k] - first[k];
+      if (ahead <= particles / 2) partner_reach = std::max(partner_reach, ahead);
+    }
   }
 
   // True when the list may miss a contact: see the header comment.

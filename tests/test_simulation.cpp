@@ -405,6 +405,42 @@ TYPED_TEST(ContactModel, MatchesTheGeneralKernelWhereTheyShouldAgree) {
   EXPECT_LT(worst, 1e-9);
 }
 
+TYPED_TEST(ContactModel, PrefetchingLeavesEveryForceBitwiseTheSame) {
+  // The force loop prefetches only in large boxes; forced on in this small one, it must change nothing: the
+  // loops that ask for memory must not skip, repeat or reorder a contact.
+  using Model = TypeParam;
+  const SceneParams scene = scene_for(Model::needs_tangential_history, Model::needs_dashpot);
+  Simulation sim(scene);
+  sim.advance_with<Model>(sim.steps_per_unit_strain() / 2, false);
+  ASSERT_GT(2 * sim.neighbors().size(), 3 * kContactBlock) << "too few pairs for several blocks";
+  struct Result {
+    Particles particles;
+    NeighborList list;
+    ContactSums sums;
+  };
+  auto evaluate = [&](bool prefetch) {
+    Result r{sim.particles(), sim.neighbors(), {}};
+    r.list.always_prefetch = prefetch;
+    for (auto* f : {&r.particles.fx, &r.particles.fy, &r.particles.fz, &r.particles.tx, &r.particles.ty,
+                    &r.particles.tz})
+      std::fill(f->begin(), f->end(), 0.0);
+    r.sums = compute_contact_forces<Model, true>(r.particles, r.list, sim.box(), SceneConstants::of(scene).contact);
+    return r;
+  };
+  const Result plain = evaluate(false), prefetched = evaluate(true);
+  auto same = [](const auto& a, const auto& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])) == 0;
+  };
+  for (auto member : {&Particles::fx, &Particles::fy, &Particles::fz, &Particles::tx, &Particles::ty, &Particles::tz})
+    EXPECT_TRUE(same(plain.particles.*member, prefetched.particles.*member));
+  EXPECT_TRUE(same(plain.list.tangential_spring_x, prefetched.list.tangential_spring_x));
+  EXPECT_TRUE(same(plain.list.in_contact, prefetched.list.in_contact));
+  EXPECT_EQ(std::memcmp(plain.sums.stress, prefetched.sums.stress, sizeof plain.sums.stress), 0);
+  EXPECT_EQ(plain.sums.contacts, prefetched.sums.contacts);
+  EXPECT_GT(plain.sums.contacts, 0);
+  EXPECT_EQ(plain.sums.power_contact, prefetched.sums.power_contact);
+}
+
 }  // namespace
 }  // namespace shearstudy
 
