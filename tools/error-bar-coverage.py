@@ -198,17 +198,22 @@ def main():
                "after": compile_replay(work, os.path.join(ROOT, "engine", "statistics.cpp"), ROOT, "replay-after")}
 
     generator = os.path.join(work, "generate")
-    states = [tuple(float(v) for v in s.split(":")) for s in args.states.split(",")]
-    for i, (c, kstar) in enumerate(states):
-        series = os.path.join(work, f"C{c:g}_K{kstar:g}_strain{args.strain:g}.bin")
-        if os.path.exists(series):
-            continue
+
+    def ensure_generator():
+        # Built on first need, by the long runs or the fresh ones (a directory may already hold the long runs).
         if not os.path.exists(generator):
             source = os.path.join(work, "generate.cpp")
             with open(source, "w") as f:
                 f.write(GENERATE_CPP)
             run(["g++", "-std=c++20", "-O2", f"-I{ROOT}", source] + libs +
                 ["-ltbb", "-lsqlite3", "-lfmt", "-pthread", "-o", generator])
+
+    states = [tuple(float(v) for v in s.split(":")) for s in args.states.split(",")]
+    for i, (c, kstar) in enumerate(states):
+        series = os.path.join(work, f"C{c:g}_K{kstar:g}_strain{args.strain:g}.bin")
+        if os.path.exists(series):
+            continue
+        ensure_generator()
         print(f"$ nice -n 10 generate C = {c:g}, K* = {kstar:g} to strain {args.strain:g}", flush=True)
         run(["nice", "-n", "10", generator, str(c), str(kstar), str(args.strain), str(args.seed + i), series])
 
@@ -239,6 +244,7 @@ def main():
             for r in range(args.fresh):
                 path = os.path.join(work, f"fresh_C{c:g}_K{kstar:g}_{r}_strain{args.fresh_strain:g}.bin")
                 if not os.path.exists(path):
+                    ensure_generator()
                     print(f"$ nice -n 10 generate C = {c:g}, K* = {kstar:g} fresh run {r}", flush=True)
                     run(["nice", "-n", "10", generator, str(c), str(kstar), str(args.fresh_strain),
                          str(args.seed + 100 * (i + 1) + r), path])
