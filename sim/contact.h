@@ -11,6 +11,8 @@
 #include <cmath>
 #include <cstdint>
 #include <initializer_list>
+#include <tuple>
+#include <utility>
 
 #include "sim/lees_edwards.h"
 #include "sim/neighbor_list.h"
@@ -70,7 +72,8 @@ constexpr std::size_t kContactBlock = 128;  // contacts evaluated together in th
 constexpr std::size_t kPrefetchBeyondReach = 16;      // particles past the reach
 constexpr std::size_t kParticlesPerLine = 8;          // doubles per 64-byte line
 constexpr std::size_t kPrefetchFromBytes = 8u << 20;  // of particle arrays plus pair arrays
-constexpr std::size_t kParticleBytes = 25 * sizeof(double);  // Particles::arrays()
+constexpr std::size_t kParticleBytes =
+    std::tuple_size_v<decltype(std::declval<Particles&>().arrays())> * sizeof(double);
 constexpr std::size_t kPairBytes = 2 * sizeof(std::uint32_t) + 4 * sizeof(double) + 1;  // pair, spring, C_n, flag
 
 inline void prefetch_lines(std::initializer_list<const double*> arrays, std::size_t index) {
@@ -172,24 +175,26 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   // order (deterministic).
   constexpr std::size_t kBlock = kContactBlock;
   constexpr std::uint32_t kPairMask = 0x7fffffffu;  // below the "fresh" bit (size_scratch caps the list)
-  std::size_t prefetched = prefetch ? reach : rows;  // particles below this (from the reach on) were asked for
-  std::size_t prefetched_pair = prefetch ? 0 : list.size();
+  std::size_t prefetched = reach;   // particles below this (from the reach on) were asked for
+  std::size_t prefetched_pair = 0;  // pairs below this were asked for
   for (std::size_t block = 0; block < touching; block += kBlock) {
     const std::size_t count = std::min(kBlock, touching - block);
-    // Ask for what the coming rows' partners and the next block's springs need (see kPrefetchBeyondReach).
-    const std::size_t last_row = first[touching_pair[block + count - 1] & kPairMask];
-    for (; prefetched < std::min(rows, last_row + reach); prefetched += kParticlesPerLine) {
-      prefetch_lines({radius, fx, fy, fz}, prefetched);
-      if constexpr (Model::needs_dashpot) prefetch_lines({predicted_ux, predicted_uy, predicted_uz}, prefetched);
-      if constexpr (Model::needs_tangential_history)
-        prefetch_lines({ux, uy, uz, wx, wy, wz, tx, ty, tz}, prefetched);
-    }
-    if constexpr (Model::needs_tangential_history || Model::needs_dashpot) {
-      const std::size_t last_pair = touching_pair[std::min(block + count + kBlock, touching) - 1] & kPairMask;
-      for (; prefetched_pair < last_pair; prefetched_pair += kParticlesPerLine) {
+    if (prefetch) {
+      // Ask for what the coming rows' partners and the next block's springs need (see kPrefetchBeyondReach).
+      const std::size_t last_row = first[touching_pair[block + count - 1] & kPairMask];
+      for (; prefetched < std::min(rows, last_row + reach); prefetched += kParticlesPerLine) {
+        prefetch_lines({radius, fx, fy, fz}, prefetched);
+        if constexpr (Model::needs_dashpot) prefetch_lines({predicted_ux, predicted_uy, predicted_uz}, prefetched);
         if constexpr (Model::needs_tangential_history)
-          prefetch_lines({spring_x, spring_y, spring_z}, prefetched_pair);
-        if constexpr (Model::needs_dashpot) prefetch_lines({pair_damping}, prefetched_pair);
+          prefetch_lines({ux, uy, uz, wx, wy, wz, tx, ty, tz}, prefetched);
+      }
+      if constexpr (Model::needs_tangential_history || Model::needs_dashpot) {
+        const std::size_t last_pair = touching_pair[std::min(block + count + kBlock, touching) - 1] & kPairMask;
+        for (; prefetched_pair < last_pair; prefetched_pair += kParticlesPerLine) {
+          if constexpr (Model::needs_tangential_history)
+            prefetch_lines({spring_x, spring_y, spring_z}, prefetched_pair);
+          if constexpr (Model::needs_dashpot) prefetch_lines({pair_damping}, prefetched_pair);
+        }
       }
     }
     const double* block_rx = touching_rx + block;
