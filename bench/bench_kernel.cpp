@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <ctime>
 #include <fstream>
@@ -102,6 +103,86 @@ void time_steady_shear(benchmark::State& state, SceneParams scene, bool general_
       steps_done / std::max<double>(1.0, static_cast<double>(sim.neighbors().builds - builds_before));
 }
 
+// ---- The memory floor of a step -------------------------------------------------------------------------
+
+// One buffer a step streams through: `written` when the step stores into it (read, modified, written back).
+struct StreamedBuffer {
+  std::vector<std::uint64_t> words;
+  bool written = false;
+};
+
+// The buffers a reference step touches, sized from the warmed-up simulation of that box. As kept: the 25
+// particle arrays (all but radius and the three mass terms are stored every step), row_start, and per listed
+// pair first, second, in_contact, the spring and C_n, plus the force loop's scratch per touching pair (pair
+// index and branch vector, stored and read back). Lean: only what a frictional kernel cannot do without, one
+// position, velocity, spin, force and torque and the radius per particle, the partner per listed pair and a
+// spring per touching pair.
+std::vector<StreamedBuffer> step_buffers(const Simulation& sim, bool lean) {
+  const std::size_t n = sim.particles().size();
+  const NeighborList& list = sim.neighbors();
+  const std::size_t pairs = list.size();
+  std::size_t touching = 0;
+  for (std::uint8_t flag : list.in_contact) touching += flag;
+  std::vector<StreamedBuffer> buffers;
+  auto add = [&](std::size_t elements, std::size_t bytes_each, bool written) {
+    buffers.push_back({std::vector<std::uint64_t>((elements * bytes_each + 7) / 8, 1), written});
+  };
+  if (lean) {
+    for (int k = 0; k < 15; ++k) add(n, sizeof(double), true);  // x, u, spin, force, torque
+    add(n, sizeof(double), false);                              // radius
+    add(pairs, sizeof(std::uint32_t), false);                   // partner
+    for (int k = 0; k < 3; ++k) add(touching, sizeof(double), true);  // spring
+    return buffers;
+  }
+  for (int k = 0; k < 25; ++k) add(n, sizeof(double), k < 15 || k >= 19);  // radius, mass terms: read only
+  add(n + 1, sizeof(std::uint32_t), false);                                // row_start
+  add(pairs, sizeof(std::uint32_t), false);                                // first
+  add(pairs, sizeof(std::uint32_t), false);                                // second
+  add(pairs, sizeof(std::uint8_t), true);                                  // in_contact
+  for (int k = 0; k < 3; ++k) add(pairs, sizeof(double), true);            // tangential spring
+  add(pairs, sizeof(double), false);                                       // C_n
+  add(touching, sizeof(std::uint32_t), true);                              // scratch: pair
+  for (int k = 0; k < 3; ++k) add(touching, sizeof(double), true);         // scratch: branch vector
+  return buffers;
+}
+
+// Times one sweep per "step" over those buffers, each in its own loop (one stream at a time, the easiest
+// pattern for the hardware prefetcher): a lower bound on what moving a step's data costs on this machine, with
+// no arithmetic, no gathers and every byte touched once (the real step touches the particle arrays twice).
+// If the bound grows from the 10 D to the 40 D box by more than 20% of the 10 D step, no kernel that keeps this
+// state in memory can meet the flatness bar here.
+void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
+  const Simulation& sim = steady_simulation(scene, false);
+  std::vector<StreamedBuffer> buffers = step_buffers(sim, lean);
+  std::uint64_t key = 0;  // XOR with an opaque zero: the stores keep every value, the compiler cannot drop them
+  benchmark::DoNotOptimize(key);
+  double bytes = 0.0;
+  for (const StreamedBuffer& b : buffers) bytes += 8.0 * static_cast<double>(b.words.size());
+  std::uint64_t checksum = 0;
+  const double start = process_cpu_seconds();
+  for (auto _ : state)
+    for (StreamedBuffer& b : buffers) {
+      std::uint64_t* w = b.words.data();
+      const std::size_t size = b.words.size();
+      if (b.written) {
+        for (std::size_t k = 0; k < size; ++k) w[k] ^= key;
+      } else {
+        for (std::size_t k = 0; k < size; ++k) checksum ^= w[k];
+      }
+      benchmark::ClobberMemory();
+    }
+  const double seconds = process_cpu_seconds() - start;
+  benchmark::DoNotOptimize(checksum);
+  const auto sweeps = static_cast<double>(state.iterations());
+  const auto n = static_cast<double>(sim.particles().size());
+  state.SetItemsProcessed(static_cast<std::int64_t>(sweeps * n));
+  state.counters["N"] = n;
+  state.counters["ns_per_particle_step"] = 1e9 * seconds / (sweeps * n);
+  state.counters["MB_per_step"] = bytes / 1e6;
+  state.counters["bytes_per_particle"] = bytes / n;
+  state.counters["GB_per_s"] = bytes * sweeps / seconds / 1e9;
+}
+
 // ---- The benchmark list ----------------------------------------------------------------------------------
 
 void register_benchmarks() {
@@ -111,6 +192,12 @@ void register_benchmarks() {
   };
   // The reference state against system size: the cost per particle-step should not grow with N.
   for (double side : {10.0, 20.0, 40.0}) add(fmt::format("Reference/box:{}", side), reference_scene(side));
+  // What merely streaming each box's state once per step costs (see time_memory_floor).
+  for (bool lean : {false, true})
+    for (double side : {10.0, 20.0, 40.0})
+      benchmark::RegisterBenchmark(fmt::format("MemoryFloor/{}/box:{}", lean ? "lean" : "kept", side).c_str(),
+                                   time_memory_floor, reference_scene(side), lean)
+          ->Unit(benchmark::kMillisecond);
   for (double c : {0.40, 0.60, 0.65}) {
     SceneParams scene = reference_scene(10.0);
     scene.volume_fraction = c;
