@@ -17,6 +17,7 @@
 #include <numbers>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include <unistd.h>
@@ -40,17 +41,17 @@ SceneParams reference_scene(double box_side) {
 }
 
 std::string scene_key(const SceneParams& s, bool general_kernel) {
-  return fmt::format("C={} K={} e={} mu={} box={} w={} ndt={} seed={} general={}", s.volume_fraction, s.kstar,
-                     s.restitution, s.friction, s.box[0], s.polydispersity, s.steps_per_contact, s.seed,
-                     general_kernel);
+  return fmt::format("C={} K={} e={} mu={} box={}x{}x{} w={} ndt={} seed={} general={}", s.volume_fraction,
+                     s.kstar, s.restitution, s.friction, s.box[0], s.box[1], s.box[2], s.polydispersity,
+                     s.steps_per_contact, s.seed, general_kernel);
 }
 
 // A packing depends only on C, the box, the polydispersity and the seed (packing.h), so the scenes that differ
 // only in K*, e or mu (the Effects group) share one instead of packing the same box again.
 const PackingResult& cached_packing(const SceneParams& scene) {
   static std::map<std::string, PackingResult> packings;
-  const std::string key = fmt::format("C={} box={} w={} seed={}", scene.volume_fraction, scene.box[0],
-                                      scene.polydispersity, scene.seed);
+  const std::string key = fmt::format("C={} box={}x{}x{} w={} seed={}", scene.volume_fraction, scene.box[0],
+                                      scene.box[1], scene.box[2], scene.polydispersity, scene.seed);
   auto it = packings.find(key);
   if (it == packings.end()) it = packings.emplace(key, build_packing(scene)).first;
   return it->second;
@@ -192,6 +193,14 @@ void register_benchmarks() {
   };
   // The reference state against system size: the cost per particle-step should not grow with N.
   for (double side : {10.0, 20.0, 40.0}) add(fmt::format("Reference/box:{}", side), reference_scene(side));
+  // Whether the cost follows the number of particles or the extent of the cell order's layers (x-z planes, the
+  // reach of the partners j > i): boxes of the same N with the layers of the 20 D and the 40 D box.
+  for (const auto& [x, y, z] :
+       {std::tuple{20.0, 160.0, 20.0}, std::tuple{40.0, 10.0, 40.0}, std::tuple{20.0, 40.0, 20.0}}) {
+    SceneParams scene = reference_scene(x);
+    scene.box = {x, y, z};
+    add(fmt::format("Shape/box:{}x{}x{}", x, y, z), scene);
+  }
   // What merely streaming each box's state once per step costs (see time_memory_floor).
   for (bool lean : {false, true})
     for (double side : {10.0, 20.0, 40.0})
