@@ -264,6 +264,18 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     if (hi > 0.0 && lo < hi)
       out << fmt::format("  cost spread over box sizes: {:.0f}% (max / min - 1; the bar is 20%)\n",
                          100.0 * (hi / lo - 1.0));
+    // How much of the bar's allowance one streaming sweep of the state takes (bench/README.md, item 8).
+    const double step_10 = cost("Reference/box:10");
+    for (const char* layout : {"kept", "lean"}) {
+      const double floor_10 = cost(fmt::format("MemoryFloor/{}/box:10", layout));
+      const double floor_40 = cost(fmt::format("MemoryFloor/{}/box:40", layout));
+      if (std::isnan(floor_10) || std::isnan(floor_40)) continue;
+      out << fmt::format("  memory floor, {} buffers: {:.1f} ns at 10 D, {:.1f} ns at 40 D", layout, floor_10,
+                         floor_40);
+      if (!std::isnan(step_10))
+        out << fmt::format(" (growth {:.0f}% of the 10 D step)", 100.0 * (floor_40 - floor_10) / step_10);
+      out << "\n";
+    }
     auto saving = [&](const std::string& label, const std::string& special, const std::string& general) {
       const double s = cost(special), g = cost(general);
       if (std::isnan(s) || std::isnan(g)) return;
