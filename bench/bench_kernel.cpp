@@ -187,9 +187,15 @@ void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
 // ---- The benchmark list ----------------------------------------------------------------------------------
 
 void register_benchmarks() {
+  // Each timed window spans at least 400 steps (at about 100 ns per particle-step): the list of a 72k box lasts
+  // 40-80 steps and one build costs about as much as five steps, so a window of 0.5 s (some 45 steps at 40 D)
+  // read 10-20% more or less depending on whether a build fell into it.
   auto add = [](const std::string& name, SceneParams scene, bool general_kernel = false) {
+    const double particles =
+        scene.volume_fraction * scene.box[0] * scene.box[1] * scene.box[2] / (std::numbers::pi / 6.0);
     benchmark::RegisterBenchmark(name.c_str(), time_steady_shear, scene, general_kernel)
-        ->Unit(benchmark::kMillisecond);
+        ->Unit(benchmark::kMillisecond)
+        ->MinTime(std::max(0.5, 400.0 * particles * 100e-9));
   };
   // The reference state against system size: the cost per particle-step should not grow with N.
   for (double side : {10.0, 20.0, 40.0}) add(fmt::format("Reference/box:{}", side), reference_scene(side));
