@@ -1,7 +1,8 @@
 #!/bin/bash
 # Times two versions of the DEM kernel against each other in one process: bench/ab/driver.cpp alternates them
 # on the same warmed-up states of the reference scene and prints, per box, both versions' ns per particle-step
-# (CPU time; minimum and median over the rounds) and the median ratio b / a of the rounds.
+# (CPU time; minimum and median over the rounds), the median ratio b / a of the rounds, and whether both
+# versions ended every round in the same state bit for bit.
 #
 #   bench/ab-kernels.sh [--rounds N] [--boxes "10:2000 20:300 40:100"] A B
 #

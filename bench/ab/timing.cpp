@@ -1,6 +1,7 @@
 // One kernel version's timing entry point for bench/ab-kernels.sh. Compiled once per version, with the namespace
 // renamed (-Dshearstudy=shearstudy_a) and AB_TIME named (time_a), so two versions of sim/ live in one process.
 #include <ctime>
+#include <functional>
 #include <string>
 
 #include "sim/simulation.h"
@@ -14,14 +15,17 @@ double cpu_seconds() {
 }  // namespace
 
 // Restores a checkpoint, rebuilds its list (so the particles are in this version's order), advances 20 steps
-// untimed, then `steps` timed: CPU ns per particle-step.
-double AB_TIME(const std::string& state, long steps) {
+// untimed, then `steps` timed: CPU ns per particle-step. `final_state` gets a hash of the checkpoint after the
+// run, which tells whether two versions followed the same trajectory bit for bit.
+double AB_TIME(const std::string& state, long steps, std::size_t& final_state) {
   shearstudy::Simulation sim = shearstudy::Simulation::restore_state(state);
   sim.set_neighbor_skin(sim.neighbors().skin);
   sim.advance(20);
   const double start = cpu_seconds();
   sim.advance(steps);
-  return 1e9 * (cpu_seconds() - start) / (static_cast<double>(steps) * static_cast<double>(sim.particles().size()));
+  const double seconds = cpu_seconds() - start;
+  final_state = std::hash<std::string>{}(sim.save_state());
+  return 1e9 * seconds / (static_cast<double>(steps) * static_cast<double>(sim.particles().size()));
 }
 
 // The warmed-up reference state (C = 0.6, K* = 1e4, e = 0.7, mu = 0.5) in a cubic box of `side` D, one unit of
