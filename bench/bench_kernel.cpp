@@ -184,6 +184,35 @@ void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
   state.counters["GB_per_s"] = bytes * sweeps / seconds / 1e9;
 }
 
+// ---- Many small boxes at once ------------------------------------------------------------------------------
+
+// `copies` independent copies of the warmed-up 10 D reference simulation, advanced in turn by one step each. With
+// many copies their combined state (0.5 MB each) leaves the cache, so every step's data come from memory, while
+// each step keeps the 10 D box's geometry: its partners within some 130 particles, its list lifetime. Against
+// one copy (advanced the same way, one step per call), this separates what memory traffic costs from what the
+// geometry of a large box adds (bench/README.md, item 8).
+void time_copies(benchmark::State& state, int copies) {
+  static std::map<int, std::vector<Simulation>> sets;
+  std::vector<Simulation>& sims = sets[copies];
+  if (sims.empty()) {
+    const std::string steady = steady_simulation(reference_scene(10.0), false).save_state();
+    for (int k = 0; k < copies; ++k) {
+      sims.push_back(Simulation::restore_state(steady));
+      sims.back().advance(k % 97);  // so that their list builds fall on different steps
+    }
+  }
+  double particles = 0.0;
+  for (const Simulation& sim : sims) particles += static_cast<double>(sim.particles().size());
+  const double start = process_cpu_seconds();
+  for (auto _ : state)
+    for (Simulation& sim : sims) sim.advance(1);
+  const double seconds = process_cpu_seconds() - start;
+  const double particle_steps = static_cast<double>(state.iterations()) * particles;
+  state.SetItemsProcessed(static_cast<std::int64_t>(particle_steps));
+  state.counters["N"] = particles;
+  state.counters["ns_per_particle_step"] = 1e9 * seconds / particle_steps;
+}
+
 // ---- The benchmark list ----------------------------------------------------------------------------------
 
 void register_benchmarks() {
@@ -207,6 +236,11 @@ void register_benchmarks() {
     scene.box = {x, y, z};
     add(fmt::format("Shape/box:{}x{}x{}", x, y, z), scene);
   }
+  // The 10 D box's geometry with a large box's memory traffic (see time_copies).
+  for (int copies : {1, 8, 64, 256})
+    benchmark::RegisterBenchmark(fmt::format("Copies/box:10/copies:{}", copies).c_str(), time_copies, copies)
+        ->Unit(benchmark::kMillisecond)
+        ->MinTime(1.0);
   // What merely streaming each box's state once per step costs (see time_memory_floor).
   for (bool lean : {false, true})
     for (double side : {10.0, 20.0, 40.0})
@@ -282,6 +316,11 @@ class SummaryReporter : public benchmark::ConsoleReporter {
         out << fmt::format(" (growth {:.0f}% of the 10 D step)", 100.0 * (floor_40 - floor_10) / step_10);
       out << "\n";
     }
+    const double one_copy = cost("Copies/box:10/copies:1"), many_copies = cost("Copies/box:10/copies:256");
+    if (!std::isnan(one_copy) && !std::isnan(many_copies))
+      out << fmt::format("  10 D box with its state in memory: 256 copies {:.1f} ns against one copy {:.1f} ns, "
+                         "+{:.0f}%\n",
+                         many_copies, one_copy, 100.0 * (many_copies / one_copy - 1.0));
     auto saving = [&](const std::string& label, const std::string& special, const std::string& general) {
       const double s = cost(special), g = cost(general);
       if (std::isnan(s) || std::isnan(g)) return;
