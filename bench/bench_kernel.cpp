@@ -150,8 +150,8 @@ std::vector<StreamedBuffer> step_buffers(const Simulation& sim, bool lean) {
 // Times one sweep per "step" over those buffers, each in its own loop (one stream at a time, the easiest
 // pattern for the hardware prefetcher): a lower bound on what moving a step's data costs on this machine, with
 // no arithmetic, no gathers and every byte touched once (the real step touches the particle arrays twice).
-// If the bound grows from the 10 D to the 40 D box by more than 20% of the 10 D step, no kernel that keeps this
-// state in memory can meet the flatness bar here.
+// Unless a kernel hides its memory traffic behind its arithmetic, the bound's growth from the 10 D to the 40 D
+// box adds to its step; measured against the 20% bar in the summary.
 void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
   const Simulation& sim = steady_simulation(scene, false);
   std::vector<StreamedBuffer> buffers = step_buffers(sim, lean);
@@ -189,8 +189,8 @@ void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
 // `copies` independent copies of the warmed-up 10 D reference simulation, advanced in turn by one step each. With
 // many copies their combined state (0.5 MB each) leaves the cache, so every step's data come from memory, while
 // each step keeps the 10 D box's geometry: its partners within some 130 particles, its list lifetime. Against
-// one copy (advanced the same way, one step per call), this separates what memory traffic costs from what the
-// geometry of a large box adds (bench/README.md, item 8).
+// one copy (advanced the same way, one step per call), this roughly separates what memory traffic costs from
+// what the geometry of a large box adds (bench/README.md, item 8).
 void time_copies(benchmark::State& state, int copies) {
   static std::map<int, std::vector<Simulation>> sets;
   std::vector<Simulation>& sims = sets[copies];
