@@ -266,6 +266,11 @@ void register_benchmarks() {
   plain.friction = 0.0;
   plain.restitution = 1.0;
   add("Effects/general_kernel/mu:0/e:1", plain, true);
+  // The frictionless kernel carries a leaner state (no spins, torques, springs or contact flags: about 300 bytes
+  // per particle against 491): how its cost grows from the 10 D to the 40 D box (bench/README.md, item 8).
+  SceneParams frictionless = reference_scene(40.0);
+  frictionless.friction = 0.0;
+  add("Effects/mu:0/e:0.7/box:40", frictionless);
 }
 
 // Prints the usual console table, then the two figures of merit the table leaves to arithmetic: how flat the
@@ -330,6 +335,7 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     saving("e = 1 scene against e = 0.7 (mu = 0.5)", "Effects/mu:0.5/e:1", "Effects/mu:0.5/e:0.7");
     saving("mu = 0, e = 1: specialised against general kernel, same scene", "Effects/mu:0/e:1",
            "Effects/general_kernel/mu:0/e:1");
+    saving("mu = 0 scene (e = 0.7), 10 D against 40 D box", "Effects/mu:0/e:0.7", "Effects/mu:0/e:0.7/box:40");
   }
 
  private:
