@@ -285,18 +285,28 @@ class SummaryReporter : public benchmark::ConsoleReporter {
       if (run.error_occurred || run.run_type != Run::RT_Iteration) continue;
       const auto it = run.counters.find("ns_per_particle_step");
       // The registered name, without the suffixes Google Benchmark appends (repetitions, time type).
-      if (it != run.counters.end()) cost_[run.run_name.function_name] = it->second.value;
+      if (it != run.counters.end()) costs_[run.run_name.function_name].push_back(it->second.value);
     }
   }
 
   void Finalize() override {
     ConsoleReporter::Finalize();
     std::ostream& out = GetOutputStream();
+    // With --benchmark_repetitions, the median of the repetitions: on a shared host single repetitions move by
+    // 10-20%, and interleaved ones (--benchmark_enable_random_interleaving) see the same drift.
+    std::size_t repetitions = 0;
     auto cost = [&](const std::string& name) {
-      const auto it = cost_.find(name);
-      return it == cost_.end() ? std::nan("") : it->second;
+      const auto it = costs_.find(name);
+      if (it == costs_.end()) return std::nan("");
+      std::vector<double> v = it->second;
+      repetitions = std::max(repetitions, v.size());
+      std::sort(v.begin(), v.end());
+      const std::size_t m = v.size() / 2;
+      return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
     };
-    out << "\nSummary (ns per particle-step on one core; lower is faster)\n";
+    for (const auto& [name, values] : costs_) cost(name);
+    out << "\nSummary (ns per particle-step on one core; lower is faster"
+        << (repetitions > 1 ? fmt::format("; medians of {} repetitions", repetitions) : std::string()) << ")\n";
     double lo = INFINITY, hi = 0.0;
     for (const char* side : {"10", "20", "40"}) {
       const double c = cost(fmt::format("Reference/box:{}", side));
@@ -339,7 +349,7 @@ class SummaryReporter : public benchmark::ConsoleReporter {
   }
 
  private:
-  std::map<std::string, double> cost_;
+  std::map<std::string, std::vector<double>> costs_;  // ns per particle-step of each repetition
 };
 
 // ---- Modes for bench/compare-lammps.sh -------------------------------------------------------------------
