@@ -5,6 +5,7 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -135,7 +136,11 @@ std::vector<StreamedBuffer> step_buffers(const Simulation& sim, bool lean) {
     for (int k = 0; k < 3; ++k) add(touching, sizeof(double), true);  // spring
     return buffers;
   }
-  for (int k = 0; k < 25; ++k) add(n, sizeof(double), k < 15 || k >= 19);  // radius, mass terms: read only
+  Particles layout = sim.particles();  // a copy: arrays() needs a mutable object
+  const std::array<const ParticleArray*, 4> read_only{&layout.radius, &layout.mass, &layout.inv_mass,
+                                                      &layout.inv_inertia};
+  for (const ParticleArray* a : layout.arrays())
+    add(n, sizeof(double), std::find(read_only.begin(), read_only.end(), a) == read_only.end());
   add(n + 1, sizeof(std::uint32_t), false);                                // row_start
   add(pairs, sizeof(std::uint32_t), false);                                // first
   add(pairs, sizeof(std::uint32_t), false);                                // second
@@ -294,17 +299,16 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     std::ostream& out = GetOutputStream();
     // With --benchmark_repetitions, the median of the repetitions: on a shared host single repetitions move by
     // 10-20%, and interleaved ones (--benchmark_enable_random_interleaving) see the same drift.
-    std::size_t repetitions = 0;
     auto cost = [&](const std::string& name) {
       const auto it = costs_.find(name);
       if (it == costs_.end()) return std::nan("");
       std::vector<double> v = it->second;
-      repetitions = std::max(repetitions, v.size());
       std::sort(v.begin(), v.end());
       const std::size_t m = v.size() / 2;
       return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
     };
-    for (const auto& [name, values] : costs_) cost(name);
+    std::size_t repetitions = 0;
+    for (const auto& [name, values] : costs_) repetitions = std::max(repetitions, values.size());
     out << "\nSummary (ns per particle-step on one core; lower is faster"
         << (repetitions > 1 ? fmt::format("; medians of {} repetitions", repetitions) : std::string()) << ")\n";
     double lo = INFINITY, hi = 0.0;

@@ -52,7 +52,8 @@ int main(int argc, char** argv) {
               "b/a lo", "b/a hi", "same bits");
   for (int k = 3; k < argc; ++k) {
     const std::string spec = argv[k];
-    const double side = std::atof(spec.substr(0, spec.find(':')).c_str());
+    const std::string side_text = spec.substr(0, spec.find(':'));
+    const double side = std::atof(side_text.c_str());
     const long steps = std::atol(spec.substr(spec.find(':') + 1).c_str());
     const std::string state = read_or_make_state(directory, side);
     std::vector<double> a, b, ratio;
@@ -73,7 +74,7 @@ int main(int argc, char** argv) {
       same_bits = same_bits && ha == hb;
     }
     std::printf("%-6s %9.1f %9.1f %9.1f %9.1f %9.3f %7.3f %7.3f  %s\n",
-                (spec.substr(0, spec.find(':')) + " D").c_str(), *std::min_element(a.begin(), a.end()), median(a),
+                (side_text + " D").c_str(), *std::min_element(a.begin(), a.end()), median(a),
                 *std::min_element(b.begin(), b.end()), median(b), median(ratio),
                 *std::min_element(ratio.begin(), ratio.end()), *std::max_element(ratio.begin(), ratio.end()),
                 same_bits ? "yes" : "no");
