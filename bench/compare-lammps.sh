@@ -213,11 +213,15 @@ def block_estimate(x):
         se = max(se, math.sqrt(sum((v - bm) ** 2 for v in blocks) / (nb - 1) / nb))
     return mean, se, min(n, var / se ** 2 if se > 0 else n)
 
+min_samples = 8  # stress samples after the cut that a steady-state estimate needs
+
 def steady(series):
     strain = series["strain"]
     cut = mser_cut(series["sigma_yy"])
     while cut < len(strain) and strain[cut] < 1.0:   # never less than a unit of strain
         cut += 1
+    if len(strain) - cut < min_samples:   # a throughput-only run: too little strain after the transient
+        return None
     out = {"cut_strain": strain[cut]}
     for q in ("sigma_xy", "sigma_yy", "T"):
         mean, se, neff = block_estimate(series[q][cut:])
@@ -252,9 +256,13 @@ def show(e):
 print(f"   {'':24s} {'particle-steps/s':>16s} {'per CPU-s':>10s} {'steps/build':>11s}   {'sigma_xy* (n_eff)':>24s} "
       f"{'sigma_yy* (n_eff)':>24s} {'T* (n_eff)':>22s}  from strain")
 for name, rate, cpu_rate, per_build, st in rows:
-    cut = f"{st['cut_strain']:.2f}" if st["cut_strain"] is not None else "(own rule)"
     pb = f"{per_build:11.1f}" if per_build else f"{'':11s}"
     cr = f"{cpu_rate:10.4g}" if cpu_rate else f"{'':10s}"
+    if st is None:
+        print(f"   {name:24s} {rate:16.4g} {cr} {pb}   (no stresses: fewer than {min_samples} samples after the "
+              f"first unit of strain)")
+        continue
+    cut = f"{st['cut_strain']:.2f}" if st["cut_strain"] is not None else "(own rule)"
     print(f"   {name:24s} {rate:16.4g} {cr} {pb}   {show(st['sigma_xy']):>24s} {show(st['sigma_yy']):>24s} "
           f"{show(st['T']):>22s}  {cut}")
 ratio, cpu_ratio = rows[1][1] / rows[0][1], rows[1][2] / rows[0][2]
@@ -265,12 +273,15 @@ if busy:
     print(f"   note: {' and '.join(busy)} got less than 95% of a core (the machine was busy): the wall-time "
           f"figures are noisy, the CPU-time ones less so; rerun on an idle machine")
 a, b = rows[0][4], rows[1][4]
-parts = []
-for q in ("sigma_xy", "sigma_yy", "T"):
-    diff = b[q]["mean"] - a[q]["mean"]
-    comb = math.hypot(a[q]["stderr"], b[q]["stderr"])
-    parts.append(f"{q} {100 * diff / a[q]['mean']:+.1f}% ({diff / comb:+.1f} combined sigma)")
-print("   shearstudy - LAMMPS: " + ", ".join(parts))
+if a is None or b is None:
+    print("   shearstudy - LAMMPS: stresses not compared (run a strain of at least 2 for them)")
+else:
+    parts = []
+    for q in ("sigma_xy", "sigma_yy", "T"):
+        diff = b[q]["mean"] - a[q]["mean"]
+        comb = math.hypot(a[q]["stderr"], b[q]["stderr"])
+        parts.append(f"{q} {100 * diff / a[q]['mean']:+.1f}% ({diff / comb:+.1f} combined sigma)")
+    print("   shearstudy - LAMMPS: " + ", ".join(parts))
 json.dump({"rows": [{"code": r[0], "particle_steps_per_s": r[1], "particle_steps_per_cpu_s": r[2],
                      "steps_per_build": r[3], "steady": r[4]} for r in rows],
            "ratio": ratio, "cpu_ratio": cpu_ratio}, open(f"{d}/summary.json", "w"), indent=1)
@@ -297,10 +308,11 @@ runs = [json.load(open(f"{d}/summary.json")) for d in sys.argv[1:]]
 k = len(runs)
 print(f"   over {k} replicas (mean ± standard error from the spread of the replica means):")
 means = {}
+with_stresses = all(r["rows"][row]["steady"] is not None for r in runs for row in range(2))
 for row in range(2):
     name = runs[0]["rows"][row]["code"].split(" (")[0]
     parts = []
-    for q in ("sigma_xy", "sigma_yy", "T"):
+    for q in ("sigma_xy", "sigma_yy", "T") if with_stresses else ():
         x = [r["rows"][row]["steady"][q]["mean"] for r in runs]
         m = sum(x) / k
         se = math.sqrt(sum((v - m) ** 2 for v in x) / (k - 1) / k)
@@ -308,11 +320,12 @@ for row in range(2):
         parts.append(f"{q} {m:.3f} ± {se:.3f}")
     rate = sum(r["rows"][row]["particle_steps_per_cpu_s"] for r in runs) / k
     print(f"   {name:12s} {rate:10.4g} per CPU-s   " + "   ".join(parts))
-parts = []
-for q in ("sigma_xy", "sigma_yy", "T"):
-    (a, sa), (b, sb) = means[(0, q)], means[(1, q)]
-    parts.append(f"{q} {100 * (b - a) / a:+.1f}% ({(b - a) / math.hypot(sa, sb):+.1f} combined sigma)")
-print("   shearstudy - LAMMPS: " + ", ".join(parts) + f"   (t distribution with {k - 1} degrees of freedom each)")
+if with_stresses:
+    parts = []
+    for q in ("sigma_xy", "sigma_yy", "T"):
+        (a, sa), (b, sb) = means[(0, q)], means[(1, q)]
+        parts.append(f"{q} {100 * (b - a) / a:+.1f}% ({(b - a) / math.hypot(sa, sb):+.1f} combined sigma)")
+    print("   shearstudy - LAMMPS: " + ", ".join(parts) + f"   (t distribution with {k - 1} degrees of freedom each)")
 PY
 }
 
