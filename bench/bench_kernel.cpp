@@ -13,6 +13,7 @@
 #include <ctime>
 #include <fstream>
 #include <iostream>
+#include <utility>
 #include <map>
 #include <memory>
 #include <numbers>
@@ -191,14 +192,16 @@ void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
 
 // ---- Many small boxes at once ------------------------------------------------------------------------------
 
-// `copies` independent copies of the warmed-up 10 D reference simulation, advanced in turn by one step each. With
-// many copies their combined state (0.5 MB each) leaves the cache, so every step's data come from memory, while
-// each step keeps the 10 D box's geometry: its partners within some 130 particles, its list lifetime. Against
-// one copy (advanced the same way, one step per call), this roughly separates what memory traffic costs from
-// what the geometry of a large box adds (bench/README.md, item 8).
-void time_copies(benchmark::State& state, int copies) {
-  static std::map<int, std::vector<Simulation>> sets;
-  std::vector<Simulation>& sims = sets[copies];
+// `copies` independent copies of the warmed-up 10 D reference simulation, advanced in turn by `steps` steps each
+// (one call of advance). With many copies their combined state (0.5 MB each) leaves the cache, so every visit's
+// data come from memory, while each step keeps the 10 D box's geometry: its partners within some 130 particles,
+// its list lifetime. Against one copy (advanced the same way), this roughly separates what memory traffic costs
+// from what the geometry of a large box adds (bench/README.md, item 8). With steps > 1 a copy's state is fetched
+// once for several steps: the most that advancing a box's regions several steps at a time (temporal blocking)
+// could save.
+void time_copies(benchmark::State& state, int copies, int steps) {
+  static std::map<std::pair<int, int>, std::vector<Simulation>> sets;
+  std::vector<Simulation>& sims = sets[{copies, steps}];
   if (sims.empty()) {
     const std::string steady = steady_simulation(reference_scene(10.0), false).save_state();
     for (int k = 0; k < copies; ++k) {
@@ -210,9 +213,9 @@ void time_copies(benchmark::State& state, int copies) {
   for (const Simulation& sim : sims) particles += static_cast<double>(sim.particles().size());
   const double start = process_cpu_seconds();
   for (auto _ : state)
-    for (Simulation& sim : sims) sim.advance(1);
+    for (Simulation& sim : sims) sim.advance(steps);
   const double seconds = process_cpu_seconds() - start;
-  const double particle_steps = static_cast<double>(state.iterations()) * particles;
+  const double particle_steps = static_cast<double>(state.iterations()) * particles * steps;
   state.SetItemsProcessed(static_cast<std::int64_t>(particle_steps));
   state.counters["N"] = particles;
   state.counters["ns_per_particle_step"] = 1e9 * seconds / particle_steps;
@@ -243,9 +246,16 @@ void register_benchmarks() {
   }
   // The 10 D box's geometry with a large box's memory traffic (see time_copies).
   for (int copies : {1, 8, 64, 256})
-    benchmark::RegisterBenchmark(fmt::format("Copies/box:10/copies:{}", copies).c_str(), time_copies, copies)
+    benchmark::RegisterBenchmark(fmt::format("Copies/box:10/copies:{}", copies).c_str(), time_copies, copies, 1)
         ->Unit(benchmark::kMillisecond)
         ->MinTime(1.0);
+  // The same with several steps per visit of a copy: what fetching the state once for k steps would recover.
+  for (int steps : {2, 4})
+    for (int copies : {1, 64})
+      benchmark::RegisterBenchmark(fmt::format("Copies/box:10/copies:{}/steps:{}", copies, steps).c_str(),
+                                   time_copies, copies, steps)
+          ->Unit(benchmark::kMillisecond)
+          ->MinTime(1.0);
   // What merely streaming each box's state once per step costs (see time_memory_floor).
   for (bool lean : {false, true})
     for (double side : {10.0, 20.0, 40.0})
