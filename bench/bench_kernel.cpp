@@ -350,6 +350,14 @@ class SummaryReporter : public benchmark::ConsoleReporter {
       out << fmt::format("  10 D box with its state in memory: 256 copies {:.1f} ns against one copy {:.1f} ns, "
                          "+{:.0f}%\n",
                          many_copies, one_copy, 100.0 * (many_copies / one_copy - 1.0));
+    // The same state fetched once per visit of a copy for 1, 2 or 4 steps (temporal blocking's ceiling).
+    for (const char* steps : {"", "/steps:2", "/steps:4"}) {
+      const double one = cost(fmt::format("Copies/box:10/copies:1{}", steps));
+      const double many = cost(fmt::format("Copies/box:10/copies:64{}", steps));
+      if (std::isnan(one) || std::isnan(many)) continue;
+      out << fmt::format("  64 copies against one, {} step{} per visit: {:.1f} ns against {:.1f} ns, {:.2f}x\n",
+                         *steps ? steps + 7 : "1", *steps ? "s" : "", many, one, many / one);
+    }
     auto saving = [&](const std::string& label, const std::string& special, const std::string& general) {
       const double s = cost(special), g = cost(general);
       if (std::isnan(s) || std::isnan(g)) return;
