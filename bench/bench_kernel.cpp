@@ -13,13 +13,13 @@
 #include <ctime>
 #include <fstream>
 #include <iostream>
-#include <utility>
 #include <map>
 #include <memory>
 #include <numbers>
 #include <string>
 #include <string_view>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include <unistd.h>
@@ -348,7 +348,7 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     const double one_copy = cost("Copies/box:10/copies:1"), many_copies = cost("Copies/box:10/copies:256");
     if (!std::isnan(one_copy) && !std::isnan(many_copies))
       out << fmt::format("  10 D box with its state in memory: 256 copies {:.1f} ns against one copy {:.1f} ns, "
-                         "+{:.0f}%\n",
+                         "{:+.0f}%\n",
                          many_copies, one_copy, 100.0 * (many_copies / one_copy - 1.0));
     // The same state fetched once per visit of a copy for 1, 2 or 4 steps (temporal blocking's ceiling).
     for (const char* steps : {"", "/steps:2", "/steps:4"}) {
