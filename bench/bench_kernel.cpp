@@ -192,6 +192,11 @@ void time_memory_floor(benchmark::State& state, SceneParams scene, bool lean) {
 
 // ---- Many small boxes at once ------------------------------------------------------------------------------
 
+// The registered name of a Copies benchmark (one step per visit carries no suffix).
+std::string copies_name(int copies, int steps) {
+  return fmt::format("Copies/box:10/copies:{}{}", copies, steps == 1 ? "" : fmt::format("/steps:{}", steps));
+}
+
 // `copies` independent copies of the warmed-up 10 D reference simulation, advanced in turn by `steps` steps each
 // (one call of advance). With many copies their combined state (0.5 MB each) leaves the cache, so every visit's
 // data come from memory, while each step keeps the 10 D box's geometry: its partners within some 130 particles,
@@ -245,17 +250,13 @@ void register_benchmarks() {
     add(fmt::format("Shape/box:{}x{}x{}", x, y, z), scene);
   }
   // The 10 D box's geometry with a large box's memory traffic (see time_copies).
-  for (int copies : {1, 8, 64, 256})
-    benchmark::RegisterBenchmark(fmt::format("Copies/box:10/copies:{}", copies).c_str(), time_copies, copies, 1)
+  // With several steps per visit of a copy (1 and 64 copies only): what fetching the state once for k steps
+  // would recover.
+  for (const auto& [copies, steps] : {std::pair{1, 1}, std::pair{8, 1}, std::pair{64, 1}, std::pair{256, 1},
+                                      std::pair{1, 2}, std::pair{64, 2}, std::pair{1, 4}, std::pair{64, 4}})
+    benchmark::RegisterBenchmark(copies_name(copies, steps).c_str(), time_copies, copies, steps)
         ->Unit(benchmark::kMillisecond)
         ->MinTime(1.0);
-  // The same with several steps per visit of a copy: what fetching the state once for k steps would recover.
-  for (int steps : {2, 4})
-    for (int copies : {1, 64})
-      benchmark::RegisterBenchmark(fmt::format("Copies/box:10/copies:{}/steps:{}", copies, steps).c_str(),
-                                   time_copies, copies, steps)
-          ->Unit(benchmark::kMillisecond)
-          ->MinTime(1.0);
   // What merely streaming each box's state once per step costs (see time_memory_floor).
   for (bool lean : {false, true})
     for (double side : {10.0, 20.0, 40.0})
@@ -345,18 +346,17 @@ class SummaryReporter : public benchmark::ConsoleReporter {
         out << fmt::format(" (growth {:.0f}% of the 10 D step)", 100.0 * (floor_40 - floor_10) / step_10);
       out << "\n";
     }
-    const double one_copy = cost("Copies/box:10/copies:1"), many_copies = cost("Copies/box:10/copies:256");
+    const double one_copy = cost(copies_name(1, 1)), many_copies = cost(copies_name(256, 1));
     if (!std::isnan(one_copy) && !std::isnan(many_copies))
       out << fmt::format("  10 D box with its state in memory: 256 copies {:.1f} ns against one copy {:.1f} ns, "
                          "{:+.0f}%\n",
                          many_copies, one_copy, 100.0 * (many_copies / one_copy - 1.0));
     // The same state fetched once per visit of a copy for 1, 2 or 4 steps (temporal blocking's ceiling).
-    for (const char* steps : {"", "/steps:2", "/steps:4"}) {
-      const double one = cost(fmt::format("Copies/box:10/copies:1{}", steps));
-      const double many = cost(fmt::format("Copies/box:10/copies:64{}", steps));
+    for (int steps : {1, 2, 4}) {
+      const double one = cost(copies_name(1, steps)), many = cost(copies_name(64, steps));
       if (std::isnan(one) || std::isnan(many)) continue;
       out << fmt::format("  64 copies against one, {} step{} per visit: {:.1f} ns against {:.1f} ns, {:.2f}x\n",
-                         *steps ? steps + 7 : "1", *steps ? "s" : "", many, one, many / one);
+                         steps, steps == 1 ? "" : "s", many, one, many / one);
     }
     auto saving = [&](const std::string& label, const std::string& special, const std::string& general) {
       const double s = cost(special), g = cost(general);
