@@ -53,7 +53,7 @@ bool is_numerical(std::string_view name) {
 }
 
 // The values of every physical parameter: equal for the points of one family.
-std::vector<double> state_key(const RunColumns& point) {
+std::vector<double> state_key(const RunSpec& point) {
   std::vector<double> key;
   for (const PointParameter& p : point_parameters()) {
     if (is_numerical(p.name)) continue;
@@ -63,7 +63,7 @@ std::vector<double> state_key(const RunColumns& point) {
 }
 
 // One number per setting that orders its values by accuracy (with the setting's direction): the box by volume.
-double accuracy_key(const RunColumns& point, const NumericalSetting& setting) {
+double accuracy_key(const RunSpec& point, const NumericalSetting& setting) {
   const auto values = parameter_values(point, parameter(setting.name));
   double key = 1.0;
   for (double v : values) key *= v;
@@ -75,17 +75,17 @@ bool more_accurate(double a, double b, const NumericalSetting& setting) {
 }
 
 // True if a and b agree in every point parameter but `varied`.
-bool same_except(const RunColumns& a, const RunColumns& b, std::string_view varied) {
+bool same_except(const RunSpec& a, const RunSpec& b, std::string_view varied) {
   for (const PointParameter& p : point_parameters())
     if (p.name != varied && !same_values(parameter_values(a, p), parameter_values(b, p))) return false;
   return true;
 }
 
-double setting_value(const RunColumns& point, const NumericalSetting& setting) {
+double setting_value(const RunSpec& point, const NumericalSetting& setting) {
   return parameter_values(point, parameter(setting.name)).front();
 }
 
-std::vector<double> cost_key(std::int64_t study_id, const RunColumns& point) {
+std::vector<double> cost_key(std::int64_t study_id, const RunSpec& point) {
   std::vector<double> key{static_cast<double>(study_id)};
   for (const PointParameter& p : point_parameters())
     for (double v : parameter_values(point, p)) key.push_back(v);
@@ -322,10 +322,10 @@ std::string compact(double x) {
 }
 
 // "C = 0.6, K* = 1e4, e = 0.7, mu = 0.5" and every other physical parameter off its RunSpec default.
-std::string describe_state(const RunColumns& state) {
-  std::string out = fmt::format("C = {:g}, K* = {}, e = {:g}, mu = {:g}", state.C, compact(state.kstar),
-                                state.restitution, state.mu);
-  const RunColumns defaults = columns_of(RunSpec{});
+std::string describe_state(const RunSpec& state) {
+  std::string out = fmt::format("C = {:g}, K* = {}, e = {:g}, mu = {:g}", state.scene.volume_fraction, compact(state.scene.kstar),
+                                state.scene.restitution, state.scene.friction);
+  const RunSpec defaults = RunSpec{};
   for (const PointParameter& p : point_parameters()) {
     if (is_numerical(p.name) || p.name == "C" || p.name == "kstar" || p.name == "restitution" || p.name == "mu")
       continue;
@@ -335,15 +335,15 @@ std::string describe_state(const RunColumns& state) {
   return out;
 }
 
-std::string setting_text(const RunColumns& point, const NumericalSetting& setting) {
+std::string setting_text(const RunSpec& point, const NumericalSetting& setting) {
   const auto v = parameter_values(point, parameter(setting.name));
   if (v.size() == 3 && !(v[0] == v[1] && v[1] == v[2])) return fmt::format("{:g}x{:g}x{:g}", v[0], v[1], v[2]);
   return fmt::format("{:g}", v.front());
 }
 
 // The reference's numerical settings: n_dt, box and target_error always, the others when off their default.
-std::string describe_reference(const RunColumns& reference) {
-  const RunColumns defaults = columns_of(RunSpec{});
+std::string describe_reference(const RunSpec& reference) {
+  const RunSpec defaults = RunSpec{};
   std::string out;
   for (const NumericalSetting& s : numerical_settings()) {
     const PointParameter& p = parameter(s.name);
@@ -354,7 +354,7 @@ std::string describe_reference(const RunColumns& reference) {
   return out;
 }
 
-json state_json(const RunColumns& columns, bool numerical) {
+json state_json(const RunSpec& columns, bool numerical) {
   json j = json::object();
   for (const PointParameter& p : point_parameters()) {
     if (is_numerical(p.name) != numerical) continue;
@@ -381,7 +381,7 @@ json series_json(const AccuracySeries& s, std::span<const AccuracyPoint> points)
           {"relative", number(d.relative)},      {"relative_err", number(d.relative_err)},
           {"bound", number(d.bound)}};
     }
-    const RunColumns& params = points[r.point].point.params;
+    const RunSpec& params = points[r.point].point.params;
     rows.push_back({{"value", r.value},
                     {"values", parameter_values(params, parameter(s.setting))},
                     {"reference", r.reference},

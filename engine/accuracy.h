@@ -126,7 +126,7 @@ struct AccuracySeries {
 // The points of one physical state. Its reference is the point that has, for every numerical setting, the most
 // accurate value among the family's points; a family without such a point has no reference and no series.
 struct AccuracyFamily {
-  RunColumns state;                      // the reference's columns (the first point's without a reference)
+  RunSpec state;                      // the reference's columns (the first point's without a reference)
   std::size_t points = 0;
   std::optional<std::size_t> reference;  // into the analysed points
   std::vector<AccuracySeries> series;    // settings varied alone around the reference, numerical_settings() order

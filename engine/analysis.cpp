@@ -492,43 +492,28 @@ BalanceCheck check_balance(double balance, double err) {
 
 namespace {
 
+// One SQL column of a point parameter (a box has three).
 struct ColumnAccess {
-  std::string_view name;
-  double (*get)(const RunColumns&);
-  void (*set)(RunColumns&, double);
+  std::string name;
+  const RunParameter* parameter;
+  std::size_t side;
+  double get(const RunSpec& run) const { return parameter_value(run, *parameter, side); }
+  void set(RunSpec& run, double value) const { set_parameter_value(run, *parameter, value, side); }
 };
-
-// One entry per column: its name, and how to read and write it in RunColumns (n_dt is an int there).
-#define SHEARSTUDY_COLUMN(field)                                                \
-  ColumnAccess{#field, [](const RunColumns& c) { return static_cast<double>(c.field); }, \
-               [](RunColumns& c, double v) { c.field = static_cast<decltype(c.field)>(v); }}
 
 // The point columns of the runs table, in the order of the summary views.
 const std::vector<ColumnAccess>& point_columns() {
-  static const std::vector<ColumnAccess> columns = {
-      SHEARSTUDY_COLUMN(C),
-      SHEARSTUDY_COLUMN(kstar),
-      SHEARSTUDY_COLUMN(restitution),
-      SHEARSTUDY_COLUMN(mu),
-      SHEARSTUDY_COLUMN(stiffness_ratio),
-      SHEARSTUDY_COLUMN(box_a),
-      SHEARSTUDY_COLUMN(box_b),
-      SHEARSTUDY_COLUMN(box_c),
-      SHEARSTUDY_COLUMN(polydispersity),
-      SHEARSTUDY_COLUMN(n_dt),
-      SHEARSTUDY_COLUMN(sample_interval),
-      SHEARSTUDY_COLUMN(target_error),
-      SHEARSTUDY_COLUMN(min_samples),
-      SHEARSTUDY_COLUMN(min_strain),
-      SHEARSTUDY_COLUMN(max_strain),
-      SHEARSTUDY_COLUMN(check_interval),
-      SHEARSTUDY_COLUMN(density),
-      SHEARSTUDY_COLUMN(diameter),
-      SHEARSTUDY_COLUMN(shear_rate),
-  };
+  static const std::vector<ColumnAccess> columns = [] {
+    std::vector<ColumnAccess> out;
+    for (const RunParameter& p : run_parameters()) {
+      if (!p.is_point()) continue;
+      const std::vector<std::string> names = parameter_columns(p);
+      for (std::size_t side = 0; side < names.size(); ++side) out.push_back({names[side], &p, side});
+    }
+    return out;
+  }();
   return columns;
 }
-#undef SHEARSTUDY_COLUMN
 
 const ColumnAccess& column(std::string_view name) {
   for (const ColumnAccess& c : point_columns())
@@ -536,14 +521,14 @@ const ColumnAccess& column(std::string_view name) {
   throw std::logic_error("analysis: no point column " + std::string(name));
 }
 
-std::vector<double> point_key(const RunColumns& point, std::span<const std::string_view> skip = {}) {
+std::vector<double> point_key(const RunSpec& point, std::span<const std::string_view> skip = {}) {
   std::vector<double> key;
   for (const ColumnAccess& c : point_columns())
     if (std::find(skip.begin(), skip.end(), c.name) == skip.end()) key.push_back(c.get(point));
   return key;
 }
 
-bool same_except(const RunColumns& a, const RunColumns& b, std::span<const std::string_view> skip) {
+bool same_except(const RunSpec& a, const RunSpec& b, std::span<const std::string_view> skip) {
   for (const ColumnAccess& c : point_columns())
     if (std::find(skip.begin(), skip.end(), c.name) == skip.end() && !same_value(c.get(a), c.get(b))) return false;
   return true;
@@ -554,19 +539,19 @@ bool same_except(const RunColumns& a, const RunColumns& b, std::span<const std::
 const std::vector<PointParameter>& point_parameters() {
   static const std::vector<PointParameter> parameters = [] {
     std::vector<PointParameter> out;
-    for (const ColumnAccess& c : point_columns()) {
-      if (c.name == "box_b" || c.name == "box_c") continue;
-      if (c.name == "box_a")
-        out.push_back({"box", {"box_a", "box_b", "box_c"}});
-      else
-        out.push_back({c.name, {c.name}});
+    for (const RunParameter& p : run_parameters()) {
+      if (!p.is_point()) continue;
+      PointParameter point{p.column(), {}, &p};
+      for (const ColumnAccess& c : point_columns())
+        if (c.parameter == &p) point.columns.push_back(c.name);
+      out.push_back(std::move(point));
     }
     return out;
   }();
   return parameters;
 }
 
-std::vector<double> parameter_values(const RunColumns& point, const PointParameter& parameter) {
+std::vector<double> parameter_values(const RunSpec& point, const PointParameter& parameter) {
   std::vector<double> values;
   for (std::string_view name : parameter.columns) values.push_back(column(name).get(point));
   return values;
@@ -593,7 +578,7 @@ std::vector<GridPoint> load_grid_points(Database& db, const std::optional<std::s
   const int first_column = 3;
   const int first_quantity = first_column + static_cast<int>(point_columns().size());
   while (statement.step()) {
-    RunColumns params;
+    RunSpec params;
     for (std::size_t c = 0; c < point_columns().size(); ++c)
       point_columns()[c].set(params, statement.column_double(first_column + static_cast<int>(c)));
     const std::int64_t study_id = statement.column_int64(0);
@@ -677,13 +662,13 @@ std::vector<TransitionFamily> analyze_transition(std::span<const GridPoint> poin
     const std::vector<std::size_t>& members = groups[key];
     TransitionFamily family;
     family.fixed = points[members.front()].params;
-    family.fixed.C = family.fixed.kstar = 0.0;
+    family.fixed.scene.volume_fraction = family.fixed.scene.kstar = 0.0;
     family.points = members.size();
     for (std::size_t i : members) family.not_converged_runs += static_cast<std::size_t>(points[i].not_converged);
     std::vector<double> ks, cs;
     for (std::size_t i : members) {
-      ks.push_back(points[i].params.kstar);
-      cs.push_back(points[i].params.C);
+      ks.push_back(points[i].params.scene.kstar);
+      cs.push_back(points[i].params.scene.volume_fraction);
     }
     family.kstars = distinct_sorted(ks);
     family.Cs = distinct_sorted(cs);
@@ -693,8 +678,8 @@ std::vector<TransitionFamily> analyze_transition(std::span<const GridPoint> poin
     for (double k : family.kstars) {
       Curve curve{k, {}};
       for (std::size_t i : members)
-        if (same_value(points[i].params.kstar, k))
-          curve.points.push_back({points[i].params.C, points[i].mean[qi], points[i].err[qi]});
+        if (same_value(points[i].params.scene.kstar, k))
+          curve.points.push_back({points[i].params.scene.volume_fraction, points[i].mean[qi], points[i].err[qi]});
       std::sort(curve.points.begin(), curve.points.end(),
                 [](const CurvePoint& a, const CurvePoint& b) { return a.x < b.x; });
       family.curves.push_back(std::move(curve));
@@ -707,8 +692,8 @@ std::vector<TransitionFamily> analyze_transition(std::span<const GridPoint> poin
       for (double C : family.Cs) {
         std::vector<double> x, y, e;
         for (std::size_t i : members)
-          if (same_value(points[i].params.C, C)) {
-            x.push_back(points[i].params.kstar);
+          if (same_value(points[i].params.scene.volume_fraction, C)) {
+            x.push_back(points[i].params.scene.kstar);
             y.push_back(points[i].mean[i_q]);
             e.push_back(points[i].err[i_q]);
           }
@@ -749,15 +734,15 @@ ValueError indicator_value(const GridPoint& point, const SensitivityIndicator& i
   return component_share(point.value(indicator.quantity), point.value(*indicator.rest));
 }
 
-RunColumns reference_columns(const std::string& base_json) {
+RunSpec reference_point(const std::string& base_json) {
   try {
-    return columns_of(run_spec_from_json(json::parse(base_json)));
+    return run_spec_from_json(json::parse(base_json));
   } catch (const std::exception&) {
-    return columns_of(RunSpec{});
+    return RunSpec{};
   }
 }
 
-SensitivityAnalysis analyze_sensitivity(std::span<const GridPoint> points, const RunColumns& reference) {
+SensitivityAnalysis analyze_sensitivity(std::span<const GridPoint> points, const RunSpec& reference) {
   SensitivityAnalysis out;
   for (std::size_t i = 0; i < points.size() && !out.reference; ++i)
     if (same_except(points[i].params, reference, {})) out.reference = i;
@@ -905,7 +890,7 @@ std::string num(double x, int digits = 4) {
 
 std::string with_err(ValueError v) { return num(v.value) + "+-" + num(v.err, 2); }
 
-json fixed_parameters_json(const RunColumns& fixed) {
+json fixed_parameters_json(const RunSpec& fixed) {
   json j = json::object();
   for (const PointParameter& p : point_parameters()) {
     if (p.name == "C" || p.name == "kstar") continue;
@@ -921,9 +906,9 @@ json fixed_parameters_json(const RunColumns& fixed) {
 }
 
 // "e = 0.7, mu = 0.5", then every other parameter that is not at its RunSpec default.
-std::string describe_fixed(const RunColumns& fixed) {
-  std::string out = fmt::format("e = {:g}, mu = {:g}", fixed.restitution, fixed.mu);
-  const RunColumns defaults = columns_of(RunSpec{});
+std::string describe_fixed(const RunSpec& fixed) {
+  std::string out = fmt::format("e = {:g}, mu = {:g}", fixed.scene.restitution, fixed.scene.friction);
+  const RunSpec defaults = RunSpec{};
   for (const PointParameter& p : point_parameters()) {
     if (p.name == "C" || p.name == "kstar" || p.name == "restitution" || p.name == "mu") continue;
     const auto v = parameter_values(fixed, p), d = parameter_values(defaults, p);
@@ -1105,18 +1090,18 @@ int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out
     json document{{"analysis", "sensitivity"}, {"studies", json::array()}};
     for (const StudyRow& study : session.studies) {
       const auto points = points_of(all, study.id);
-      const RunColumns reference = reference_columns(study.base);
+      const RunSpec reference = reference_point(study.base);
       const SensitivityAnalysis analysis = analyze_sensitivity(points, reference);
       json section{{"study", study.name},
                    {"study_id", study.id},
                    {"reference", fixed_parameters_json(reference)},
                    {"reference_found", analysis.reference.has_value()},
                    {"parameters", json::array()}};
-      section["reference"]["C"] = reference.C;
-      section["reference"]["kstar"] = reference.kstar;
+      section["reference"]["C"] = reference.scene.volume_fraction;
+      section["reference"]["kstar"] = reference.scene.kstar;
       if (!options.json) {
         out << fmt::format("study \"{}\": sensitivity around C = {:g}, K* = {:g}, {} (the study's base)\n", study.name,
-                           reference.C, reference.kstar, describe_fixed(reference));
+                           reference.scene.volume_fraction, reference.scene.kstar, describe_fixed(reference));
         if (!analysis.reference) out << "  no finished run at the reference state\n";
         else if (analysis.series.empty()) out << "  no parameter varied alone around the reference state\n";
       }

@@ -15,6 +15,8 @@
 #include <string_view>
 #include <vector>
 
+#include "engine/parameters.h"
+
 #include "engine/store.h"
 #include "sim/quantities.h"
 
@@ -234,14 +236,15 @@ BalanceCheck check_balance(double balance, double err);
 // Reading the database
 
 // The point columns of the runs table: every column of a grid point (the summary_replicas key), that is every
-// RunColumns field but seed, replica and checkpoint_interval. box_a, box_b and box_c are one parameter, "box".
+// parameter of role Point in engine/parameters.h. box_a, box_b and box_c are one parameter, "box".
 struct PointParameter {
-  std::string_view name;  // study-file style: "C", "kstar", "restitution", "mu", ..., "box", ...
+  std::string_view name;  // the parameter's SQL column: "C", "kstar", "restitution", "mu", ..., "box", ...
   std::vector<std::string_view> columns;
+  const RunParameter* parameter = nullptr;
 };
 const std::vector<PointParameter>& point_parameters();
 // The values of a parameter's columns for a point (one value; three for box).
-std::vector<double> parameter_values(const RunColumns& point, const PointParameter& parameter);
+std::vector<double> parameter_values(const RunSpec& point, const PointParameter& parameter);
 
 // One grid point of one study: its finished runs (done or not_converged) combined. mean is the mean of the
 // replica means. err is the standard error: for one replica, the run's own; for n >= 2, the larger of the
@@ -250,7 +253,7 @@ std::vector<double> parameter_values(const RunColumns& point, const PointParamet
 struct GridPoint {
   std::int64_t study_id = 0;
   std::string study;
-  RunColumns params;  // seed, replica and checkpoint_interval are 0
+  RunSpec params;  // the point columns; every other field at its default
   int replicas = 0;
   int not_converged = 0;
   std::array<double, kQuantityCount> mean{};
@@ -281,7 +284,7 @@ struct QuantitySlopes {
 // The points of a study with the same values of every parameter but C and K*: the grid on which curves of
 // y(C) for each K* can cross. A study with e and mu scans beside its C x K* grid has one family per scan value.
 struct TransitionFamily {
-  RunColumns fixed;              // the family's parameters (C and kstar 0)
+  RunSpec fixed;              // the family's parameters (C and kstar 0)
   std::vector<double> kstars;    // increasing
   std::vector<double> Cs;        // increasing
   std::size_t points = 0;
@@ -329,11 +332,11 @@ struct SensitivityAnalysis {
 
 // The reference state of a study: its base settings (studies.base), whose defaults are the paper's
 // C = 0.6, K* = 1e4, e = 0.7, mu = 0.5. A base that does not parse gives the RunSpec defaults.
-RunColumns reference_columns(const std::string& base_json);
+RunSpec reference_point(const std::string& base_json);
 
 // For each parameter, the points that differ from the reference in that parameter only (all points of one
 // study). Parameters with no such point are left out.
-SensitivityAnalysis analyze_sensitivity(std::span<const GridPoint> points, const RunColumns& reference);
+SensitivityAnalysis analyze_sensitivity(std::span<const GridPoint> points, const RunSpec& reference);
 
 // ---------------------------------------------------------------------------------------------------------
 // Balance of every run

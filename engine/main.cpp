@@ -1,6 +1,8 @@
 // The shearstudy command line: one subcommand per job. Parsing lives here; the work lives in engine/.
 // Bad arguments give one line naming the flag and exit status 2.
+#include <algorithm>
 #include <charconv>
+#include <deque>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -20,6 +22,7 @@
 #ifdef SHEARSTUDY_WITH_MPI
 #include "engine/mpi_driver.h"
 #endif
+#include "engine/study.h"
 #include "engine/study_runner.h"
 #include "sim/packing.h"
 
@@ -27,10 +30,57 @@ namespace shearstudy {
 namespace {
 
 struct SimulateOptions {
-  SceneParams scene;
-  double box = 10.0;
+  RunSpec spec;
   std::optional<double> strain;
   bool json = false;
+};
+
+// A flag for every run parameter a study file may set (only the scene's, for commands that take a scene):
+// --KEY, and --KEY-WITH-DASHES beside a key with underscores, taking the value as a study file writes it (a
+// number, or [a, b, c] for a box; a Boolean is a switch) and checked by the study file's rules.
+class ParameterFlags {
+ public:
+  ParameterFlags(CLI::App* app, bool scene_only) {
+    for (const RunParameter& p : run_parameters()) {
+      if (!p.in_study_file || (scene_only && !p.in_scene())) continue;
+      std::string names = "--" + std::string(p.key);
+      std::string dashed = names;
+      std::replace(dashed.begin(), dashed.end(), '_', '-');
+      if (dashed != names) names += "," + dashed;
+      Flag& flag = flags_.emplace_back(Flag{&p, {}, false});
+      const std::string help = fmt::format("{}{}", p.meaning, p.units.empty() || p.units == "1"
+                                                                  ? std::string()
+                                                                  : fmt::format(" ({})", p.units));
+      if (p.kind == ParameterKind::Boolean) app->add_flag(names, flag.on, help);
+      else app->add_option(names, flag.text, help);
+    }
+  }
+
+  // Sets every given flag in `run`; the first bad one as "--KEY: what was expected".
+  std::optional<std::string> apply(RunSpec& run) const {
+    for (const Flag& flag : flags_) {
+      nlohmann::json value;
+      if (flag.parameter->kind == ParameterKind::Boolean) {
+        if (!flag.on) continue;
+        value = true;
+      } else {
+        if (flag.text.empty()) continue;
+        value = nlohmann::json::parse(flag.text, nullptr, /*allow_exceptions=*/false);
+        if (value.is_discarded()) value = flag.text;  // reported as "got \"...\"" by the check
+      }
+      if (auto error = set_parameter_from_json(run, *flag.parameter, value))
+        return fmt::format("--{}: {}", flag.parameter->key, *error);
+    }
+    return std::nullopt;
+  }
+
+ private:
+  struct Flag {
+    const RunParameter* parameter;
+    std::string text;
+    bool on;
+  };
+  std::deque<Flag> flags_;  // CLI11 holds references into it
 };
 
 // Validators whose messages say what is wrong. CLI11's Range calls a word "not in range" and prints its bounds
@@ -89,9 +139,7 @@ const char* end_name(RunEnd end) {
 }
 
 int simulate_command(SimulateOptions o) {
-  RunSpec spec;
-  o.scene.box = {o.box, o.box, o.box};
-  spec.scene = o.scene;
+  const RunSpec& spec = o.spec;
   RunControl control;
   control.fixed_strain = o.strain;
   const RunOutcome out = run_simulation(spec, control);
@@ -122,9 +170,7 @@ int simulate_command(SimulateOptions o) {
     std::cout << j.dump(2) << "\n";
     return 0;
   }
-  fmt::print("shearstudy simulate: C = {}, K* = {:g}, e = {}, mu = {}, box {} D, n_dt = {}, seed {}\n",
-             o.scene.volume_fraction, o.scene.kstar, o.scene.restitution, o.scene.friction, o.box,
-             o.scene.steps_per_contact, o.scene.seed);
+  fmt::print("shearstudy simulate: {}\n", describe_run(spec));
   fmt::print("N = {}, packing: C = {:.6f}, largest overlap {:.3g} D{}\n", out.particles,
              out.packing.volume_fraction, out.packing.max_overlap, out.packing.jammed ? " (jammed, relaxed)" : "");
   fmt::print("{} steps, strain {:.3f} ({}), steady state from strain {:.2f}\n", out.steps, out.strain,
@@ -140,6 +186,45 @@ int simulate_command(SimulateOptions o) {
   return 0;
 }
 
+// The parameter table as JSON (for tools/ scripts and the schema checks) or as a table for a person.
+int parameters_command(bool as_json) {
+  nlohmann::json defaults = run_spec_to_json(RunSpec{});
+  defaults["contact_time"] = false;
+  nlohmann::json rows = nlohmann::json::array();
+  for (const RunParameter& p : run_parameters()) {
+    auto bound = [](const std::optional<Bound>& b) -> nlohmann::json {
+      if (!b) return nullptr;
+      return {{"value", b->value}, {"inclusive", b->inclusive}};
+    };
+    nlohmann::json aliases = nlohmann::json::array();
+    for (std::string_view alias : p.aliases)
+      if (!alias.empty()) aliases.push_back(alias);
+    rows.push_back({{"key", p.key},
+                    {"kind", kind_name(p.kind)},
+                    {"role", role_name(p.role)},
+                    {"columns", parameter_columns(p)},
+                    {"lower", bound(p.lower)},
+                    {"upper", bound(p.upper)},
+                    {"in_study_file", p.in_study_file},
+                    {"gridded", p.gridded},
+                    {"in_scene", p.in_scene()},
+                    {"default", defaults[std::string(p.key)]},
+                    {"units", p.units},
+                    {"meaning", p.meaning},
+                    {"aliases", aliases}});
+  }
+  if (as_json) {
+    std::cout << rows.dump(2) << "\n";
+    return 0;
+  }
+  fmt::print("{:<22} {:<8} {:<8} {:<12} {}\n", "key", "kind", "gridded", "default", "meaning (units)");
+  for (const nlohmann::json& row : rows)
+    fmt::print("{:<22} {:<8} {:<8} {:<12} {}{}\n", row["key"].get<std::string>(), row["kind"].get<std::string>(),
+               row["gridded"].get<bool>() ? "yes" : "no", row["default"].dump(), row["meaning"].get<std::string>(),
+               row["units"] == "" || row["units"] == "1" ? "" : " (" + row["units"].get<std::string>() + ")");
+  return 0;
+}
+
 }  // namespace
 }  // namespace shearstudy
 
@@ -149,28 +234,11 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   SimulateOptions sim_options;
-  std::uint64_t seed = 1;
   double strain = 0.0;
   CLI::App* simulate = app.add_subcommand("simulate", "run one simulation to steady state and print its averages");
-  simulate->add_option("--C", sim_options.scene.volume_fraction, "volume fraction C")
-      ->check(number_in(0.01, 0.65, "a volume fraction in [0.01, 0.65]"));
-  simulate->add_option("--kstar", sim_options.scene.kstar, "dimensionless stiffness K*")
-      ->check(positive_number());
-  simulate->add_option("--e", sim_options.scene.restitution, "restitution e in (0, 1]")
-      ->check(number_in(1e-6, 1.0, "a number in (0, 1]"));
-  simulate->add_option("--mu", sim_options.scene.friction, "friction coefficient mu >= 0")
-      ->check(number_in(0.0, 10.0, "a number in [0, 10]"));
+  const ParameterFlags simulate_flags(simulate, /*scene_only=*/false);
   simulate->add_option("--strain", strain, "run exactly to this strain (default: until steady state)")
       ->check(positive_number());
-  simulate->add_option("--box", sim_options.box, "cubic box side in mean diameters")
-      ->check(number_in(3.0, 200.0, "a number of diameters in [3, 200]"));
-  simulate->add_option("--polydispersity", sim_options.scene.polydispersity, "width of the diameter distribution")
-      ->check(number_in(0.0, 0.5, "a number in [0, 0.5]"));
-  simulate->add_option("--n-dt", sim_options.scene.steps_per_contact, "time steps per contact time")
-      ->check(integer_in(kMinStepsPerContact, 100000));
-  simulate->add_option("--seed", seed, "packing seed")->check(unsigned_64());
-  simulate->add_flag("--contact-time", sim_options.scene.measure_contact_time,
-                     "measure contact durations (the contact time number)");
   simulate->add_flag("--json", sim_options.json, "print one JSON object");
 
   RunCommandOptions run_options;
@@ -232,26 +300,21 @@ int main(int argc, char** argv) {
   refine->add_flag("--quiet", refine_options.quiet, "print only each round's summary");
 
   SnapshotOptions snapshot_options;
-  double snapshot_box = 10.0;
   bool no_png = false;
   CLI::App* snapshot = app.add_subcommand("snapshot", "particle and contact-network snapshots (VTK XML, PNG)");
-  snapshot->add_option("--C", snapshot_options.scene.volume_fraction, "volume fraction C")
-      ->check(number_in(0.01, 0.65, "a volume fraction in [0.01, 0.65]"));
-  snapshot->add_option("--kstar", snapshot_options.scene.kstar, "dimensionless stiffness K*")->check(positive_number());
-  snapshot->add_option("--e", snapshot_options.scene.restitution, "restitution e in (0, 1]")
-      ->check(number_in(1e-6, 1.0, "a number in (0, 1]"));
-  snapshot->add_option("--mu", snapshot_options.scene.friction, "friction coefficient mu >= 0")
-      ->check(number_in(0.0, 10.0, "a number in [0, 10]"));
-  snapshot->add_option("--box", snapshot_box, "cubic box side in mean diameters")
-      ->check(number_in(3.0, 200.0, "a number of diameters in [3, 200]"));
-  snapshot->add_option("--n-dt", snapshot_options.scene.steps_per_contact, "time steps per contact time")
-      ->check(integer_in(kMinStepsPerContact, 100000));
-  snapshot->add_option("--seed", snapshot_options.scene.seed, "packing seed")->check(unsigned_64());
-  snapshot->add_option("--strain", snapshot_options.strain, "strain of the first snapshot (default 20)");
-  snapshot->add_option("--count", snapshot_options.count, "number of snapshots (default 1)");
-  snapshot->add_option("--every", snapshot_options.every, "strain between snapshots (default 0.5)");
+  const ParameterFlags snapshot_flags(snapshot, /*scene_only=*/true);
+  snapshot->add_option("--strain", snapshot_options.strain, "strain of the first snapshot (default 20)")
+      ->check(positive_number());
+  snapshot->add_option("--count", snapshot_options.count, "number of snapshots (default 1)")
+      ->check(integer_in(1, 10000));
+  snapshot->add_option("--every", snapshot_options.every, "strain between snapshots (default 0.5)")
+      ->check(positive_number());
   snapshot->add_option("--out", snapshot_options.out_prefix, "file prefix (default: snapshot)");
   snapshot->add_flag("--no-png", no_png, "write the VTK files only");
+
+  bool parameters_json = false;
+  CLI::App* parameters = app.add_subcommand("parameters", "the run parameters: key, kind, bounds, units, meaning");
+  parameters->add_flag("--json", parameters_json, "print them as JSON (what tools/ scripts read)");
 
   // CLI11 reports an unknown command only as "A subcommand is required".
   if (argc > 1 && argv[1][0] != '-') {
@@ -277,13 +340,25 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "shearstudy: %s\n", message.c_str());
     return 2;
   }
+  // A bad parameter flag: one line naming it, exit status 2, as CLI11's own errors above.
+  auto refused = [](const std::string& message) {
+    std::fprintf(stderr, "shearstudy: %s\n", message.c_str());
+    return 2;
+  };
   if (simulate->parsed()) {
-    sim_options.scene.seed = seed;
     if (strain > 0.0) sim_options.strain = strain;
+    if (auto error = simulate_flags.apply(sim_options.spec)) return refused(*error);
+    if (auto problem = run_spec_problem(sim_options.spec, sim_options.strain))
+      return refused(fmt::format("this run cannot be run: {}", *problem));
     return simulate_command(sim_options);
   }
   if (snapshot->parsed()) {
-    snapshot_options.scene.box = {snapshot_box, snapshot_box, snapshot_box};
+    RunSpec spec;
+    if (auto error = snapshot_flags.apply(spec)) return refused(*error);
+    const double last_strain = snapshot_options.strain + (snapshot_options.count - 1) * snapshot_options.every;
+    if (auto problem = run_spec_problem(spec, last_strain))
+      return refused(fmt::format("this scene cannot be run: {}", *problem));
+    snapshot_options.scene = spec.scene;
     snapshot_options.png = !no_png;
     return snapshot_command(snapshot_options);
   }
@@ -297,6 +372,7 @@ int main(int argc, char** argv) {
     return refine_command(refine_options);
   }
   if (validate->parsed()) return validate_study_command(validate_path);
+  if (parameters->parsed()) return parameters_command(parameters_json);
   if (status->parsed()) return status_command(status_db);
   if (analyze->parsed()) {
     if (!analyze_study.empty()) analyze_options.study = analyze_study;

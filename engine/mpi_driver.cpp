@@ -472,10 +472,10 @@ class Coordinator {
     try {
       const std::int64_t recovered = store_->recover_stale_runs(study_id_);
       std::vector<std::string> specs;
-      std::vector<RunColumns> columns;
+      std::vector<RunSpec> columns;
       for (const RunSpec& run : study_.runs) {
         specs.push_back(run_spec_to_json(run).dump());
-        columns.push_back(columns_of(run));
+        columns.push_back(run);
       }
       const std::vector<ResultsStore::RunRow> rows = store_->sync_runs(study_id_, specs, columns);
       specs_ = std::move(specs);

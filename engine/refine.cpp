@@ -116,7 +116,7 @@ std::optional<StudyFile> stored_study(Database& db, const std::string& name) {
 }
 
 // Whether a run belongs to the family: equal in every point parameter but C and K*.
-bool in_family(const RunColumns& run, const RunColumns& fixed) {
+bool in_family(const RunSpec& run, const RunSpec& fixed) {
   for (const PointParameter& p : point_parameters()) {
     if (p.name == "C" || p.name == "kstar") continue;
     const auto a = parameter_values(run, p), b = parameter_values(fixed, p);
@@ -134,7 +134,7 @@ std::optional<json> refinement_grid(Database& db, std::int64_t study_id, const T
   runs.bind(study_id);
   while (runs.step()) {
     const RunSpec spec = run_spec_from_json(json::parse(runs.column_text(0)));
-    if (!in_family(columns_of(spec), family.fixed)) continue;
+    if (!in_family(spec, family.fixed)) continue;
     const json keys = run_spec_to_json(spec);
     json grid = json::object();
     for (const std::string& key : study_grid_keys())

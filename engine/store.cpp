@@ -20,6 +20,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/parameters.h"
+
 #ifndef SHEARSTUDY_SOURCE_DIR
 #error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it; by hand: -DSHEARSTUDY_SOURCE_DIR=\"/work/main\")"
 #endif
@@ -257,20 +259,26 @@ void Transaction::commit() {
 
 namespace {
 
-// The runs columns that hold RunColumns, in the order bind_columns() binds them.
-constexpr std::string_view kRunColumnNames =
-    "C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, seed, replica, "
-    "sample_interval, checkpoint_interval, target_error, min_samples, min_strain, max_strain, check_interval, "
-    "density, diameter, shear_rate";
-constexpr int kRunColumnCount = 22;
+// Binds a run's parameter columns in the order of run_columns().
+void bind_columns(Statement& statement, const RunSpec& run) {
+  for (const RunParameter& p : run_parameters()) {
+    if (!p.has_column()) continue;
+    switch (p.kind) {
+      case ParameterKind::Number: statement.bind(parameter_value(run, p)); break;
+      case ParameterKind::Box:
+        for (std::size_t side = 0; side < 3; ++side) statement.bind(parameter_value(run, p, side));
+        break;
+      case ParameterKind::Integer:
+      case ParameterKind::Seed:
+      case ParameterKind::Boolean: statement.bind(parameter_integer(run, p)); break;
+    }
+  }
+}
 
-void bind_columns(Statement& statement, const RunColumns& c) {
-  statement.bind(c.C).bind(c.kstar).bind(c.restitution).bind(c.mu).bind(c.stiffness_ratio);
-  statement.bind(c.box_a).bind(c.box_b).bind(c.box_c).bind(c.polydispersity).bind(c.n_dt);
-  statement.bind(static_cast<std::int64_t>(c.seed)).bind(c.replica);
-  statement.bind(c.sample_interval).bind(c.checkpoint_interval).bind(c.target_error).bind(c.min_samples);
-  statement.bind(c.min_strain).bind(c.max_strain).bind(c.check_interval);
-  statement.bind(c.density).bind(c.diameter).bind(c.shear_rate);
+std::string joined(const std::vector<std::string>& names) {
+  std::string text;
+  for (const std::string& name : names) text += (text.empty() ? "" : ", ") + name;
+  return text;
 }
 
 std::string placeholders(int count) {
@@ -384,6 +392,29 @@ void fill_quantities(Database& db) {
     quantity.reset().bind(kQuantities[i].name).bind(i).bind(kQuantities[i].description).run();
 }
 
+void fill_parameters(Database& db) {
+  db.exec("delete from parameters");
+  auto row = db.prepare(
+      "insert into parameters (name, key, position, kind, role, default_value, units, meaning) "
+      "values (?, ?, ?, ?, ?, ?, ?, ?)");
+  const RunSpec defaults;
+  int position = 0;
+  for (const RunParameter& p : run_parameters()) {
+    const std::vector<std::string> columns = parameter_columns(p);
+    for (std::size_t side = 0; side < columns.size(); ++side)
+      row.reset()
+          .bind(columns[side])
+          .bind(p.key)
+          .bind(position++)
+          .bind(kind_name(p.kind))
+          .bind(role_name(p.role))
+          .bind(parameter_value(defaults, p, side))
+          .bind(p.units)
+          .bind(p.meaning)
+          .run();
+  }
+}
+
 // What applying the schema fixes in a database: its version, the SQL of every table, index and view, and the
 // rows of `tables` (exact: quote() prints reals to the last bit), one text per line.
 std::string schema_state(Database& db, const std::vector<std::string>& tables) {
@@ -423,6 +454,7 @@ bool schema_is_applied(Database& db, const std::string& schema, int file_version
   Database fresh(":memory:", std::chrono::milliseconds(0));
   fresh.exec(schema);
   fill_quantities(fresh);
+  fill_parameters(fresh);
   std::vector<std::string> filled;
   auto tables = fresh.prepare("select name from sqlite_master where type = 'table' and name not like 'sqlite_%'");
   while (tables.step()) {
@@ -453,34 +485,6 @@ std::string canonical_json(const std::string& json_text) {
   } catch (const nlohmann::json::exception& error) {
     throw StoreError(fmt::format("is not valid JSON: {}", error.what()));
   }
-}
-
-RunColumns columns_of(const RunSpec& spec) {
-  const SceneParams& scene = spec.scene;
-  RunColumns c;
-  c.C = scene.volume_fraction;
-  c.kstar = scene.kstar;
-  c.restitution = scene.restitution;
-  c.mu = scene.friction;
-  c.stiffness_ratio = scene.stiffness_ratio;
-  c.box_a = scene.box[0];
-  c.box_b = scene.box[1];
-  c.box_c = scene.box[2];
-  c.polydispersity = scene.polydispersity;
-  c.n_dt = scene.steps_per_contact;
-  c.seed = scene.seed;
-  c.replica = spec.replica;
-  c.sample_interval = spec.sample_interval_strain;
-  c.checkpoint_interval = spec.checkpoint_interval_s;
-  c.target_error = spec.steady.target_relative_error;
-  c.min_samples = spec.steady.min_independent_samples;
-  c.min_strain = spec.steady.min_strain;
-  c.max_strain = spec.steady.max_strain;
-  c.check_interval = spec.steady.check_interval_strain;
-  c.density = spec.density;
-  c.diameter = spec.diameter;
-  c.shear_rate = spec.shear_rate;
-  return c;
 }
 
 std::vector<Sample> downsample(std::span<const Sample> samples, std::size_t max_rows) {
@@ -536,7 +540,14 @@ void ResultsStore::apply_schema() {
     // 2 -> 3: the analyses kind 'accuracy' in a CHECK constraint, which SQLite cannot alter: the table is
     // renamed here, made anew by the schema below, refilled and dropped.
     if (db_version < 3 && table_exists(db_, "analyses")) db_.exec("alter table analyses rename to analyses_before_v3");
-    if (file_version > 3)
+    // 3 -> 4: the column checkpoint_interval takes its parameter's key; the table `parameters` is new.
+    if (db_version < 4) {
+      auto old_column = db_.prepare("select count(*) from pragma_table_info('runs') where name = 'checkpoint_interval'");
+      old_column.step();
+      if (old_column.column_int64(0) > 0)
+        db_.exec("alter table runs rename column checkpoint_interval to checkpoint_interval_s");
+    }
+    if (file_version > 4)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));
@@ -553,6 +564,7 @@ void ResultsStore::apply_schema() {
     db_.exec(schema);  // the index went with the renamed table
   }
   fill_quantities(db_);
+  fill_parameters(db_);
   transaction.commit();
 }
 
@@ -601,22 +613,22 @@ std::optional<std::int64_t> ResultsStore::find_study(const std::string& name) {
 
 std::vector<ResultsStore::RunRow> ResultsStore::sync_runs(std::int64_t study_id,
                                                           const std::vector<std::string>& run_spec_jsons,
-                                                          const std::vector<RunColumns>& columns) {
-  if (run_spec_jsons.size() != columns.size())
-    throw std::invalid_argument(fmt::format("sync_runs: {} run specs but {} column sets", run_spec_jsons.size(),
-                                            columns.size()));
+                                                          std::span<const RunSpec> runs) {
+  if (run_spec_jsons.size() != runs.size())
+    throw std::invalid_argument(
+        fmt::format("sync_runs: {} run specs but {} runs", run_spec_jsons.size(), runs.size()));
   std::lock_guard lock(mutex_);
   Transaction transaction(db_);
   auto insert = db_.prepare(fmt::format(
-      "insert into runs (study_id, spec, {}) values ({}) on conflict (study_id, spec) do nothing", kRunColumnNames,
-      placeholders(kRunColumnCount + 2)));
+      "insert into runs (study_id, spec, {}) values ({}) on conflict (study_id, spec) do nothing",
+      joined(run_columns()), placeholders(static_cast<int>(run_columns().size()) + 2)));
   auto find = db_.prepare("select id, status from runs where study_id = ? and spec = ?");
   std::vector<RunRow> rows;
   rows.reserve(run_spec_jsons.size());
   for (std::size_t i = 0; i < run_spec_jsons.size(); ++i) {
     const std::string spec = canonical_in(path(), "run spec", run_spec_jsons[i]);
     insert.reset().bind(study_id).bind(spec);
-    bind_columns(insert, columns[i]);
+    bind_columns(insert, runs[i]);
     insert.run();
     find.reset().bind(study_id).bind(spec);
     if (!find.step()) db_.fail("the run just inserted is not there");

@@ -145,20 +145,6 @@ inline constexpr std::string_view not_converged = "not_converged";
 inline constexpr std::string_view failed = "failed";
 }  // namespace run_status
 
-// A run's parameter columns in the runs table, named as the columns are.
-struct RunColumns {
-  double C = 0, kstar = 0, restitution = 0, mu = 0, stiffness_ratio = 0;
-  double box_a = 0, box_b = 0, box_c = 0;
-  double polydispersity = 0;
-  int n_dt = 0;
-  std::uint64_t seed = 0;  // stored as the int64 with the same bits
-  int replica = 0;
-  double sample_interval = 0, checkpoint_interval = 0;
-  double target_error = 0, min_samples = 0, min_strain = 0, max_strain = 0, check_interval = 0;
-  double density = 0, diameter = 0, shear_rate = 0;
-};
-RunColumns columns_of(const RunSpec& spec);
-
 // Steady-state statistics of one quantity of one run.
 struct QuantityResult {
   double mean = 0;
@@ -245,7 +231,7 @@ class ResultsStore {
     std::string spec_json;  // canonical form
   };
   std::vector<RunRow> sync_runs(std::int64_t study_id, const std::vector<std::string>& run_spec_jsons,
-                                const std::vector<RunColumns>& columns);
+                                std::span<const RunSpec> runs);
   // All runs of a study, by id.
   std::vector<RunRow> runs_of_study(std::int64_t study_id);
 

@@ -1,7 +1,6 @@
-// Study files: validation (every rule of schemas/study.schema.json, plus the cross-key rule the schema cannot
-// state), grid expansion into RunSpecs, and the RunSpec <-> JSON mapping. One table, key_rules(), says for
-// every study key its type, range, whether it may be gridded and which RunSpec field it sets; everything
-// else here is driven by that table.
+// Study files: validation (every rule of schemas/study.schema.json, plus the cross-key rules the schema cannot
+// state), grid expansion into RunSpecs, and the RunSpec <-> JSON mapping, all driven by the run-parameter
+// table (engine/parameters.h).
 #include "engine/study.h"
 
 #include <algorithm>
@@ -32,44 +31,6 @@ namespace {
 
 using json = nlohmann::json;
 
-// Every field of a RunSpec, for equality and hashing. If RunSpec or SceneParams gains a field, these asserts
-// fire: add it here, to key_rules() and to the schema.
-static_assert(sizeof(SceneParams) == 96 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 184,
-              "RunSpec changed: update run_spec_fields, key_rules and schemas/study.schema.json");
-auto run_spec_fields(const RunSpec& r) {
-  const SceneParams& s = r.scene;
-  const SteadyStateSettings& st = r.steady;
-  return std::tie(s.volume_fraction, s.kstar, s.restitution, s.friction, s.stiffness_ratio, s.box,
-                  s.polydispersity, s.steps_per_contact, s.seed, r.sample_interval_strain, r.checkpoint_interval_s,
-                  st.target_relative_error, st.min_independent_samples, st.min_strain, st.max_strain,
-                  st.check_interval_strain, r.replica, r.density, r.diameter, r.shear_rate,
-                  s.measure_contact_time);
-}
-
-// ---------------------------------------------------------------------------------------------------------
-// Number formatting for messages and describe_run: the shorter of the shortest round-trip fixed and
-// scientific forms, so that 10000 reads "1e4" and 31.62 reads "31.62".
-
-std::string compact_number(double v) {
-  std::string plain = fmt::format("{}", v);
-  if (!std::isfinite(v) || v == 0.0) return plain;
-  std::string sci;
-  for (int precision = 0; precision <= 17; ++precision) {
-    sci = fmt::format("{:.{}e}", v, precision);
-    if (std::stod(sci) == v) break;
-  }
-  // "1.50e+04" -> "1.5e4"
-  const auto e_pos = sci.find('e');
-  std::string mantissa = sci.substr(0, e_pos);
-  if (mantissa.find('.') != std::string::npos) {
-    while (mantissa.back() == '0') mantissa.pop_back();
-    if (mantissa.back() == '.') mantissa.pop_back();
-  }
-  const int exponent = std::stoi(sci.substr(e_pos + 1));
-  sci = mantissa + "e" + std::to_string(exponent);
-  return sci.size() < plain.size() ? sci : plain;
-}
-
 std::string shown(const json& value) {
   constexpr std::size_t kMaxShown = 60;
   std::string text = value.is_number_float() ? compact_number(value.get<double>()) : value.dump();
@@ -89,107 +50,25 @@ std::string pointer(const std::string& parent, std::string_view key) {
 std::string pointer(const std::string& parent, std::size_t index) { return parent + "/" + std::to_string(index); }
 
 // ---------------------------------------------------------------------------------------------------------
-// The key table.
+// The keys: the rows of run_parameters() that a study file may write.
 
-enum class ValueKind { Number, Integer, Seed, Box, Boolean };
-
-struct Bound {
-  double value;
-  bool inclusive;
-};
-
-struct KeyRule {
-  std::string_view key{};
-  ValueKind kind = ValueKind::Number;
-  std::optional<Bound> lower{};
-  std::optional<Bound> upper{};
-  bool gridded = true;
-  std::string_view not_gridded_reason{};  // when !gridded
-  std::string_view low_hint{};            // why the lower bound, appended to errors below it
-  std::string_view high_hint{};           // why the upper bound, appended to errors above it
-  double& (*number)(RunSpec&) = nullptr;  // the field a Number key sets
-};
+const RunParameter* find_rule(std::string_view key) {
+  const RunParameter* p = find_parameter(key);
+  return p && p->in_study_file ? p : nullptr;
+}
 
 constexpr double kIntMax = static_cast<double>(std::numeric_limits<int>::max());
 
-// In the fixed key order of the expansion: physics first, then the scene's numerics, then the run's.
-const std::vector<KeyRule>& key_rules() {
-  constexpr const char* kUnitReason =
-      "it is a physical unit that the dimensionless results do not depend on; set it in base";
-  static const std::vector<KeyRule> rules = {
-      {.key = "C", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{kMaxVolumeFraction, true},
-       .high_hint = "the densest packing the packer reaches",
-       .number = [](RunSpec& r) -> double& { return r.scene.volume_fraction; }},
-      {.key = "kstar", .kind = ValueKind::Number, .lower = Bound{0, false},
-       .number = [](RunSpec& r) -> double& { return r.scene.kstar; }},
-      {.key = "e", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, true},
-       .number = [](RunSpec& r) -> double& { return r.scene.restitution; }},
-      {.key = "mu", .kind = ValueKind::Number, .lower = Bound{0, true},
-       .number = [](RunSpec& r) -> double& { return r.scene.friction; }},
-      {.key = "stiffness_ratio", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, true},
-       .high_hint = "a stiffer tangential spring would oscillate faster than n_dt resolves",
-       .number = [](RunSpec& r) -> double& { return r.scene.stiffness_ratio; }},
-      {.key = "box", .kind = ValueKind::Box, .lower = Bound{kMinBoxSide, true}, .upper = Bound{kMaxBoxSide, true},
-       .low_hint = "a smaller box lets a particle touch its own periodic image",
-       .high_hint = "a larger box holds more particles (~1e7 at 200 D) than one machine's memory serves"},
-      {.key = "polydispersity", .kind = ValueKind::Number, .lower = Bound{0, true},
-       .upper = Bound{kMaxPolydispersity, false},
-       .high_hint = "the smallest pairs' contacts would get too few time steps",
-       .number = [](RunSpec& r) -> double& { return r.scene.polydispersity; }},
-      {.key = "n_dt", .kind = ValueKind::Integer, .lower = Bound{static_cast<double>(kMinStepsPerContact), true},
-       .upper = Bound{kIntMax, true},
-       .low_hint = "fewer steps per contact lose the restitution and can blow up dense scenes"},
-      {.key = "contact_time", .kind = ValueKind::Boolean, .gridded = false,
-       .not_gridded_reason = "it only adds a measurement (the contact time number); set it in base"},
-      {.key = "sample_interval", .kind = ValueKind::Number, .lower = Bound{0, false},
-       .number = [](RunSpec& r) -> double& { return r.sample_interval_strain; }},
-      {.key = "target_error", .kind = ValueKind::Number, .lower = Bound{0, false}, .upper = Bound{1, false},
-       .number = [](RunSpec& r) -> double& { return r.steady.target_relative_error; }},
-      {.key = "min_samples", .kind = ValueKind::Number, .lower = Bound{2, true},
-       .number = [](RunSpec& r) -> double& { return r.steady.min_independent_samples; }},
-      {.key = "min_strain", .kind = ValueKind::Number, .lower = Bound{0, false},
-       .number = [](RunSpec& r) -> double& { return r.steady.min_strain; }},
-      {.key = "max_strain", .kind = ValueKind::Number, .lower = Bound{0, false},
-       .number = [](RunSpec& r) -> double& { return r.steady.max_strain; }},
-      {.key = "check_interval", .kind = ValueKind::Number, .lower = Bound{0, false},
-       .number = [](RunSpec& r) -> double& { return r.steady.check_interval_strain; }},
-      {.key = "checkpoint_interval_s", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
-       .not_gridded_reason = "it is wall-clock bookkeeping that does not change a run's results; set it in base",
-       .number = [](RunSpec& r) -> double& { return r.checkpoint_interval_s; }},
-      {.key = "seed", .kind = ValueKind::Seed, .lower = Bound{0, true}, .gridded = false,
-       .not_gridded_reason = "replicas derive their seeds from it (see \"replicas\"); set it in base"},
-      {.key = "density", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
-       .not_gridded_reason = kUnitReason, .number = [](RunSpec& r) -> double& { return r.density; }},
-      {.key = "diameter", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
-       .not_gridded_reason = kUnitReason, .number = [](RunSpec& r) -> double& { return r.diameter; }},
-      {.key = "shear_rate", .kind = ValueKind::Number, .lower = Bound{0, false}, .gridded = false,
-       .not_gridded_reason = kUnitReason, .number = [](RunSpec& r) -> double& { return r.shear_rate; }},
-  };
-  return rules;
-}
-
-const KeyRule* find_rule(std::string_view key) {
-  for (const KeyRule& rule : key_rules())
-    if (rule.key == key) return &rule;
-  return nullptr;
-}
-
 const std::vector<std::string_view> kTopLevelKeys = {"$schema", "name", "description", "base", "grids", "replicas"};
 
-// Names a researcher may reach for: the RunSpec field names and the paper's symbols.
-const std::vector<std::pair<std::string_view, std::string_view>> kAliases = {
-    {"volume_fraction", "C"},       {"concentration", "C"},
-    {"k*", "kstar"},                {"k_star", "kstar"},
-    {"restitution", "e"},           {"coefficient_of_restitution", "e"},
-    {"friction", "mu"},             {"alpha", "stiffness_ratio"},
-    {"steps_per_contact", "n_dt"},  {"ndt", "n_dt"},
-    {"sample_interval_strain", "sample_interval"},
-    {"check_interval_strain", "check_interval"},
-    {"target_relative_error", "target_error"},
-    {"min_independent_samples", "min_samples"},
-    {"rho", "density"},             {"gammadot", "shear_rate"},
-    {"replica", "replicas"},        {"grid", "grids"},
-};
+// Names a researcher may reach for: each parameter's aliases, and near-misses of the top-level keys.
+std::vector<std::pair<std::string_view, std::string_view>> aliases() {
+  std::vector<std::pair<std::string_view, std::string_view>> out = {{"replica", "replicas"}, {"grid", "grids"}};
+  for (const RunParameter& p : run_parameters())
+    for (std::string_view alias : p.aliases)
+      if (!alias.empty()) out.emplace_back(alias, p.key);
+  return out;
+}
 
 std::string lower(std::string_view s) {
   std::string out(s);
@@ -216,7 +95,7 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
 // edit distance (none for keys of one or two letters, where every key is near every other).
 std::optional<std::string_view> closest_key(std::string_view unknown, const std::vector<std::string_view>& known) {
   const std::string u = lower(unknown);
-  for (const auto& [alias, key] : kAliases)
+  for (const auto& [alias, key] : aliases())
     if (u == alias && std::find(known.begin(), known.end(), key) != known.end()) return key;
   for (std::string_view key : known)
     if (lower(key) == u) return key;
@@ -247,8 +126,10 @@ class Checker {
   void error(std::string path, std::string message) { errors_.push_back({std::move(path), std::move(message)}); }
   std::vector<StudyError>& errors() { return errors_; }
 
-  static std::string describe_range(const KeyRule& rule) {
-    const auto& lo = rule.lower;
+  static std::string describe_range(const RunParameter& rule) {
+    // kPositiveNormal reads as "> 0": its subnormal gap gets a hint of its own.
+    auto lo = rule.lower;
+    if (lo && lo->value == kPositiveNormal.value) lo = Bound{0, false};
     const auto& hi = rule.upper;
     // Bounds in full ("in [1, 1000]"), not compacted as values are.
     if (lo && hi)
@@ -258,21 +139,21 @@ class Checker {
     return "";
   }
 
-  static bool in_range(const KeyRule& rule, double v) {
+  static bool in_range(const RunParameter& rule, double v) {
     if (rule.lower && (rule.lower->inclusive ? v < rule.lower->value : v <= rule.lower->value)) return false;
     if (rule.upper && (rule.upper->inclusive ? v > rule.upper->value : v >= rule.upper->value)) return false;
     return true;
   }
 
-  static std::string expected(const KeyRule& rule) {
+  static std::string expected(const RunParameter& rule) {
     switch (rule.kind) {
-      case ValueKind::Number: return "a number " + describe_range(rule);
-      case ValueKind::Integer: return "an integer " + describe_range(rule);
-      case ValueKind::Seed: return "a non-negative integer below 2^64";
-      case ValueKind::Box:
+      case ParameterKind::Number: return "a number " + describe_range(rule);
+      case ParameterKind::Integer: return "an integer " + describe_range(rule);
+      case ParameterKind::Seed: return "a non-negative integer below 2^64";
+      case ParameterKind::Box:
         return fmt::format("a number {0} (a cube, in mean diameters) or an array [a, b, c] of numbers {0}",
                            describe_range(rule));
-      case ValueKind::Boolean: return "true or false";
+      case ParameterKind::Boolean: return "true or false";
     }
     return "";
   }
@@ -285,13 +166,18 @@ class Checker {
     return std::isfinite(d) && d == std::floor(d);
   }
 
-  bool check_number(const KeyRule& rule, const json& v, const std::string& path, std::string_view what) {
-    const bool type_ok = rule.kind == ValueKind::Integer ? is_integral(v) : v.is_number();
+  bool check_number(const RunParameter& rule, const json& v, const std::string& path, std::string_view what) {
+    const bool type_ok = rule.kind == ParameterKind::Integer ? is_integral(v) : v.is_number();
     if (!type_ok || !std::isfinite(v.get<double>()) || !in_range(rule, v.get<double>())) {
       std::string message = fmt::format("expected {}, got {}", what, shown(v));
       const double d = type_ok ? v.get<double>() : 0.0;
       const bool too_low = rule.lower && (rule.lower->inclusive ? d < rule.lower->value : d <= rule.lower->value);
-      const std::string_view hint = !type_ok ? "" : too_low ? rule.low_hint : rule.high_hint;
+      const bool subnormal = type_ok && d > 0 && d < kPositiveNormal.value;
+      const std::string_view hint = !type_ok    ? ""
+                                    : subnormal ? "a subnormal number: positive values must be at least "
+                                                  "2.2250738585072014e-308, the smallest normal double"
+                                    : too_low   ? rule.low_hint
+                                                : rule.high_hint;
       if (!hint.empty()) message += fmt::format(" ({})", hint);
       error(path, std::move(message));
       return false;
@@ -299,11 +185,11 @@ class Checker {
     return true;
   }
 
-  bool check_value(const KeyRule& rule, const json& v, const std::string& path) {
+  bool check_value(const RunParameter& rule, const json& v, const std::string& path) {
     switch (rule.kind) {
-      case ValueKind::Number:
-      case ValueKind::Integer: return check_number(rule, v, path, expected(rule));
-      case ValueKind::Seed: {
+      case ParameterKind::Number:
+      case ParameterKind::Integer: return check_number(rule, v, path, expected(rule));
+      case ParameterKind::Seed: {
         bool ok = v.is_number_unsigned() || (v.is_number_integer() && v.get<std::int64_t>() >= 0);
         if (!ok && is_integral(v)) {
           const double d = v.get<double>();
@@ -312,7 +198,7 @@ class Checker {
         if (!ok) error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
         return ok;
       }
-      case ValueKind::Box: {
+      case ParameterKind::Box: {
         if (v.is_number()) return check_number(rule, v, path, expected(rule));
         if (v.is_array() && v.size() == 3) {
           bool ok = true;
@@ -323,7 +209,7 @@ class Checker {
         error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
         return false;
       }
-      case ValueKind::Boolean:
+      case ParameterKind::Boolean:
         if (v.is_boolean()) return true;
         error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
         return false;
@@ -338,33 +224,24 @@ class Checker {
 double as_double(const json& v) { return v.get<double>() + 0.0; }  // + 0.0 turns -0.0 into 0.0
 
 // Sets the field of a RunSpec that a (validated) study value names.
-void apply_value(RunSpec& run, const KeyRule& rule, const json& v) {
-  switch (rule.kind) {
-    case ValueKind::Number: rule.number(run) = as_double(v); return;
-    case ValueKind::Integer: run.scene.steps_per_contact = static_cast<int>(v.get<double>()); return;
-    case ValueKind::Seed:
-      run.scene.seed = v.is_number_float() ? static_cast<std::uint64_t>(v.get<double>()) : v.get<std::uint64_t>();
-      return;
-    case ValueKind::Box:
-      if (v.is_number()) run.scene.box = {as_double(v), as_double(v), as_double(v)};
-      else run.scene.box = {as_double(v[0]), as_double(v[1]), as_double(v[2])};
-      return;
-    case ValueKind::Boolean: run.scene.measure_contact_time = v.get<bool>(); return;
-  }
+void apply_value(RunSpec& run, const RunParameter& rule, const json& v) {
+  std::visit(
+      [&](auto* field) {
+        using T = std::remove_pointer_t<decltype(field)>;
+        if constexpr (std::is_same_v<T, double>) *field = as_double(v);
+        else if constexpr (std::is_same_v<T, int>) *field = static_cast<int>(v.get<double>());
+        else if constexpr (std::is_same_v<T, std::uint64_t>)
+          *field = v.is_number_float() ? static_cast<std::uint64_t>(v.get<double>()) : v.get<std::uint64_t>();
+        else if constexpr (std::is_same_v<T, bool>) *field = v.get<bool>();
+        else if (v.is_number()) *field = {as_double(v), as_double(v), as_double(v)};
+        else *field = {as_double(v[0]), as_double(v[1]), as_double(v[2])};
+      },
+      rule.field(run));
 }
 
-json value_of(const RunSpec& run, const KeyRule& rule) {
-  switch (rule.kind) {
-    case ValueKind::Number: {
-      RunSpec copy = run;
-      return rule.number(copy);
-    }
-    case ValueKind::Integer: return run.scene.steps_per_contact;
-    case ValueKind::Seed: return run.scene.seed;
-    case ValueKind::Box: return run.scene.box;
-    case ValueKind::Boolean: return run.scene.measure_contact_time;
-  }
-  return nullptr;
+json value_of(const RunSpec& run, const RunParameter& rule) {
+  RunSpec copy = run;
+  return std::visit([](auto* field) { return json(*field); }, rule.field(copy));
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -372,7 +249,7 @@ json value_of(const RunSpec& run, const KeyRule& rule) {
 
 struct Grid {
   std::size_t index = 0;  // in "grids"
-  std::vector<std::pair<const KeyRule*, std::vector<json>>> lists;  // in key order
+  std::vector<std::pair<const RunParameter*, std::vector<json>>> lists;  // in key order
   bool valid = true;
 };
 
@@ -391,14 +268,26 @@ std::string unknown_key_message(std::string_view key, Level level, const std::ve
 
 std::vector<std::string_view> base_key_views() {
   std::vector<std::string_view> keys;
-  for (const KeyRule& rule : key_rules()) keys.push_back(rule.key);
+  for (const RunParameter& rule : run_parameters())
+    if (rule.in_study_file) keys.push_back(rule.key);
   return keys;
 }
 std::vector<std::string_view> grid_key_views() {
   std::vector<std::string_view> keys;
-  for (const KeyRule& rule : key_rules())
-    if (rule.gridded) keys.push_back(rule.key);
+  for (const RunParameter& rule : run_parameters())
+    if (rule.in_study_file && rule.gridded) keys.push_back(rule.key);
   return keys;
+}
+
+// A valid value's identity for finding repeats: numbers by their double (-0.0 is 0.0), boxes side by side.
+std::string value_identity(const json& v) {
+  if (v.is_number()) return fmt::format("{}", as_double(v));
+  if (v.is_array()) {
+    std::string out;
+    for (const json& side : v) out += value_identity(side) + ",";
+    return out;
+  }
+  return v.dump();
 }
 
 bool valid_name(const std::string& name) {
@@ -424,7 +313,7 @@ void check_grid(Checker& checker, const json& grid, std::size_t g, Grid& out) {
   }
   for (const auto& [key, list] : grid.items()) {
     const std::string key_path = pointer(path, key);
-    const KeyRule* rule = find_rule(key);
+    const RunParameter* rule = find_rule(key);
     if (rule && !rule->gridded) {
       checker.error(key_path, fmt::format("\"{}\" cannot be gridded: {}", key, rule->not_gridded_reason));
       out.valid = false;
@@ -445,26 +334,25 @@ void check_grid(Checker& checker, const json& grid, std::size_t g, Grid& out) {
       continue;
     }
     bool list_ok = true;
+    // Repeats are found by value (1 and 1.0 are one value, as JSON compares them) in one pass over the list.
+    std::unordered_map<std::string, std::size_t> first_index;
     for (std::size_t i = 0; i < list.size(); ++i) {
       list_ok = checker.check_value(*rule, list[i], pointer(key_path, i)) && list_ok;
-      for (std::size_t k = 0; k < i; ++k)
-        if (list[k] == list[i]) {
-          std::string message = fmt::format("expected values that are all different; {} repeats {}", shown(list[i]),
-                                            pointer(key_path, k));
-          if (rule->kind == ValueKind::Box && list.size() == 3 && list[0].is_number() && list[1].is_number() &&
-              list[2].is_number())
-            message += fmt::format(" (for one box of sides {} x {} x {}, write [[{}, {}, {}]])", shown(list[0]),
-                                   shown(list[1]), shown(list[2]), shown(list[0]), shown(list[1]), shown(list[2]));
-          checker.error(pointer(key_path, i), std::move(message));
-          list_ok = false;
-          break;
-        }
+      const auto [seen, inserted] = first_index.emplace(value_identity(list[i]), i);
+      if (inserted) continue;
+      std::string message = fmt::format("expected values that are all different; {} repeats {}", shown(list[i]),
+                                        pointer(key_path, seen->second));
+      if (rule->kind == ParameterKind::Box && list.size() == 3 && list[0].is_number() && list[1].is_number() &&
+          list[2].is_number())
+        message += fmt::format(" (for one box of sides {} x {} x {}, write [[{}, {}, {}]])", shown(list[0]),
+                               shown(list[1]), shown(list[2]), shown(list[0]), shown(list[1]), shown(list[2]));
+      checker.error(pointer(key_path, i), std::move(message));
+      list_ok = false;
     }
     out.valid = out.valid && list_ok;
     out.lists.emplace_back(rule, std::vector<json>(list.begin(), list.end()));
   }
-  const auto& keys = key_rules();
-  auto rank = [&](const KeyRule* r) { return r - keys.data(); };
+  auto rank = [&](const RunParameter* r) { return r - run_parameters().data(); };
   std::sort(out.lists.begin(), out.lists.end(), [&](const auto& a, const auto& b) { return rank(a.first) < rank(b.first); });
 }
 
@@ -521,21 +409,7 @@ std::size_t saturating_add(std::size_t a, std::size_t b) {
 
 struct RunSpecHash {
   const std::vector<RunSpec>* points;
-  std::size_t operator()(std::size_t i) const {
-    std::size_t h = 0;
-    auto mix = [&h](std::size_t x) { h ^= x + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2); };
-    std::apply([&](const auto&... field) { (mix(hash_field(field)), ...); }, run_spec_fields((*points)[i]));
-    return h;
-  }
-  template <class T>
-  static std::size_t hash_field(const T& value) {
-    if constexpr (std::is_same_v<T, std::array<double, 3>>) {
-      std::hash<double> hd;
-      return hd(value[0]) ^ (hd(value[1]) << 1) ^ (hd(value[2]) << 2);
-    } else {
-      return std::hash<T>{}(value);
-    }
-  }
+  std::size_t operator()(std::size_t i) const { return run_spec_hash((*points)[i]); }
 };
 struct RunSpecEqual {
   const std::vector<RunSpec>* points;
@@ -565,8 +439,6 @@ const std::vector<std::string>& study_grid_keys() {
   }();
   return keys;
 }
-
-bool same_run_spec(const RunSpec& a, const RunSpec& b) { return run_spec_fields(a) == run_spec_fields(b); }
 
 StudyParseResult parse_study(const json& document) {
   StudyParseResult result;
@@ -599,8 +471,8 @@ StudyParseResult parse_study(const json& document) {
       if (!value.is_string()) checker.error(path, "expected a string, got " + shown(value));
       else study.description = value.get<std::string>();
     } else if (key == "replicas") {
-      const KeyRule rule{.key = "replicas", .kind = ValueKind::Integer, .lower = Bound{1, true},
-                         .upper = Bound{kMaxReplicas, true}, .gridded = false};
+      const RunParameter rule{.key = "replicas", .kind = ParameterKind::Integer, .lower = Bound{1, true},
+                              .upper = Bound{kMaxReplicas, true}, .gridded = false};
       if (checker.check_number(rule, value, path, Checker::expected(rule)))
         study.replicas = static_cast<int>(value.get<double>());
       else
@@ -613,7 +485,7 @@ StudyParseResult parse_study(const json& document) {
       }
       for (const auto& [base_key, base_value] : value.items()) {
         const std::string base_path = pointer(path, base_key);
-        const KeyRule* rule = find_rule(base_key);
+        const RunParameter* rule = find_rule(base_key);
         if (!rule) {
           checker.error(base_path, unknown_key_message(base_key, Level::Base, base_key_views()));
           continue;
@@ -681,6 +553,23 @@ StudyParseResult parse_study(const json& document) {
       while (k > 0 && ++index[k - 1] == grid.lists[k - 1].second.size()) index[--k] = 0;
       if (k == 0) break;
     }
+  }
+  // What the parameters imply together (step and sample counts, the time step): checked per point, since a
+  // grid's extremes need not meet at one point. The first few offenders are named.
+  {
+    constexpr std::size_t kMaxReported = 3;
+    std::size_t bad = 0;
+    for (const RunSpec& point : points) {
+      const std::optional<std::string> problem = run_limits_problem(point);
+      if (!problem) continue;
+      if (++bad <= kMaxReported)
+        result.errors.push_back({grids.empty() ? "/base" : "/grids",
+                                 fmt::format("the point {} cannot be run: {}", describe_run(point), *problem)});
+    }
+    if (bad > kMaxReported)
+      result.errors.push_back({grids.empty() ? "/base" : "/grids",
+                               fmt::format("and {} more points that cannot be run", bad - kMaxReported)});
+    if (bad > 0) return result;
   }
   study.point_count = points.size();
   study.runs.reserve(points.size() * static_cast<std::size_t>(study.replicas));
@@ -798,14 +687,6 @@ double estimated_particle_count(const SceneParams& scene) {
   return scene.volume_fraction * volume / (std::numbers::pi / 6.0 * mean_d3);
 }
 
-double steps_per_unit_strain(const SceneParams& scene) {
-  const double ln_e = std::log(scene.restitution);
-  const double zeta = -ln_e / std::sqrt(std::numbers::pi * std::numbers::pi + ln_e * ln_e);
-  const double contact_strain =
-      std::numbers::pi * std::sqrt(std::numbers::pi / (12.0 * scene.kstar)) / std::sqrt(1.0 - zeta * zeta);
-  return scene.steps_per_contact / contact_strain;
-}
-
 double estimated_cost(const RunSpec& run) {
   return estimated_particle_count(run.scene) * steps_per_unit_strain(run.scene) * run.steady.max_strain;
 }
@@ -820,8 +701,8 @@ std::string describe_run(const RunSpec& run) {
                                  compact_number(s.kstar), compact_number(s.restitution), compact_number(s.friction),
                                  s.steps_per_contact, box, s.seed);
   const RunSpec defaults;
-  for (const KeyRule& rule : key_rules()) {
-    if (rule.kind != ValueKind::Number || rule.key == "C" || rule.key == "kstar" || rule.key == "e" || rule.key == "mu")
+  for (const RunParameter& rule : run_parameters()) {
+    if (rule.kind != ParameterKind::Number || rule.key == "C" || rule.key == "kstar" || rule.key == "e" || rule.key == "mu")
       continue;
     const json value = value_of(run, rule);
     if (value != value_of(defaults, rule)) line += fmt::format(" {}={}", rule.key, compact_number(value.get<double>()));
@@ -830,14 +711,29 @@ std::string describe_run(const RunSpec& run) {
   return line;
 }
 
+std::optional<std::string> set_parameter_from_json(RunSpec& run, const RunParameter& parameter, const json& value) {
+  Checker checker;
+  if (checker.check_value(parameter, value, "")) {
+    apply_value(run, parameter, value);
+    return std::nullopt;
+  }
+  return checker.errors().front().message;
+}
+
+std::optional<std::string> run_spec_problem(const RunSpec& run, std::optional<double> strain) {
+  if (!strain && run.steady.max_strain < run.steady.min_strain)
+    return fmt::format("max_strain {} is below min_strain {}", compact_number(run.steady.max_strain),
+                       compact_number(run.steady.min_strain));
+  return run_limits_problem(run, strain);
+}
+
 json run_spec_to_json(const RunSpec& run) {
   json out = json::object();
-  for (const KeyRule& rule : key_rules()) {
+  for (const RunParameter& rule : run_parameters()) {
     // contact_time appears only when set, so that runs stored before it existed keep their canonical JSON.
-    if (rule.kind == ValueKind::Boolean && !run.scene.measure_contact_time) continue;
+    if (rule.kind == ParameterKind::Boolean && !run.scene.measure_contact_time) continue;
     out[std::string(rule.key)] = value_of(run, rule);
   }
-  out["replica"] = run.replica;
   return out;
 }
 
@@ -846,23 +742,16 @@ RunSpec run_spec_from_json(const json& in) {
   RunSpec run;
   std::vector<std::string> problems;
   for (const auto& [key, value] : in.items()) {
-    if (key == "replica") {
-      if (Checker::is_integral(value) && value.get<double>() >= 0 && value.get<double>() <= kIntMax)
-        run.replica = static_cast<int>(value.get<double>());
-      else
-        problems.push_back("/replica: expected a non-negative integer, got " + shown(value));
-      continue;
-    }
-    const KeyRule* rule = find_rule(key);
+    const RunParameter* rule = find_parameter(key);
     if (!rule) {
       problems.push_back(pointer("", key) + ": unknown key");
       continue;
     }
     // Types only: a RunSpec built in code may lie outside the ranges a study file allows.
-    KeyRule unbounded = *rule;
+    RunParameter unbounded = *rule;
     unbounded.lower.reset();
     unbounded.upper.reset();
-    if (rule->kind == ValueKind::Integer) unbounded.lower = Bound{-kIntMax, true}, unbounded.upper = Bound{kIntMax, true};
+    if (rule->kind == ParameterKind::Integer) unbounded.lower = Bound{-kIntMax, true}, unbounded.upper = Bound{kIntMax, true};
     Checker checker;
     if (checker.check_value(unbounded, value, pointer("", key))) apply_value(run, *rule, value);
     for (const StudyError& e : checker.errors()) problems.push_back(e.to_string());

@@ -11,19 +11,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/parameters.h"
 #include "engine/run_spec.h"
 
 namespace shearstudy {
 
-// The densest volume fraction the packer reaches (physics.md: C = 0.65 is already past jamming and starts with
-// small load-carrying overlaps). Studies may not ask for more.
-inline constexpr double kMaxVolumeFraction = 0.65;
-// Smallest box side in mean diameters: below three diameters a particle meets its own periodic images.
-inline constexpr double kMinBoxSide = 3.0;
-inline constexpr double kMaxBoxSide = 200.0;  // ~1e7 particles, a few GB: what one machine serves
-// Polydispersity w must stay below this: the smallest pair's contact lasts (1 - w/2)^1.5 of the mean pair's,
-// and n_dt is counted for the mean pair, so wide distributions would be integrated with too few steps.
-inline constexpr double kMaxPolydispersity = 0.5;
 inline constexpr int kMaxReplicas = 1000;
 // The CLI asks for --yes before running more runs than this.
 inline constexpr std::size_t kLargeStudyRuns = 10000;
@@ -76,9 +68,6 @@ const std::vector<std::string>& study_grid_keys();
 // N = C V / (pi/6 <d^3>) with <d^3> = 1 + w^2/4 for diameters uniform in [1 - w/2, 1 + w/2] (units of D).
 // The packer's N is an integer near this.
 double estimated_particle_count(const SceneParams& scene);
-// Time steps per unit strain: n_dt / (t_c gammadot), t_c gammadot = pi sqrt(pi / (12 K*)) / sqrt(1 - zeta^2),
-// zeta = -ln e / sqrt(pi^2 + ln^2 e) (physics.md): about 3,100 at K* = 1e4, e = 0.7, n_dt = 50.
-double steps_per_unit_strain(const SceneParams& scene);
 // Relative cost of a run in particle-steps: estimated_particle_count * steps_per_unit_strain * max_strain.
 // An upper bound (a run may converge before max_strain; packing and sampling are not counted), used to order
 // runs most-expensive-first and for `validate`'s estimate of a study's size.
@@ -88,14 +77,19 @@ double estimated_cost(const RunSpec& run);
 // that differs from the RunSpec default (by its study key, e.g. "polydispersity=0.3"), and "replica=r" if r > 0.
 std::string describe_run(const RunSpec& run);
 
+// Sets one parameter of a run from a value written as in a study file, checked by the same rules (kind and
+// bounds). Returns the error, "expected ..., got ...", or nothing when the value was taken.
+std::optional<std::string> set_parameter_from_json(RunSpec& run, const RunParameter& parameter,
+                                                   const nlohmann::json& value);
+// The rules across parameters for one run, as parse_study applies them to every point: max_strain >= min_strain
+// and run_limits_problem(). `strain` is a fixed strain to run to instead of the stopping rule.
+std::optional<std::string> run_spec_problem(const RunSpec& run, std::optional<double> strain = std::nullopt);
+
 // A run as JSON in study-file keys plus "replica"; without "replica" it is a valid "base" of a study file
 // that reproduces the run (as replica 0). run_spec_from_json(run_spec_to_json(r)) equals r in every field.
 nlohmann::json run_spec_to_json(const RunSpec& run);
 // Missing keys take the RunSpec defaults. Unknown keys and values of the wrong type throw
 // std::invalid_argument; ranges are not checked here (that is parse_study's job), so any RunSpec round-trips.
 RunSpec run_spec_from_json(const nlohmann::json& json);
-
-// True if every field of a and b is equal (the equality under which a study's duplicate points are dropped).
-bool same_run_spec(const RunSpec& a, const RunSpec& b);
 
 }  // namespace shearstudy

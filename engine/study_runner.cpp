@@ -373,10 +373,10 @@ class StudyRun {
   int schedule() {
     const std::int64_t recovered = store_->recover_stale_runs(study_id_);
     std::vector<std::string> specs;
-    std::vector<RunColumns> columns;
+    std::vector<RunSpec> columns;
     for (const RunSpec& run : study_.runs) {
       specs.push_back(run_spec_to_json(run).dump());
-      columns.push_back(columns_of(run));
+      columns.push_back(run);
     }
     const std::vector<ResultsStore::RunRow> rows = store_->sync_runs(study_id_, specs, columns);
     run_ids_.resize(rows.size());

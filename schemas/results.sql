@@ -9,8 +9,9 @@
 -- density, diameter and shear_rate (SI, kept for reference) and the wall times (seconds).
 -- Timestamps are UTC ISO 8601 text, e.g. 2024-05-01T12:00:00.000Z.
 --
--- Column names are case-insensitive in SQL: the restitution coefficient is the column `restitution`, not `e`,
--- because `e` would be the same name as the quantity column E (total energy) of the summary views.
+-- Every run parameter's column is named by its key in the parameter table (engine/parameters.h), with one
+-- exception: column names are case-insensitive in SQL, so the restitution coefficient e is the column
+-- `restitution`, since `e` would be the quantity column E (total energy) of the summary views.
 --
 -- Schema version: the `pragma user_version` at the end. Bump it for any change to a table, and teach
 -- engine/store.cpp to migrate the older version (the code refuses databases newer than this file).
@@ -38,6 +39,19 @@ create table if not exists quantities (
   description text not null
 );
 
+-- The run parameters, filled by the code from run_parameters() (engine/parameters.h) at every open: one row per
+-- column of `runs` that holds a parameter, so that scripts read the parameter columns from here, not from a copy.
+create table if not exists parameters (
+  name          text primary key,  -- the column (a box has three: box_a, box_b, box_c)
+  key           text not null,     -- the study-file key and CLI flag
+  position      integer not null,  -- order of the columns in `runs` and the summary views
+  kind          text not null check (kind in ('number', 'integer', 'seed', 'box', 'boolean')),
+  role          text not null check (role in ('point', 'replica', 'bookkeeping')),  -- point: a summary_replicas key
+  default_value real not null,     -- the value a study file gets when it does not set the key
+  units         text not null,     -- '1' for dimensionless in D = rho = gammadot = 1
+  meaning       text not null
+);
+
 -- One run: one grid point and one replica. Every numerical setting of RunSpec / SceneParams is a column, so
 -- plain SQL can select and group by it; `spec` is the canonical JSON of the RunSpec and identifies the run.
 create table if not exists runs (
@@ -59,7 +73,7 @@ create table if not exists runs (
   replica         integer not null,  -- 0-based replica index
   -- the run settings (RunSpec, SteadyStateSettings)
   sample_interval     real not null,  -- strain between samples
-  checkpoint_interval real not null,  -- wall-clock seconds between checkpoints; no effect on results
+  checkpoint_interval_s real not null,  -- wall-clock seconds between checkpoints; no effect on results
   target_error        real not null,  -- stderr / |mean| required of every key quantity
   min_samples         real not null,  -- n_eff required of every key quantity
   min_strain          real not null,
@@ -151,10 +165,10 @@ insert or replace into t_quantiles (dof, t975) values
   (92, 1.986086), (93, 1.985802), (94, 1.985523), (95, 1.985251), (96, 1.984984), (97, 1.984723),
   (98, 1.984467), (99, 1.984217), (100, 1.983972), (1000000000, 1.959964);
 
--- Everything between the GENERATED markers is written by the Python script in the `--py` lines below, from
--- the quantity list of sim/quantities.h (two columns per quantity and view are too many to keep in step by hand;
--- tests/test_store.cpp checks that the columns match kQuantities). Regenerate from the repository root with
---   sed -n 's/^--py \?//p' schemas/results.sql | python3 - sim/quantities.h schemas/results.sql
+-- Everything between the GENERATED markers is written by tools/generate-schema.py from the quantity list of
+-- sim/quantities.h and the parameter table (`shearstudy parameters --json`): two columns per quantity and view
+-- are too many to keep in step by hand, and tests/test_store.cpp checks that the block is what the script writes.
+-- Regenerate from the repository root with `tools/generate-schema.py --shearstudy build/shearstudy`.
 --
 -- samples: the downsampled time series of a run (at most ~1000 rows), one row per sample time and one column
 -- per quantity. Wide rather than one row per (time, quantity) because that is what a plot wants: `select
@@ -172,69 +186,6 @@ insert or replace into t_quantiles (dof, t975) values
 -- cancels catastrophically when replicas agree to many digits. Needs sqrt(): SQLite's math functions
 -- (SQLITE_ENABLE_MATH_FUNCTIONS, on in Debian's 3.40.1 and in its sqlite3 shell; a test checks it).
 --
---py import re, sys
---py header, schema = sys.argv[1], sys.argv[2]
---py names = re.findall(r"^\s*X\((\w+),", open(header).read(), re.M)
---py point = ["C", "kstar", "restitution", "mu", "stiffness_ratio", "box_a", "box_b", "box_c",
---py          "polydispersity", "n_dt", "sample_interval", "target_error", "min_samples", "min_strain",
---py          "max_strain", "check_interval", "density", "diameter", "shear_rate"]
---py params = point[:10] + ["seed", "replica"] + point[10:]
---py outcome = ["status", "error", "N", "steps", "total_strain", "steady_state_start_strain",
---py            "wall_packing_s", "wall_shearing_s", "energy_balance", "energy_balance_err", "started",
---py            "finished"]
---py def pivot(mean, err, source):
---py     return [f"  max(case when {source}quantity = '{q}' then {source}{col} end) as {q}{suffix}"
---py             for q in names for col, suffix in ((mean, ""), (err, "_err"))]
---py def lines(items, indent="  ", width=110):
---py     rows = [indent + items[0]]
---py     for item in items[1:]:
---py         if len(rows[-1]) + len(item) + 3 > width: rows[-1] += ","; rows.append(indent + item)
---py         else: rows[-1] += ", " + item
---py     return "\n".join(rows)
---py out = ["create table if not exists samples (",
---py        "  run_id       integer not null references runs(id) on delete cascade,",
---py        "  sample_index integer not null,  -- 0-based position in the downsampled series",
---py        "  strain       real not null,"]
---py out += [f"  {q} real," for q in names]
---py out += ["  primary key (run_id, sample_index)", ") without rowid;", "",
---py         "drop view if exists summary;", "create view summary as", "select",
---py         "  r.id as run_id, r.study_id as study_id, s.name as study,"]
---py out += [lines([f"r.{c} as {c}" for c in params + outcome]) + ","]
---py out += [",\n".join(pivot("mean", "stderr", "q."))]
---py out += ["from runs r", "join studies s on s.id = r.study_id",
---py         "left join results q on q.run_id = r.id", "group by r.id;", "",
---py         "drop view if exists summary_replicas;", "create view summary_replicas as",
---py         "with finished as (", "  select", "    r.study_id as study_id, r.status as status,"]
---py out += [lines([f"r.{c} as {c}" for c in point], "    ") + ","]
---py out += ["    q.quantity as quantity, q.mean as run_mean, q.stderr as run_stderr,",
---py         "    avg(q.mean) over point as point_mean, count(q.mean) over point as n",
---py         "  from runs r join results q on q.run_id = r.id",
---py         "  where r.status in ('done', 'not_converged')", "  window point as (partition by r.study_id,"]
---py out += [lines([f"r.{c}" for c in point], "    ") + ", q.quantity)", "),", "combined as (", "  select study_id,"]
---py out += [lines(point, "    ") + ", quantity,"]
---py out += ["    count(*) as replicas, sum(status = 'not_converged') as not_converged, max(n) as n,",
---py         "    max(point_mean) as mean,",
---py         "    case when max(n) >= 2",
---py         "      then sqrt(sum((run_mean - point_mean) * (run_mean - point_mean)) / (max(n) - 1)) end as spread,",
---py         "    max(case when run_mean is not null then run_stderr end) as single_stderr",
---py         "  from finished", "  group by study_id,"]
---py out += [lines(point, "    ") + ", quantity", "),", "estimates as (",
---py         "  select c.*,",
---py         "    case when c.n >= 2",
---py         "      then (select t975 from t_quantiles t where t.dof >= c.n - 1 order by t.dof limit 1)",
---py         "           * c.spread / sqrt(c.n)",
---py         "      else c.single_stderr end as err",
---py         "  from combined c", ")", "select",
---py         "  p.study_id as study_id, (select name from studies where id = p.study_id) as study,"]
---py out += [lines([f"p.{c} as {c}" for c in point]) + ","]
---py out += ["  max(p.replicas) as replicas, max(p.not_converged) as not_converged,"]
---py out += [",\n".join(pivot("mean", "err", "p."))]
---py out += ["from estimates p", "group by p.study_id,"]
---py out += [lines([f"p.{c}" for c in point]) + ";"]
---py text = open(schema).read()
---py begin, end = "-- BEGIN GENERATED\n", "-- END GENERATED\n"
---py head, rest = text.split(begin)
---py open(schema, "w").write(head + begin + "\n".join(out) + "\n" + end + rest.split(end)[1])
 -- BEGIN GENERATED
 create table if not exists samples (
   run_id       integer not null references runs(id) on delete cascade,
@@ -499,4 +450,4 @@ group by p.study_id,
   p.diameter, p.shear_rate;
 -- END GENERATED
 
-pragma user_version = 3;
+pragma user_version = 4;

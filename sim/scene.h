@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <tuple>
 
 namespace shearstudy {
 
@@ -21,6 +22,13 @@ struct SceneParams {
   // Measure contact durations (the contact time number, mean duration / t_c): an optional kernel effect, so
   // scenes that do not ask pay nothing for it.
   bool measure_contact_time = false;
+
+  // Every field, in the order a checkpoint stores them: the one list that save_state and restore_state walk.
+  auto fields() {
+    return std::tie(volume_fraction, kstar, restitution, friction, stiffness_ratio, box, polydispersity,
+                    steps_per_contact, seed, measure_contact_time);
+  }
+  auto fields() const { return const_cast<SceneParams&>(*this).fields(); }
 };
 
 // The smallest n_dt that the kernel accepts. The dashpot's predicted velocity carries an unstable mode once a

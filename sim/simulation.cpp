@@ -426,16 +426,7 @@ class Reader {
 std::string Simulation::save_state() const {
   Writer w;
   w.put(kStateMagic);
-  w.put(scene_.volume_fraction);
-  w.put(scene_.kstar);
-  w.put(scene_.restitution);
-  w.put(scene_.friction);
-  w.put(scene_.stiffness_ratio);
-  w.put(scene_.box);
-  w.put(scene_.polydispersity);
-  w.put(scene_.steps_per_contact);
-  w.put(scene_.seed);
-  w.put(scene_.measure_contact_time);
+  std::apply([&](const auto&... field) { (w.put(field), ...); }, scene_.fields());
   w.put(box_);
   w.put(ledger_);
   {
@@ -481,16 +472,9 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   const auto magic = r.get<std::array<char, 8>>();
   if (std::memcmp(magic.data(), kStateMagic, 8) != 0) throw std::runtime_error("not a shearstudy checkpoint");
   Simulation s;
-  s.scene_.volume_fraction = r.get<double>();
-  s.scene_.kstar = r.get<double>();
-  s.scene_.restitution = r.get<double>();
-  s.scene_.friction = r.get<double>();
-  s.scene_.stiffness_ratio = r.get<double>();
-  s.scene_.box = r.get<std::array<double, 3>>();
-  s.scene_.polydispersity = r.get<double>();
-  s.scene_.steps_per_contact = r.get<int>();
-  s.scene_.seed = r.get<std::uint64_t>();
-  s.scene_.measure_contact_time = r.get<bool>();
+  // A fold over the comma operator reads the fields left to right, in the order save_state wrote them.
+  std::apply([&](auto&... field) { ((field = r.get<std::remove_cvref_t<decltype(field)>>()), ...); },
+             s.scene_.fields());
   s.constants_ = SceneConstants::of(s.scene_);
   s.effects_ = Effects::of(s.scene_);
   s.box_ = r.get<LeesEdwardsBox>();

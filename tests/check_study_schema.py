@@ -7,12 +7,14 @@ paths relative to that directory. tests/test_study.cpp runs it over tests/study_
 agrees with engine/study.cpp file by file. Exit status: 0 when every file was checked (whatever the verdicts),
 2 on bad usage, 3 if the jsonschema module is missing.
 
-Besides the schema it applies the one rule a JSON Schema cannot state (see the schema's description): at
-every point of the study, max_strain >= min_strain. And it reads JSON as nlohmann::json does: NaN and
+Besides the schema it applies the rules a JSON Schema cannot state (see the schema's description): at every
+point of the study, max_strain >= min_strain, the run takes between 1 and 2^53 time steps, and it keeps at
+most 1e7 samples. And it reads JSON as nlohmann::json does: NaN and
 Infinity are not JSON, a number too large for a double is an error, and a UTF-8 byte-order mark is skipped.
 """
 
 import argparse
+import itertools
 import json
 import math
 import pathlib
@@ -67,6 +69,35 @@ def strain_range_problems(study, schema):
     return problems
 
 
+MAX_RUN_STEPS = 2.0 ** 53   # step counts stay exact in a double (engine/parameters.h)
+MAX_RUN_SAMPLES = 1.0e7     # samples a run keeps in memory
+
+
+def time_step(kstar, e, n_dt):
+    """dt gammadot = t_c gammadot / n_dt, t_c of two mean-size particles (m_eff = pi / 12), physics.md."""
+    zeta = -math.log(e) / math.sqrt(math.pi ** 2 + math.log(e) ** 2) if e < 1 else 0.0
+    return math.pi / (math.sqrt(kstar / (math.pi / 12)) * math.sqrt(1 - zeta * zeta)) / n_dt
+
+
+def run_limit_problems(study, schema):
+    """The points that cannot be run: fewer than one or more than 2^53 time steps to max_strain, or more than
+    1e7 samples. Steps and samples are monotone in every key they depend on, so within a grid the extremes of
+    each list decide."""
+    defs = schema["$defs"]
+    base = study.get("base", {})
+    keys = ["kstar", "e", "n_dt", "max_strain", "sample_interval"]
+    problems = []
+    for index, grid in enumerate(study.get("grids", []) or [{}]):
+        lists = [grid.get(k, [base.get(k, defs[k]["default"])]) for k in keys]
+        for kstar, e, n_dt, max_strain, sample_interval in itertools.product(*[(min(v), max(v)) for v in lists]):
+            dt = time_step(kstar, e, n_dt)
+            steps = max_strain / dt
+            if not (0.5 <= steps <= MAX_RUN_STEPS) or max_strain / max(sample_interval, dt) > MAX_RUN_SAMPLES:
+                problems.append(f"/grids/{index}: a point with {steps:.3g} steps cannot be run")
+                break
+    return problems
+
+
 def check(path, validator, schema):
     """Returns the list of reasons the file is invalid (empty if valid)."""
     try:
@@ -76,7 +107,7 @@ def check(path, validator, schema):
     reasons = [f"/{'/'.join(str(p) for p in e.absolute_path)}: {e.message}" for e in validator.iter_errors(study)]
     if reasons:
         return reasons
-    return strain_range_problems(study, schema)
+    return strain_range_problems(study, schema) + run_limit_problems(study, schema)
 
 
 def main():

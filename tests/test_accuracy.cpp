@@ -174,10 +174,10 @@ class AccuracyDatabase : public ::testing::Test {
     for (const RunSpec& r : {lone, a, b, failed}) specs.push_back(r);
 
     std::vector<std::string> jsons;
-    std::vector<RunColumns> columns;
+    std::vector<RunSpec> columns;
     for (const RunSpec& r : specs) {
       jsons.push_back(run_spec_to_json(r).dump());
-      columns.push_back(columns_of(r));
+      columns.push_back(r);
     }
     const auto rows = store.sync_runs(study, jsons, columns);
     for (std::size_t i = 0; i < specs.size(); ++i) {
@@ -224,7 +224,7 @@ class AccuracyDatabase : public ::testing::Test {
 
 const AccuracyFamily& family_at(const std::vector<AccuracyFamily>& families, double C) {
   for (const AccuracyFamily& f : families)
-    if (std::abs(f.state.C - C) < 1e-12) return f;
+    if (std::abs(f.state.scene.volume_fraction - C) < 1e-12) return f;
   throw std::runtime_error("no family at C = " + std::to_string(C));
 }
 
@@ -246,8 +246,8 @@ TEST_F(AccuracyDatabase, CostOfAPointSumsItsReplicas) {
   analyzed();
   const AccuracyPoint* reference = nullptr;
   for (const AccuracyPoint& p : points_)
-    if (p.point.params.C == 0.60 && p.point.params.n_dt == 200 && p.point.params.box_a == 14.0 &&
-        p.point.params.target_error == 0.005)
+    if (p.point.params.scene.volume_fraction == 0.60 && p.point.params.scene.steps_per_contact == 200 && p.point.params.scene.box[0] == 14.0 &&
+        p.point.params.steady.target_relative_error == 0.005)
       reference = &p;
   ASSERT_NE(reference, nullptr);
   EXPECT_EQ(reference->cost.runs, 2);
@@ -470,9 +470,7 @@ TEST(AccuracyStudy, ShippedFileVariesEachSettingAloneAroundTheMostAccurateOne) {
   for (const RunSpec& run : study.runs) {
     if (run.replica != 0) continue;
     AccuracyPoint p;
-    p.point.params = columns_of(run);
-    p.point.params.seed = 0;
-    p.point.params.checkpoint_interval = 0;
+    p.point.params = run;
     p.point.replicas = 1;
     p.point.mean.fill(1.0);
     p.point.err.fill(0.001);
@@ -485,14 +483,14 @@ TEST(AccuracyStudy, ShippedFileVariesEachSettingAloneAroundTheMostAccurateOne) {
       {"n_dt", {20, 35, 50, 100, 200}}, {"box", {6, 8, 10, 14}}, {"target_error", {0.005, 0.01, 0.02, 0.05}}};
   for (std::size_t f = 0; f < 2; ++f) {
     const AccuracyFamily& family = families[f];
-    EXPECT_EQ(family.state.C, f == 0 ? 0.60 : 0.65);
-    EXPECT_EQ(family.state.kstar, 1e4);
-    EXPECT_EQ(family.state.restitution, 0.7);
-    EXPECT_EQ(family.state.mu, 0.5);
+    EXPECT_EQ(family.state.scene.volume_fraction, f == 0 ? 0.60 : 0.65);
+    EXPECT_EQ(family.state.scene.kstar, 1e4);
+    EXPECT_EQ(family.state.scene.restitution, 0.7);
+    EXPECT_EQ(family.state.scene.friction, 0.5);
     ASSERT_TRUE(family.reference.has_value());
-    EXPECT_EQ(family.state.n_dt, 200);
-    EXPECT_EQ(family.state.box_a, 14.0);
-    EXPECT_EQ(family.state.target_error, 0.005);
+    EXPECT_EQ(family.state.scene.steps_per_contact, 200);
+    EXPECT_EQ(family.state.scene.box[0], 14.0);
+    EXPECT_EQ(family.state.steady.target_relative_error, 0.005);
     EXPECT_EQ(family.points, 1u + 4u + 3u + 3u);  // the most accurate point runs once per state
     std::map<std::string, std::vector<double>> varied;
     for (const AccuracySeries& s : family.series)

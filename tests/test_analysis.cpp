@@ -510,10 +510,10 @@ class AnalysisDatabase : public ::testing::Test {
     runs.push_back(failed);
 
     std::vector<std::string> jsons;
-    std::vector<RunColumns> columns;
+    std::vector<RunSpec> columns;
     for (const RunSpec& r : runs) {
       jsons.push_back(run_spec_to_json(r).dump());
-      columns.push_back(columns_of(r));
+      columns.push_back(r);
     }
     const auto rows = store.sync_runs(study, jsons, columns);
     for (std::size_t i = 0; i + 1 < runs.size(); ++i) {
@@ -590,7 +590,7 @@ TEST_F(AnalysisDatabase, GridPointsCombineReplicasWithTheLargerOfBetweenAndWithi
   EXPECT_EQ(points.size(), kStudyC.size() * kStudyK.size() + 5);  // the failed run is not a point
   const GridPoint* e09 = nullptr;
   for (const GridPoint& p : points)
-    if (p.params.restitution == 0.9) e09 = &p;
+    if (p.params.scene.restitution == 0.9) e09 = &p;
   ASSERT_NE(e09, nullptr);
   EXPECT_EQ(e09->replicas, 2);
   const auto [g0, g1] = replica_gamma_;

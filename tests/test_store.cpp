@@ -2,6 +2,7 @@
 // atomicity of a finished run, checkpoints, refusals with useful messages, and readers beside a writer (WAL).
 // Every test works in its own temporary directory and takes milliseconds.
 #include "engine/store.h"
+#include "engine/parameters.h"
 
 #include <gtest/gtest.h>
 #include <fmt/format.h>
@@ -50,7 +51,7 @@ std::string lower(std::string text) {
 // A run of the reference scene with a chosen point and replica; its JSON is what identifies it.
 struct TestRun {
   std::string json;
-  RunColumns columns;
+  RunSpec columns;
 };
 
 TestRun test_run(double C, double kstar, int replica) {
@@ -61,12 +62,12 @@ TestRun test_run(double C, double kstar, int replica) {
   spec.scene.seed = 1000 + static_cast<std::uint64_t>(replica);
   const std::string json = "{\"C\": " + std::to_string(C) + ", \"kstar\": " + std::to_string(kstar) +
                            ", \"replica\": " + std::to_string(replica) + "}";
-  return {json, columns_of(spec)};
+  return {json, spec};
 }
 
 std::vector<ResultsStore::RunRow> sync(ResultsStore& store, std::int64_t study, const std::vector<TestRun>& runs) {
   std::vector<std::string> jsons;
-  std::vector<RunColumns> columns;
+  std::vector<RunSpec> columns;
   for (const auto& run : runs) {
     jsons.push_back(run.json);
     columns.push_back(run.columns);
@@ -251,10 +252,10 @@ TEST_F(ResultsStoreTest, ColumnsOfRunSpecLandInTheirNamedColumns) {
   spec.shear_rate = 7.5;
   ResultsStore store(db_path());
   const auto study = store.register_study("s", "{}", "{}");
-  const auto id = store.sync_runs(study, {"{\"r\": 1}"}, {columns_of(spec)})[0].id;
+  const auto id = store.sync_runs(study, {"{\"r\": 1}"}, std::vector<RunSpec>{spec})[0].id;
   auto row = store.database().prepare(
       "select C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, seed, "
-      "replica, sample_interval, checkpoint_interval, target_error, min_samples, min_strain, max_strain, "
+      "replica, sample_interval, checkpoint_interval_s, target_error, min_samples, min_strain, max_strain, "
       "check_interval, density, diameter, shear_rate from runs where id = ?");
   row.bind(id);
   ASSERT_TRUE(row.step());
@@ -648,6 +649,29 @@ TEST_F(ResultsStoreTest, MigratesAVersionOneStoreToTheCurrentSchema) {
   Database db(db_path(), std::chrono::milliseconds(0));
   EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
   EXPECT_EQ(count(db, "select count(*) from pragma_table_info('samples') where name = 'contact_time_number'"), 1);
+}
+
+TEST_F(ResultsStoreTest, MigratesAVersionThreeStoreToParameterKeyedColumns) {
+  // Version 3 named the checkpoint interval's column checkpoint_interval and had no parameters table.
+  RunSpec spec;
+  spec.checkpoint_interval_s = 12.5;
+  {
+    ResultsStore store(db_path());
+    const auto study = store.register_study("s", "{}", "{}");
+    store.sync_runs(study, {"{\"r\": 1}"}, std::vector<RunSpec>{spec});
+  }
+  {
+    Database db(db_path(), std::chrono::milliseconds(0));
+    db.exec("alter table runs rename column checkpoint_interval_s to checkpoint_interval");
+    db.exec("drop table parameters");
+    db.exec("pragma user_version = 3");
+  }
+  { ResultsStore store(db_path()); }
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
+  EXPECT_EQ(count(db, "select count(*) from runs where checkpoint_interval_s = 12.5"), 1);
+  EXPECT_EQ(count(db, "select count(*) from pragma_table_info('runs') where name = 'checkpoint_interval'"), 0);
+  EXPECT_EQ(count(db, "select count(*) from parameters"), static_cast<std::int64_t>(run_columns().size()));
 }
 
 TEST_F(ResultsStoreTest, MigratesAVersionTwoStoreWhoseAnalysesLackTheAccuracyKind) {

@@ -2,6 +2,7 @@
 // corpus in tests/study_corpus/ judged alike by the C++ parser and by the JSON Schema, the RunSpec <-> JSON
 // round trip, and the cost estimate against the numbers in physics.md.
 #include "engine/study.h"
+#include "engine/parameters.h"
 
 #include <gtest/gtest.h>
 
@@ -423,6 +424,49 @@ TEST(StudySchema, BoundsMatchTheEnginesConstants) {
   EXPECT_EQ(defs["box_side"]["minimum"].get<double>(), kMinBoxSide);
   EXPECT_EQ(defs["polydispersity"]["exclusiveMaximum"].get<double>(), kMaxPolydispersity);
   EXPECT_EQ(schema["properties"]["replicas"]["maximum"].get<int>(), kMaxReplicas);
+}
+
+// The schema states each key's kind, bounds and griddedness itself; they must be the table's, key by key.
+TEST(StudySchema, AgreesWithTheParameterTableKeyByKey) {
+  const auto schema = load_schema();
+  const auto& defs = schema["$defs"];
+  const auto& grid = schema["$defs"]["grid"]["properties"];
+  std::size_t checked = 0;
+  for (const RunParameter& p : run_parameters()) {
+    const std::string key(p.key);
+    SCOPED_TRACE(key);
+    if (!p.in_study_file) {
+      EXPECT_FALSE(defs.contains(key));
+      continue;
+    }
+    ASSERT_TRUE(defs.contains(key));
+    EXPECT_EQ(grid.contains(key), p.gridded);
+    // A box's bounds are those of one side.
+    const auto& def = p.kind == ParameterKind::Box ? defs["box_side"] : defs[key];
+    const std::map<ParameterKind, std::string> type = {{ParameterKind::Number, "number"},
+                                                       {ParameterKind::Integer, "integer"},
+                                                       {ParameterKind::Seed, "integer"},
+                                                       {ParameterKind::Box, "number"},
+                                                       {ParameterKind::Boolean, "boolean"}};
+    EXPECT_EQ(def["type"], type.at(p.kind));
+    auto expect_bound = [&](const std::optional<Bound>& bound, const char* inclusive, const char* exclusive) {
+      if (p.kind == ParameterKind::Seed) return;  // [0, 2^64): the integer's own range, checked below
+      if (!bound) {
+        EXPECT_FALSE(def.contains(inclusive) || def.contains(exclusive)) << inclusive;
+        return;
+      }
+      const char* name = bound->inclusive ? inclusive : exclusive;
+      ASSERT_TRUE(def.contains(name)) << name;
+      EXPECT_EQ(def[name].get<double>(), bound->value) << name;
+      EXPECT_FALSE(def.contains(bound->inclusive ? exclusive : inclusive));
+    };
+    expect_bound(p.lower, "minimum", "exclusiveMinimum");
+    expect_bound(p.upper, "maximum", "exclusiveMaximum");
+    ++checked;
+  }
+  EXPECT_EQ(defs["seed"]["minimum"], 0);
+  EXPECT_EQ(defs["seed"]["maximum"].get<std::uint64_t>(), std::numeric_limits<std::uint64_t>::max());
+  EXPECT_EQ(checked, study_base_keys().size());
 }
 
 TEST(StudySchema, DefaultsAreTheRunSpecDefaults) {

@@ -1,0 +1,294 @@
+// The run-parameter table and what is derived from it directly: field access, equality and hashing, the
+// SQL column names, the limits that parameters imply together, and the number format of every message.
+#include "engine/parameters.h"
+
+#include <charconv>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <stdexcept>
+#include <tuple>
+
+#include <fmt/format.h>
+
+#include "sim/simulation.h"
+
+namespace shearstudy {
+namespace {
+
+#define SHEARSTUDY_FIELD(member) [](RunSpec& r) -> ParameterField { return &r.member; }
+
+constexpr double kIntMax = static_cast<double>(std::numeric_limits<int>::max());
+// Positive numbers must be normal doubles: a subnormal has lost precision, and 1 / x overflows.
+constexpr Bound kPositive = kPositiveNormal;
+constexpr std::string_view kUnitReason =
+    "it is a physical unit that the dimensionless results do not depend on; set it in base";
+
+const std::array kParameters = {
+    RunParameter{.key = "C", .field = SHEARSTUDY_FIELD(scene.volume_fraction), .lower = kPositive,
+                 .upper = Bound{kMaxVolumeFraction, true},
+                 .high_hint = "the densest packing the packer reaches", .units = "1",
+                 .meaning = "volume fraction: sum of particle volumes / box volume",
+                 .aliases = {"volume_fraction", "concentration"}},
+    RunParameter{.key = "kstar", .field = SHEARSTUDY_FIELD(scene.kstar), .lower = kPositive,
+                 .units = "1", .meaning = "contact stiffness K* = K_n / (rho D^3 gammadot^2)",
+                 .aliases = {"k*", "k_star"}},
+    RunParameter{.key = "e", .field = SHEARSTUDY_FIELD(scene.restitution), .lower = kPositive,
+                 .upper = Bound{1, true}, .units = "1",
+                 .meaning = "normal coefficient of restitution; 1 means no dashpot", .column_override = "restitution",
+                 .aliases = {"restitution", "coefficient_of_restitution"}},
+    RunParameter{.key = "mu", .field = SHEARSTUDY_FIELD(scene.friction), .lower = Bound{0, true}, .units = "1",
+                 .meaning = "Coulomb friction coefficient; 0 means no tangential force and no spins",
+                 .aliases = {"friction"}},
+    RunParameter{.key = "stiffness_ratio", .field = SHEARSTUDY_FIELD(scene.stiffness_ratio), .lower = kPositive,
+                 .upper = Bound{1, true},
+                 .high_hint = "a stiffer tangential spring would oscillate faster than n_dt resolves", .units = "1",
+                 .meaning = "alpha = K_s / K_n", .aliases = {"alpha"}},
+    RunParameter{.key = "box", .kind = ParameterKind::Box, .field = SHEARSTUDY_FIELD(scene.box),
+                 .lower = Bound{kMinBoxSide, true}, .upper = Bound{kMaxBoxSide, true},
+                 .low_hint = "a smaller box lets a particle touch its own periodic image",
+                 .high_hint = "a larger box holds more particles (~1e7 at 200 D) than one machine's memory serves",
+                 .units = "D", .meaning = "periodic box a x b x c (x flow, y gradient, z vorticity)"},
+    RunParameter{.key = "polydispersity", .field = SHEARSTUDY_FIELD(scene.polydispersity), .lower = Bound{0, true},
+                 .upper = Bound{kMaxPolydispersity, false},
+                 .high_hint = "the smallest pairs' contacts would get too few time steps", .units = "1",
+                 .meaning = "width w: diameters uniform in [1 - w/2, 1 + w/2] D; 0 is monodisperse"},
+    RunParameter{.key = "n_dt", .kind = ParameterKind::Integer, .field = SHEARSTUDY_FIELD(scene.steps_per_contact),
+                 .lower = Bound{static_cast<double>(kMinStepsPerContact), true}, .upper = Bound{kIntMax, true},
+                 .low_hint = "fewer steps per contact lose the restitution and can blow up dense scenes",
+                 .units = "1", .meaning = "time steps per contact duration t_c of two mean-size particles",
+                 .aliases = {"steps_per_contact", "ndt"}},
+    RunParameter{.key = "contact_time", .kind = ParameterKind::Boolean, .role = ParameterRole::SpecOnly,
+                 .field = SHEARSTUDY_FIELD(scene.measure_contact_time), .gridded = false,
+                 .not_gridded_reason = "it only adds a measurement (the contact time number); set it in base",
+                 .units = "", .meaning = "measure contact durations (the quantity contact_time_number)"},
+    RunParameter{.key = "seed", .kind = ParameterKind::Seed, .role = ParameterRole::Replica,
+                 .field = SHEARSTUDY_FIELD(scene.seed), .lower = Bound{0, true}, .gridded = false,
+                 .not_gridded_reason = "replicas derive their seeds from it (see \"replicas\"); set it in base",
+                 .units = "", .meaning = "packing seed of replica 0; replica r uses seed + r (mod 2^64)"},
+    RunParameter{.key = "replica", .kind = ParameterKind::Integer, .role = ParameterRole::Replica,
+                 .field = SHEARSTUDY_FIELD(replica), .lower = Bound{0, true}, .upper = Bound{kIntMax, true},
+                 .in_study_file = false, .gridded = false, .units = "",
+                 .meaning = "0-based replica index (a study file gives \"replicas\")"},
+    RunParameter{.key = "sample_interval", .field = SHEARSTUDY_FIELD(sample_interval_strain), .lower = kPositive,
+                 .units = "strain", .meaning = "strain between samples of every quantity",
+                 .aliases = {"sample_interval_strain"}},
+    RunParameter{.key = "checkpoint_interval_s", .role = ParameterRole::Bookkeeping,
+                 .field = SHEARSTUDY_FIELD(checkpoint_interval_s), .lower = kPositive,
+                 .gridded = false,
+                 .not_gridded_reason = "it is wall-clock bookkeeping that does not change a run's results; set it in base",
+                 .units = "s", .meaning = "wall-clock seconds between checkpoints of a running run"},
+    RunParameter{.key = "target_error", .field = SHEARSTUDY_FIELD(steady.target_relative_error), .lower = kPositive,
+                 .upper = Bound{1, false}, .units = "1",
+                 .meaning = "stderr / |mean| required of every key quantity", .aliases = {"target_relative_error"}},
+    RunParameter{.key = "min_samples", .field = SHEARSTUDY_FIELD(steady.min_independent_samples),
+                 .lower = Bound{2, true}, .units = "1",
+                 .meaning = "independent samples after the transient cut required of every key quantity",
+                 .aliases = {"min_independent_samples"}},
+    RunParameter{.key = "min_strain", .field = SHEARSTUDY_FIELD(steady.min_strain), .lower = kPositive,
+                 .units = "strain", .meaning = "the run never stops before this strain"},
+    RunParameter{.key = "max_strain", .field = SHEARSTUDY_FIELD(steady.max_strain), .lower = kPositive,
+                 .units = "strain",
+                 .meaning = "the run stops here anyway, stored as not converged"},
+    RunParameter{.key = "check_interval", .field = SHEARSTUDY_FIELD(steady.check_interval_strain), .lower = kPositive,
+                 .units = "strain", .meaning = "strain between evaluations of the stopping rule",
+                 .aliases = {"check_interval_strain"}},
+    RunParameter{.key = "density", .field = SHEARSTUDY_FIELD(density), .lower = kPositive,
+                 .gridded = false, .not_gridded_reason = kUnitReason, .units = "kg/m^3",
+                 .meaning = "particle density rho, for reference only", .aliases = {"rho"}},
+    RunParameter{.key = "diameter", .field = SHEARSTUDY_FIELD(diameter), .lower = kPositive,
+                 .gridded = false, .not_gridded_reason = kUnitReason, .units = "m",
+                 .meaning = "mean diameter D, for reference only"},
+    RunParameter{.key = "shear_rate", .field = SHEARSTUDY_FIELD(shear_rate), .lower = kPositive,
+                 .gridded = false, .not_gridded_reason = kUnitReason, .units = "1/s",
+                 .meaning = "shear rate gammadot, for reference only", .aliases = {"gammadot"}},
+};
+#undef SHEARSTUDY_FIELD
+
+// Every RunSpec field has a row: if RunSpec or SceneParams gains a field, this fires.
+static_assert(sizeof(SceneParams) == 96 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 184,
+              "RunSpec changed: add the new field's row to kParameters");
+static_assert(kParameters.size() == 21);
+
+ParameterField field_of(const RunSpec& run, const RunParameter& p) {
+  return p.field(const_cast<RunSpec&>(run));  // read only: every caller here reads through it
+}
+
+}  // namespace
+
+std::span<const RunParameter> run_parameters() { return kParameters; }
+
+bool RunParameter::in_scene() const {
+  RunSpec run;
+  const auto* address = std::visit([](auto* f) { return reinterpret_cast<const char*>(f); }, field(run));
+  const auto* scene = reinterpret_cast<const char*>(&run.scene);
+  return address >= scene && address < scene + sizeof(SceneParams);
+}
+
+const RunParameter* find_parameter(std::string_view key) {
+  for (const RunParameter& p : kParameters)
+    if (p.key == key) return &p;
+  return nullptr;
+}
+
+const RunParameter& run_parameter(std::string_view key) {
+  if (const RunParameter* p = find_parameter(key)) return *p;
+  throw std::logic_error(fmt::format("no run parameter '{}'", key));
+}
+
+std::vector<std::string> parameter_columns(const RunParameter& p) {
+  if (!p.has_column()) return {};
+  const std::string column(p.column());
+  if (p.kind == ParameterKind::Box) return {column + "_a", column + "_b", column + "_c"};
+  return {column};
+}
+
+std::vector<std::string> run_columns() {
+  std::vector<std::string> columns;
+  for (const RunParameter& p : kParameters)
+    for (std::string& c : parameter_columns(p)) columns.push_back(std::move(c));
+  return columns;
+}
+
+double parameter_value(const RunSpec& run, const RunParameter& p, std::size_t component) {
+  return std::visit(
+      [&](auto* field) -> double {
+        using T = std::remove_pointer_t<decltype(field)>;
+        if constexpr (std::is_same_v<T, std::array<double, 3>>) return (*field)[component];
+        else if constexpr (std::is_same_v<T, std::uint64_t>)
+          return static_cast<double>(static_cast<std::int64_t>(*field));  // the stored int64 twin
+        else return static_cast<double>(*field);
+      },
+      field_of(run, p));
+}
+
+void set_parameter_value(RunSpec& run, const RunParameter& p, double value, std::size_t component) {
+  std::visit(
+      [&](auto* field) {
+        using T = std::remove_pointer_t<decltype(field)>;
+        if constexpr (std::is_same_v<T, std::array<double, 3>>) (*field)[component] = value;
+        else if constexpr (std::is_same_v<T, std::uint64_t>)
+          *field = static_cast<std::uint64_t>(static_cast<std::int64_t>(value));
+        else if constexpr (std::is_same_v<T, bool>) *field = value != 0.0;
+        else *field = static_cast<T>(value);
+      },
+      p.field(run));
+}
+
+std::int64_t parameter_integer(const RunSpec& run, const RunParameter& p) {
+  return std::visit(
+      [&](auto* field) -> std::int64_t {
+        using T = std::remove_pointer_t<decltype(field)>;
+        if constexpr (std::is_same_v<T, std::array<double, 3>> || std::is_same_v<T, double>)
+          throw std::logic_error(fmt::format("run parameter '{}' is not an integer", p.key));
+        else return static_cast<std::int64_t>(*field);
+      },
+      field_of(run, p));
+}
+
+namespace {
+bool same_field(const RunSpec& a, const RunSpec& b, const RunParameter& p) {
+  return std::visit([&](auto* fa) { return *fa == *std::get<decltype(fa)>(field_of(b, p)); }, field_of(a, p));
+}
+}  // namespace
+
+bool same_run_spec(const RunSpec& a, const RunSpec& b) {
+  for (const RunParameter& p : kParameters)
+    if (!same_field(a, b, p)) return false;
+  return true;
+}
+
+bool same_point(const RunSpec& a, const RunSpec& b, std::span<const std::string_view> except) {
+  for (const RunParameter& p : kParameters) {
+    if (!p.is_point() || std::find(except.begin(), except.end(), p.key) != except.end()) continue;
+    if (!same_field(a, b, p)) return false;
+  }
+  return true;
+}
+
+std::size_t run_spec_hash(const RunSpec& run) {
+  std::size_t h = 0;
+  auto mix = [&h](std::size_t x) { h ^= x + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2); };
+  for (const RunParameter& p : kParameters)
+    std::visit(
+        [&](auto* field) {
+          using T = std::remove_pointer_t<decltype(field)>;
+          if constexpr (std::is_same_v<T, std::array<double, 3>>)
+            for (double side : *field) mix(std::hash<double>{}(side));
+          else mix(std::hash<T>{}(*field));
+        },
+        field_of(run, p));
+  return h;
+}
+
+std::string_view kind_name(ParameterKind kind) {
+  switch (kind) {
+    case ParameterKind::Number: return "number";
+    case ParameterKind::Integer: return "integer";
+    case ParameterKind::Seed: return "seed";
+    case ParameterKind::Box: return "box";
+    case ParameterKind::Boolean: return "boolean";
+  }
+  return "";
+}
+
+std::string_view role_name(ParameterRole role) {
+  switch (role) {
+    case ParameterRole::Point: return "point";
+    case ParameterRole::Replica: return "replica";
+    case ParameterRole::Bookkeeping: return "bookkeeping";
+    case ParameterRole::SpecOnly: return "spec";
+  }
+  return "";
+}
+
+double steps_per_unit_strain(const SceneParams& scene) { return 1.0 / SceneConstants::of(scene).contact.dt; }
+
+std::optional<std::string> run_limits_problem(const RunSpec& run, std::optional<double> strain) {
+  const double dt = SceneConstants::of(run.scene).contact.dt;  // in units of 1 / gammadot
+  const double target = strain.value_or(run.steady.max_strain);
+  const std::string target_name = strain ? fmt::format("strain {}", compact_number(target))
+                                         : fmt::format("max_strain {}", compact_number(target));
+  if (!std::isnormal(dt))
+    return fmt::format("its time step t_c / n_dt = {:.3g} is not a normal double (K* or n_dt too large)", dt);
+  const double steps = target / dt;
+  if (!(steps >= 0.5))
+    return fmt::format("it would end before its first time step: {} is below one time step ({:.3g}; raise K* or "
+                       "n_dt, or the strain)",
+                       target_name, dt);
+  if (!(steps <= kMaxRunSteps))
+    return fmt::format("it would take {:.3g} time steps to {}; at most 2^53 are supported (lower K*, n_dt or the "
+                       "strain)",
+                       steps, target_name);
+  const double samples = target / std::max(run.sample_interval_strain, dt);
+  if (!(samples <= kMaxRunSamples))
+    return fmt::format("it would keep {:.3g} samples to {}; at most {} fit in memory (raise sample_interval)",
+                       samples, target_name, compact_number(kMaxRunSamples));
+  return std::nullopt;
+}
+
+std::string compact_number(double v) {
+  std::string plain = fmt::format("{}", v);
+  if (!std::isfinite(v) || v == 0.0) return plain;
+  std::string sci;
+  for (int precision = 0; precision <= 17; ++precision) {
+    sci = fmt::format("{:.{}e}", v, precision);
+    double back = 0;
+    // from_chars, not stod: stod throws out_of_range on subnormal numbers.
+    std::from_chars(sci.data(), sci.data() + sci.size(), back);
+    if (back == v) break;
+  }
+  // "1.50e+04" -> "1.5e4"
+  const auto e_pos = sci.find('e');
+  std::string mantissa = sci.substr(0, e_pos);
+  if (mantissa.find('.') != std::string::npos) {
+    while (mantissa.back() == '0') mantissa.pop_back();
+    if (mantissa.back() == '.') mantissa.pop_back();
+  }
+  int exponent = 0;
+  std::from_chars(sci.data() + e_pos + 1 + (sci[e_pos + 1] == '+'), sci.data() + sci.size(), exponent);
+  sci = mantissa + "e" + std::to_string(exponent);
+  return sci.size() < plain.size() ? sci : plain;
+}
+
+}  // namespace shearstudy
