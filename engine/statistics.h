@@ -30,12 +30,9 @@ namespace shearstudy {
 // Short series. Every autocovariance about the sample mean is low by about the variance of that mean, s2 g / N
 // (the mean follows the data), so the 2 t_max + 1 summed lags miss (2 t_max + 1) / N of the variance of the
 // mean. The sum above is therefore divided by 1 - (2 t_max + 1) / N (capped at a factor 2: a window of half the
-// series cannot be corrected). At N / g = 15-30 independent samples this raises g by about 20-35%, at
-// N / g = 1000 by a fraction of a percent. Measured on AR(1) series with g = 50: at 15 independent samples the
-// squared error bar averages 0.87 of the true variance of the mean uncorrected and 1.14 corrected; at 30, 1.0
-// and 1.2 (the fast mode's interpolation overestimates a little there). The small excess is wanted: an error
-// bar that is itself an estimate makes the errors scatter more than the bars (E[1/se^2] > 1/E[se^2]), and at
-// 30 independent samples the corrected bars scatter 1.04 (tests/test_statistics.cpp).
+// series cannot be corrected). The correction matters at the 15-30 independent samples where runs stop, and
+// errs a little high on purpose: an error bar that is itself an estimate makes the errors scatter more than the
+// bars (E[1/se^2] > 1/E[se^2]). Its figures on AR(1) series: docs/accuracy.md, tests/test_statistics.cpp.
 // The result is clamped to g >= 1 (the truncated sum cannot resolve g < 1).
 //
 // Cost. Each lag costs one O(N) dot product. With `growing_lag_increment` (pymbar's "fast" mode) the lag
@@ -86,12 +83,10 @@ double block_standard_error(std::span<const double> x, std::size_t nblocks);
 // than kTransientSignificanceSigmas combined standard errors, the dropped part's error computed as if it
 // belonged to the steady state (the kept part's spread and g); otherwise nothing is cut. Why: on a stationary
 // series n_eff(t0) is noisy, and its maximum over the candidates picks the window whose g fluctuated lowest,
-// usually just after an excursion that the cut throws away. That window's error bar is too small: at 30
-// independent samples (where the stopping rule usually ends a run) stationary AR(1) series cut this way scatter
-// 1.4 times their error bars (1.1 uncut), and early-stopped DEM runs scattered 1.3 times theirs. Because the
-// dropped part is the best of ~100 candidates, its difference is not one Gaussian test: on stationary series it
-// passes 3 sigma often, hence the high threshold. A real start-up transient (stresses building up from an
-// unsheared packing) differs by tens of sigma and is cut as before (tests/test_statistics.cpp,
+// usually just after an excursion that the cut throws away, and that window's error bar is too small. Because
+// the dropped part is the best of ~100 candidates, its difference is not one Gaussian test, hence the high
+// threshold; a real start-up transient (stresses building up from an unsheared packing) differs by tens of
+// sigma and is cut as before. The figures: docs/accuracy.md (tests/test_statistics.cpp,
 // tools/error-bar-coverage.py).
 struct TransientCut {
   std::size_t cut = 0;  // first sample of the steady state

@@ -59,16 +59,13 @@ struct ContactSums {
 
 constexpr std::size_t kContactBlock = 128;  // contacts evaluated together in the force loop's pass 2
 
-// Prefetching in the force loop. In a box too large for the cache (40 D: some 35 MB of particles and pairs), a
-// particle's data come from main memory when it first becomes the partner j of a row i, the row
-// NeighborList::partner_reach before its own. Those first touches form a dozen short streams, one per row of
-// cells ahead, which the hardware prefetcher does not follow; so each pass asks for the particle a little past
-// that reach, one cache line (8 particles) at a time, in every array it gathers from or scatters into. The
-// tangential springs and dashpot constants, read by pair for the touching pairs only (a sparse stream), are
-// asked for a block ahead. Measured in bench/README.md, item 7: 9-17% less time at 40 D in alternating runs.
-// Below kPrefetchFromBytes of particle and pair data everything stays in the cache and the prefetches would only
-// cost instructions (3% at 10 and 20 D): the 25 D box (7 MB) still ran at the 10 D cost, the 30 D box (13 MB)
-// no longer did.
+// Prefetching in the force loop. In a box too large for the cache, a particle's data come from main memory when
+// it first becomes the partner j of a row i, the row NeighborList::partner_reach before its own. Those first
+// touches form a dozen short streams, one per row of cells ahead, which the hardware prefetcher does not follow;
+// so each pass asks for the particle a little past that reach, one cache line (8 particles) at a time, in every
+// array it gathers from or scatters into, and for the springs and dashpot constants (read by pair for the
+// touching pairs only) a block ahead. Below kPrefetchFromBytes everything stays in the cache and the prefetches
+// would only cost instructions. The figures: bench/README.md, "Measured figures", item 7.
 constexpr std::size_t kPrefetchBeyondReach = 16;      // particles past the reach
 constexpr std::size_t kParticlesPerLine = 8;          // doubles per 64-byte line
 constexpr std::size_t kPrefetchFromBytes = 8u << 20;  // of particle arrays plus pair arrays

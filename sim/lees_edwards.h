@@ -31,10 +31,10 @@ struct LeesEdwardsBox {
 
   // The same for two positions that are both inside the box (|dx| < a, |dy| < b, |dz| < c), as in the force
   // loop and the list build: one comparison for the y image (almost never taken), then x and z rounded to the
-  // nearest period by multiplying with the inverse. In the 10 D box about one touching pair in seven crosses a
-  // face, in a pattern the branch predictor cannot learn, so branches there cost more than the rounding
-  // (measured: the force loop's first pass 17% faster). The result is the nearest image as before; it can
-  // differ from subtracting a period twice only in the last bit, when the sheared image moved dx past 1.5 a.
+  // nearest period by multiplying with the inverse. Pairs cross a face in a pattern the branch predictor cannot
+  // learn, so branches there cost more than the rounding (bench/README.md, item 5). The result is the nearest
+  // image; it can differ from subtracting a period twice only in the last bit, when the sheared image moved dx
+  // past 1.5 a.
   void minimum_image_in_box(double& dx, double& dy, double& dz) const {
     if (dy > 0.5 * b) {
       dy -= b;
