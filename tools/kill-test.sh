@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Kill -9 a study at seeded random moments, restarting it each time, then check that nothing was lost or
 # changed: PRAGMA integrity_check is ok, every run is stored exactly once with all its results, and the results
-# equal those of an uninterrupted run of the same study bit for bit.
+# equal those of an uninterrupted run of the same study bit for bit. Each restart is killed only after it has
+# written a checkpoint, so that the next one resumes runs mid-run: the test fails when no restart did.
 #
 # Usage: tools/kill-test.sh [STUDY.json] [KILLS] [SEED]
 #   STUDY  default: a small variant of studies/quick.json (its C x K* grid in a 5 D box to strain 4, with a
-#          checkpoint every 0.2 s so that restarts resume mid-run); a few minutes in all on 2 cores
+#          checkpoint every 0.2 s); under a minute in all on 2 cores
 #   KILLS  kills that must hit a running process (default 10); SEED seeds the kill moments (default 1)
 # Environment: SHEARSTUDY (the binary, default build/shearstudy), THREADS (default 2), KEEP=1 keeps the work
 # directory. Needs the sqlite3 command-line shell and python3. Exit status 0 if every check passed.
@@ -18,7 +19,9 @@ seed=${3:-1}
 bin=${SHEARSTUDY:-$here/build/shearstudy}
 threads=${THREADS:-2}
 
-for tool in sqlite3 python3; do
+# Debian's python3, which has what tools/setup.sh installs; the first python3 on PATH may be another (pyenv).
+python=/usr/bin/python3; [[ -x $python ]] || python=python3
+for tool in sqlite3 "$python"; do
   command -v "$tool" >/dev/null || { echo "kill-test: needs $tool" >&2; exit 2; }
 done
 [[ -x $bin ]] || { echo "kill-test: no shearstudy binary at $bin (set SHEARSTUDY)" >&2; exit 2; }
@@ -34,7 +37,7 @@ trap cleanup EXIT
 
 if [[ -z $study ]]; then
   study=$work/quick-small.json
-  python3 - "$here/studies/quick.json" "$study" <<'EOF'
+  "$python" - "$here/studies/quick.json" "$study" <<'EOF'
 import json, sys
 quick = json.load(open(sys.argv[1]))
 quick.pop("$schema", None)
@@ -63,37 +66,71 @@ if (( reference_status != 0 && reference_status != 1 )); then
   exit 1
 fi
 
-# Kill moments uniform in [10 ms, reference time / (2 KILLS)]: about a quarter of the study is done when the
-# kills end, so that every kill lands on a running process, at any phase (start-up, mid-run, checkpoint,
-# commit), even when the machine runs the restarts faster than it ran the timed reference (a shared machine's
-# load changes by a factor 2 within a minute).
+# Kill moments. A restart is killed only once it has written a checkpoint (a checkpoints row updated since it
+# started), then after a delay uniform in [0, 2 checkpoint intervals] drawn from SEED: the kill lands mid-run, in
+# a checkpoint's write, a finished run's commit or another run's start, and the next restart finds checkpoints of
+# runs left running and resumes them. Each restart that found such checkpoints counts as a resumption; the test
+# fails without one. A checkpoint's strain must never go back across a restart (a run started again from its
+# packing would, unless it got past its old checkpoint before the next kill).
 RANDOM=$seed
-window_ms=$(( reference_ms / (2 * (kills > 0 ? kills : 1)) ))
-(( window_ms > 20 )) || window_ms=20
-landed=0 missed=0 with_checkpoints=0 attempts=0
+interval_ms=$(q "$work/reference.sqlite" 'select cast(round(max(checkpoint_interval) * 1000) as integer) from runs')
+(( interval_ms > 0 )) || interval_ms=1
+now_utc() { sqlite3 :memory: "select strftime('%Y-%m-%dT%H:%M:%fZ', 'now')"; }  # the clock the store stamps with
 db=$work/killed.sqlite
+checkpoints_of_left_runs() {  # "run_id strain" per line for runs a killed process left running
+  [[ -f $db ]] || return 0
+  q "$db" "select c.run_id || ' ' || quote(c.strain) from checkpoints c join runs r on r.id = c.run_id
+           where r.status in ('running', 'interrupted') order by c.run_id"
+}
+landed=0 missed=0 resumed=0 runs_resumed=0 went_back=0 attempts=0
 while (( landed < kills && attempts < 3 * kills + 10 )); do
   attempts=$(( attempts + 1 ))
-  if [[ -f $db ]] && (( $(q "$db" 'select count(*) from checkpoints' 2>/dev/null || echo 0) > 0 )); then
-    with_checkpoints=$(( with_checkpoints + 1 ))
-  fi
-  delay_ms=$(( 10 + (RANDOM * 32768 + RANDOM) % (window_ms - 9) ))
+  left=$(checkpoints_of_left_runs)
+  started=$(now_utc)
+  start=$(now_ms)
   "$bin" run "$study" --db "$db" --threads "$threads" >>"$work/killed.log" 2>&1 &
   child=$!
-  sleep "$(printf '%d.%03d' $(( delay_ms / 1000 )) $(( delay_ms % 1000 )))"
+  until ! kill -0 "$child" 2>/dev/null ||
+        (( $(q "$db" "select count(*) from checkpoints where updated > '$started'" 2>/dev/null || echo 0) > 0 )); do
+    sleep 0.01
+  done
+  checkpointed_ms=$(( $(now_ms) - start ))
+  delay_ms=$(( (RANDOM * 32768 + RANDOM) % (2 * interval_ms + 1) ))
+  kill_at=$(( $(now_ms) + delay_ms ))
+  while kill -0 "$child" 2>/dev/null && (( $(now_ms) < kill_at )); do
+    left_ms=$(( kill_at - $(now_ms) ))
+    (( left_ms < 50 )) || left_ms=50
+    (( left_ms > 0 )) && sleep "0.$(printf '%03d' "$left_ms")"
+  done
   if kill -9 "$child" 2>/dev/null; then
     wait "$child" 2>/dev/null || true
     landed=$(( landed + 1 ))
-    echo "kill $landed after $delay_ms ms" >>"$work/killed.log"
+    echo "kill $landed: first checkpoint after $checkpointed_ms ms, killed $delay_ms ms later" >>"$work/killed.log"
   else
     wait "$child" 2>/dev/null || true
     missed=$(( missed + 1 ))
     break  # the study finished before the kill: nothing is left to interrupt
   fi
   child=""
+  if [[ -n $left ]]; then
+    resumed=$(( resumed + 1 ))
+    runs_resumed=$(( runs_resumed + $(wc -l <<<"$left") ))
+    while read -r run strain; do
+      now=$(q "$db" "select quote(strain) from checkpoints where run_id = $run")
+      if [[ -n $now ]] && awk -v now="$now" -v before="$strain" 'BEGIN { exit !(now + 0 < before + 0) }'; then
+        went_back=$(( went_back + 1 ))
+        echo "run $run: checkpoint at strain $strain before the restart, $now after it" >>"$work/killed.log"
+      fi
+    done <<<"$left"
+  fi
 done
 
 # The last restart runs to the end; then one more must find nothing to run.
+left=$(checkpoints_of_left_runs)
+if [[ -n $left ]]; then
+  resumed=$(( resumed + 1 ))
+  runs_resumed=$(( runs_resumed + $(wc -l <<<"$left") ))
+fi
 set +e
 "$bin" run "$study" --db "$db" --threads "$threads" >>"$work/killed.log" 2>&1
 final_status=$?
@@ -121,14 +158,16 @@ dump "$work/reference.sqlite" >"$work/reference.dump"
 dump "$db" >"$work/killed.dump"
 
 runs=$(q "$work/reference.sqlite" 'select count(*) from runs')
-recovered=$(grep -c 'left running by a process' "$work/killed.log" || true)
+recovered=$(sed -nE 's/.* ([0-9]+) run\(s\) left running by a process.*/\1/p' "$work/killed.log" | awk '{ n += $1 } END { print n + 0 }')
 finished="('done', 'not_converged')"
 echo "kill-test: $(basename "$study"), $runs runs on $threads threads; uninterrupted: $reference_ms ms"
 first=""
 (( missed == 0 )) || first=", then the study finished first"
-echo "  $landed kills landed (seed $seed, moments in [10, $window_ms] ms)$first"
-echo "  $with_checkpoints restarts found checkpoints to resume from; $recovered recovered runs a kill left running"
+echo "  $landed kills landed (seed $seed), each $(( 2 * interval_ms )) ms at most after the restart's first checkpoint"
+echo "  $resumed restarts resumed $runs_resumed runs from their checkpoints; the restarts recovered $recovered runs a kill left running"
 check "kills that hit a running process" "$kills" "$landed"
+check "a restart resumed runs from their checkpoints" yes "$( (( resumed > 0 || kills == 0 )) && echo yes || echo no)"
+check "checkpoints that went back across a restart" 0 "$went_back"
 check "exit status of the last restart (the reference's)" "$reference_status" "$final_status"
 check "a rerun finds nothing to run" 1 "$(grep -c 'nothing to run' "$work/rerun.log" || true)"
 check "PRAGMA integrity_check" ok "$(q "$db" 'pragma integrity_check')"
