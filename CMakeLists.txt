@@ -13,9 +13,9 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 # The contact loop is vectorised. Target the highest x86-64 level this machine runs: x86-64-v4 (AVX-512: eight
-# contacts at a time, 10-15% faster on the reference state) or else x86-64-v3 (AVX2, FMA; every x86-64 server since
-# about 2015). Never -march=native: a run's bits then depend only on its parameters and this one setting, which a
-# study resumed elsewhere must share (README).
+# contacts at a time; bench/README.md, item 6) or else x86-64-v3 (AVX2, FMA; every x86-64 server since about
+# 2015). Never -march=native: a run's bits then depend only on its parameters and this one setting, which a
+# study resumed elsewhere must share (docs/reliability.md, "Bitwise determinism").
 set(SHEARSTUDY_ARCH "auto" CACHE STRING "Target ISA for -march: auto, none, or a -march value such as x86-64-v3")
 if(SHEARSTUDY_ARCH STREQUAL "auto")
   set(SHEARSTUDY_ARCH "none")
