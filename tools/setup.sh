@@ -3,8 +3,14 @@
 # configures and builds it in build/ (Release). Used by both README commands and by .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-packages=(g++ cmake make libtbb-dev libeigen3-dev libsqlite3-dev sqlite3 nlohmann-json3-dev libfmt-dev
-          libcli11-dev libgtest-dev libbenchmark-dev python3 python3-jsonschema python3-matplotlib
+# Build: the compiler, CMake and the libraries. Tests, so that none of them skips: the sqlite3 shell
+# (Store.*, Faults.*, tools/kill-test.sh), python3-jsonschema (StudyCorpus.SchemaChecker*), python3-matplotlib
+# (the figure, accuracy-plot and force-network tests), python3-vtk9 (Snapshot.VtkReader*), e2fsprogs for chattr
+# (Faults.DatabaseMadeReadOnly*). The MPI build: OpenMPI. The tests and tools use Debian's /usr/bin/python3,
+# which these packages serve, whatever python3 comes first on PATH.
+packages=(g++ cmake make libtbb-dev libeigen3-dev libsqlite3-dev nlohmann-json3-dev libfmt-dev libcli11-dev
+          libgtest-dev libbenchmark-dev
+          sqlite3 python3 python3-jsonschema python3-matplotlib python3-vtk9 e2fsprogs
           libopenmpi-dev openmpi-bin)
 missing=()
 for p in "${packages[@]}"; do
@@ -16,6 +22,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   apt-get update -qq
   apt-get install -y -qq "${missing[@]}"
 fi
+/usr/bin/python3 -c 'import jsonschema, matplotlib, vtkmodules.vtkIOXML' ||
+  { echo "setup: /usr/bin/python3 cannot import what the tests need (see above)" >&2; exit 1; }
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)"
 # The MPI variant (issue "Beyond one machine"): its own build directory, the plain build needs no MPI.
