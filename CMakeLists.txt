@@ -50,6 +50,11 @@ find_package(fmt REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
+# Debian's python3 has the packages tools/setup.sh installs; the first python3 on PATH may be another (pyenv, a
+# virtualenv) without them. The tests start the one found here (SHEARSTUDY_PYTHON).
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "python3 for the tests and tools")
+endif()
 find_package(Python3 COMPONENTS Interpreter)
 
 set(SHEARSTUDY_WARNINGS -Wall -Wextra)
@@ -94,6 +99,11 @@ target_compile_options(shearstudy_tests PRIVATE ${SHEARSTUDY_WARNINGS})
 target_compile_definitions(shearstudy_tests PRIVATE
   SHEARSTUDY_BINARY="$<TARGET_FILE:shearstudy>"
   SHEARSTUDY_TEST_DATA="${CMAKE_SOURCE_DIR}/tests")
+if(Python3_Interpreter_FOUND)
+  target_compile_definitions(shearstudy_tests PRIVATE SHEARSTUDY_PYTHON="${Python3_EXECUTABLE}")
+else()
+  target_compile_definitions(shearstudy_tests PRIVATE SHEARSTUDY_PYTHON="python3")
+endif()
 include(GoogleTest)
 # Tests labelled "long" (name prefix Long) are left out of the default run; see README.
 gtest_discover_tests(shearstudy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1200)

@@ -8,6 +8,8 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
+# Debian's python3, which has what tools/setup.sh installs; the first python3 on PATH may be another (pyenv).
+python=/usr/bin/python3; [[ -x $python ]] || python=python3
 
 boxes="10 20"
 strains=""            # one per box; default: 30 for a 10 D box, 10 for larger ones
@@ -118,13 +120,13 @@ run_box() {
   "$bench" --export-lammps="$dir/packing.data" "${scene[@]}" > "$dir/constants.json"
   local get="import json,sys; print(json.load(open('$dir/constants.json'))[sys.argv[1]])"
   local dt kn kt gamma_n xmu n steps_per_strain
-  dt="$(python3 -c "$get" dt)"; kn="$(python3 -c "$get" kn)"; kt="$(python3 -c "$get" kt)"
-  gamma_n="$(python3 -c "$get" gamma_n)"; xmu="$(python3 -c "$get" xmu)"; n="$(python3 -c "$get" N)"
-  steps_per_strain="$(python3 -c "$get" steps_per_unit_strain)"
+  dt="$("$python" -c "$get" dt)"; kn="$("$python" -c "$get" kn)"; kt="$("$python" -c "$get" kt)"
+  gamma_n="$("$python" -c "$get" gamma_n)"; xmu="$("$python" -c "$get" xmu)"; n="$("$python" -c "$get" N)"
+  steps_per_strain="$("$python" -c "$get" steps_per_unit_strain)"
   local run_steps sample_every law=(-var data "$dir/packing.data" -var kn "$kn" -var kt "$kt" -var gamma_n "$gamma_n"
                                     -var xmu "$xmu" -var dt "$dt")
-  run_steps="$(python3 -c "print(round($strain / $dt))")"
-  sample_every="$(python3 -c "print(max(1, round($sample_strain / $dt)))")"
+  run_steps="$("$python" -c "print(round($strain / $dt))")"
+  sample_every="$("$python" -c "print(max(1, round($sample_strain / $dt)))")"
   echo
   echo "== $tag: ${box} D box, N = $n, C = $C, K* = $kstar, e = $restitution, mu = $mu, seed $seed, dt = $dt (t_c/50), strain $strain =="
   echo "   load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
@@ -133,12 +135,12 @@ run_box() {
   if [ "$scan" = 1 ]; then
     local warm scan_steps
     warm="$steps_per_strain"
-    scan_steps="$(python3 -c "print(round($scan_strain / $dt))")"
+    scan_steps="$("$python" -c "print(round($scan_strain / $dt))")"
     # shellcheck disable=SC2086  # LAMMPS's -var takes the skins as separate words: an index variable
     run_lammps "$dir/lammps-skin-scan.log" "$here/lammps/in.skin-scan" "${law[@]}" -var skin 0.3 \
       -var warmup_steps "$warm" -var scan_steps "$scan_steps" -var skins $skins
     # shellcheck disable=SC2086  # one argument per skin
-    python3 - "$dir/lammps-skin-scan.log" "$dir/best-skin" "$n" $skins <<'PY'
+    "$python" - "$dir/lammps-skin-scan.log" "$dir/best-skin" "$n" $skins <<'PY'
 import re, sys
 log, best_path, n, skins = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4:]
 text = open(log).read()
@@ -172,7 +174,7 @@ PY
     "${pin[@]}" "$simulate" simulate --C "$C" --kstar "$kstar" --e "$restitution" --mu "$mu" --box "$box" \
       --seed "$seed" --strain "$strain" --json > "$dir/shearstudy-simulate.json" || rm -f "$dir/shearstudy-simulate.json"
   fi
-  python3 - "$dir" "$dt" <<'PY'
+  "$python" - "$dir" "$dt" <<'PY'
 import json, math, re, sys, os
 d, dt = sys.argv[1], float(sys.argv[2])
 
@@ -302,7 +304,7 @@ echo "what (1)-(3) change, and the table says by how much."
 # Means over the replicas (seeds) of one box and scene, with error bars from the spread of the replicas: the
 # honest error bar when single runs are short against the slowest fluctuations.
 replica_summary() {
-  python3 - "$@" <<'PY'
+  "$python" - "$@" <<'PY'
 import json, math, sys
 runs = [json.load(open(f"{d}/summary.json")) for d in sys.argv[1:]]
 k = len(runs)
@@ -335,7 +337,7 @@ for box in $boxes; do
   i=$((i + 1))
   strain="$(echo "$strains" | awk -v k="$i" '{print $k}')"
   if [ -z "$strain" ]; then
-    if [ "$(python3 -c "print(int(float('$box') <= 10))")" = 1 ]; then strain=30; else strain=10; fi
+    if [ "$("$python" -c "print(int(float('$box') <= 10))")" = 1 ]; then strain=30; else strain=10; fi
   fi
   scenes=("$e")
   for same in $same_law_boxes; do

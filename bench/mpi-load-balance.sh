@@ -14,6 +14,8 @@ binary=${SHEARSTUDY:-build-mpi/shearstudy}
 mpiexec=${MPIEXEC:-mpiexec}
 box=${BOX:-4}
 strain=${STRAIN:-16}
+# Debian's python3, which has what tools/setup.sh installs; the first python3 on PATH may be another (pyenv).
+python=/usr/bin/python3; [[ -x $python ]] || python=python3
 
 [ -x "$binary" ] || { echo "no MPI build at $binary: cmake -S . -B build-mpi -DSHEARSTUDY_MPI=ON && cmake --build build-mpi -j" >&2; exit 2; }
 if [ "$ranks" -gt "$(nproc)" ]; then
@@ -49,7 +51,7 @@ again=$(date +%s.%N)
   "$binary" run "$work/study.json" --db "$work/results.sqlite" --threads 1 >/dev/null 2>&1
 again_end=$(date +%s.%N)
 
-python3 - "$work" "$ranks" "$start" "$end" "$again" "$again_end" <<'PY'
+"$python" - "$work" "$ranks" "$start" "$end" "$again" "$again_end" <<'PY'
 import collections, heapq, re, sqlite3, sys
 
 work, ranks = sys.argv[1], int(sys.argv[2])

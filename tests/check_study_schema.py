@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Checks study files against schemas/study.schema.json, independently of the C++ parser.
 
 Usage: check_study_schema.py [--schema FILE] [--verbose] DIR_OR_FILE...
@@ -21,7 +21,8 @@ import sys
 try:
     import jsonschema
 except ImportError:
-    print("check_study_schema.py: the python3 jsonschema module is missing", file=sys.stderr)
+    print(f"check_study_schema.py: {sys.executable} has no jsonschema (Debian's /usr/bin/python3 has it once "
+          "tools/setup.sh installed python3-jsonschema; the script's first line starts that one)", file=sys.stderr)
     sys.exit(3)
 
 

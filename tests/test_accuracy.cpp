@@ -425,22 +425,21 @@ TEST_F(AccuracyDatabase, RefusesMissingDatabaseAndStudy) {
   EXPECT_NE(err.str().find("synthetic-accuracy"), std::string::npos);
 }
 
-// A Python that has matplotlib, or "" (the figure test is then skipped).
-std::string python_with_matplotlib() {
-  for (const char* python : {"python3", "/usr/bin/python3"})
-    if (std::system((std::string(python) + " -c 'import matplotlib' >/dev/null 2>&1").c_str()) == 0) return python;
-  return "";
+// Whether the python3 the tools start (their first line; SHEARSTUDY_PYTHON, pinned by CMake) has matplotlib.
+// The test then starts the tool as the README does, whatever python3 comes first on PATH.
+bool tools_python_has_matplotlib() {
+  return std::system(SHEARSTUDY_PYTHON " -c 'import matplotlib' >/dev/null 2>&1") == 0;
 }
 
 TEST_F(AccuracyDatabase, PlotScriptWritesAPngFromTheJson) {
-  const std::string python = python_with_matplotlib();
-  if (python.empty()) GTEST_SKIP() << "no python3 with matplotlib (Debian: python3-matplotlib)";
+  if (!tools_python_has_matplotlib())
+    GTEST_SKIP() << SHEARSTUDY_PYTHON " has no matplotlib (Debian: python3-matplotlib)";
   build();
   std::ostringstream out, err;
   ASSERT_EQ(analyze_accuracy_command(options(std::nullopt, true), out, err), 0) << err.str();
   const fs::path json_path = dir_ / "accuracy.json", png = dir_ / "accuracy.png", log = dir_ / "log";
   std::ofstream(json_path) << out.str();
-  const std::string command = python + " " SHEARSTUDY_SOURCE_DIR "/tools/accuracy_plot.py " + json_path.string() +
+  const std::string command = SHEARSTUDY_SOURCE_DIR "/tools/accuracy_plot.py " + json_path.string() +
                               " --out " + png.string() + " > " + log.string() + " 2>&1";
   const int status = std::system(command.c_str());
   std::ifstream log_file(log);

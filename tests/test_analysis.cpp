@@ -722,21 +722,20 @@ TEST_F(AnalysisDatabase, RefusesMissingDatabaseStudyAndQuantity) {
 // ---------------------------------------------------------------------------------------------------------
 // tools/figures.py
 
-// A Python that has matplotlib, or "" (the figure test is then skipped).
-std::string python_with_matplotlib() {
-  for (const char* python : {"python3", "/usr/bin/python3"})
-    if (std::system((std::string(python) + " -c 'import matplotlib' >/dev/null 2>&1").c_str()) == 0) return python;
-  return "";
+// Whether the python3 the tools start (their first line; SHEARSTUDY_PYTHON, pinned by CMake) has matplotlib.
+// The test then starts the tool as the README does, whatever python3 comes first on PATH.
+bool tools_python_has_matplotlib() {
+  return std::system(SHEARSTUDY_PYTHON " -c 'import matplotlib' >/dev/null 2>&1") == 0;
 }
 
 TEST_F(AnalysisDatabase, FigureCommandWritesNonEmptyPngs) {
-  const std::string python = python_with_matplotlib();
-  if (python.empty()) GTEST_SKIP() << "no python3 with matplotlib (Debian: python3-matplotlib)";
+  if (!tools_python_has_matplotlib())
+    GTEST_SKIP() << SHEARSTUDY_PYTHON " has no matplotlib (Debian: python3-matplotlib)";
   build();
   // The figures mark C_t from the recorded transition analysis.
   run_json(analyze_transition_command);
   const fs::path out = dir_ / "figures";
-  const std::string command = python + " " SHEARSTUDY_SOURCE_DIR "/tools/figures.py --db " + db_path() + " --out " +
+  const std::string command = SHEARSTUDY_SOURCE_DIR "/tools/figures.py --db " + db_path() + " --out " +
                               out.string() + " > " + (dir_ / "log").string() + " 2>&1";
   const int status = std::system(command.c_str());
   std::ifstream log(dir_ / "log");

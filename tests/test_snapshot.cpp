@@ -235,8 +235,8 @@ TEST_F(Snapshot, ForceNetworkPictureIsANonEmptyPng) {
 
 // VTK's own reader (what ParaView uses), when this machine has its Python bindings (Debian: python3-vtk9).
 TEST_F(Snapshot, VtkReaderReadsBothFilesWithTheirCountsAndArrays) {
-  if (std::system("/usr/bin/python3 -c 'import vtkmodules.vtkIOXML' > /dev/null 2>&1") != 0)
-    GTEST_SKIP() << "no VTK Python bindings in /usr/bin/python3";
+  if (std::system(SHEARSTUDY_PYTHON " -c 'import vtkmodules.vtkIOXML' > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "no VTK Python bindings in " SHEARSTUDY_PYTHON " (Debian: python3-vtk9)";
   const std::filesystem::path script = dir_ / "read_with_vtk.py";
   std::ofstream(script) << R"(import sys
 from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
@@ -259,7 +259,7 @@ sys.exit(0 if ok else 1)
 )";
   const std::size_t lines = read_polydata(files_.contacts).array("overlap").size();
   ASSERT_GT(lines, 0u);
-  const std::string command = "/usr/bin/python3 '" + script.string() + "' '" + files_.particles + "' '" +
+  const std::string command = SHEARSTUDY_PYTHON " '" + script.string() + "' '" + files_.particles + "' '" +
                               files_.contacts + "' " + std::to_string(sim_->particles().size()) + " " +
                               std::to_string(lines) + " 2>&1";
   EXPECT_EQ(std::system(command.c_str()), 0) << command;

@@ -363,10 +363,10 @@ TEST(StudyCorpus, BadFilesAreInvalidAtTheirExpectedPath) {
 }
 
 TEST(StudyCorpus, SchemaCheckerAgreesWithParserOnEveryFile) {
-  if (std::system("python3 -c 'import jsonschema' >/dev/null 2>&1") != 0)
-    GTEST_SKIP() << "python3 with the jsonschema module is not on PATH";
+  if (std::system(SHEARSTUDY_PYTHON " -c 'import jsonschema' >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << SHEARSTUDY_PYTHON " has no jsonschema module (Debian: python3-jsonschema)";
   const std::string command =
-      "python3 '" + (kTests / "check_study_schema.py").string() + "' '" + kCorpus.string() + "' 2>&1";
+      SHEARSTUDY_PYTHON " '" + (kTests / "check_study_schema.py").string() + "' '" + kCorpus.string() + "' 2>&1";
   FILE* pipe = popen(command.c_str(), "r");
   ASSERT_NE(pipe, nullptr);
   std::string output;

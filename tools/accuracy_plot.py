@@ -1,10 +1,10 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """The cost-accuracy figure: for each state (a row) and numerical setting (a column), every setting's deviation from
 the most accurate one, in % with its combined error bar, against the wall time it took (or, with --cost
 particle-steps, the work it needed, which does not depend on the machine's load), one marker per quantity, with the
 2% and 0.5% bands. Reads the JSON of `shearstudy analyze accuracy --json` (a file or standard input):
 
-    build/shearstudy analyze accuracy --db results.sqlite --json | python3 tools/accuracy_plot.py --out accuracy.png
+    build/shearstudy analyze accuracy --db results.sqlite --json | tools/accuracy_plot.py --out accuracy.png
 
 Needs matplotlib (Debian: python3-matplotlib). One PNG per study: OUT itself for a single study, OUT with the
 study's name before the suffix otherwise.
@@ -16,9 +16,9 @@ import math
 import os
 import sys
 
-import matplotlib
+from needs import need
 
-matplotlib.use("Agg")
+need("matplotlib", "python3-matplotlib").use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 

@@ -1,11 +1,11 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Early stopping's payoff: a study run with steady-state stopping against the same study with every point run to
 its fixed maximum strain (min_strain = max_strain), the strain, work and time each spent, and whether their results
 agree within error bars.
 
-    python3 tools/early-stopping-payoff.py [--study studies/paper-transition.json] [--kstar-max 1e4]
+    tools/early-stopping-payoff.py [--study studies/paper-transition.json] [--kstar-max 1e4]
         [--dir DIR] [--threads N] [--early-db DB --early-study NAME]
-    python3 tools/early-stopping-payoff.py --work-only --early-db DB --early-study NAME
+    tools/early-stopping-payoff.py --work-only --early-db DB --early-study NAME
 
 Both variants run into DIR/payoff.sqlite (a fresh temporary directory by default) one after the other with
 build/shearstudy, unless --early-db names a database that already holds the early-stopping study (opened read-only).

@@ -1,9 +1,9 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Error-bar coverage of early-stopped runs on real DEM series: replays the stopping rule (assess_steady_state,
 a check every check_interval_strain) on many independent stretches of one long fixed-strain run per state and
 compares each stopped run's means with the long run's, before and after the fix of engine/statistics.cpp.
 
-    python3 tools/error-bar-coverage.py [--build build] [--dir DIR] [--strain 1000] [--stride 10]
+    tools/error-bar-coverage.py [--build build] [--dir DIR] [--strain 1000] [--stride 10]
         [--states 0.6:1e4,0.4:1e4,0.65:1e4] [--fresh 8 [--fresh-strain 60]] [--before bec0bdf]
 
 For each state C:K* (e = 0.7, mu = 0.5, box 10 D, default sampling) it runs one simulation to --strain with

@@ -1,7 +1,7 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """The paper's figures as PNG files, made from a shearstudy results database.
 
-    python3 tools/figures.py --db results.sqlite --out figures [--study NAME] [--run ID] [--dpi 130]
+    tools/figures.py --db results.sqlite --out figures [--study NAME] [--run ID] [--dpi 130]
 
 For every study (or the one named), writes into --out:
   <study>_fig1_time_series.png      paper Fig. 1: W*, Gamma*, T*, P*, E* and their components against strain for
@@ -26,6 +26,8 @@ import os
 import re
 import sqlite3
 import sys
+
+from needs import need
 
 POINT_COLUMNS = ["C", "kstar", "restitution", "mu", "stiffness_ratio", "box_a", "box_b", "box_c", "polydispersity",
                  "n_dt", "sample_interval", "target_error", "min_samples", "min_strain", "max_strain",
@@ -379,16 +381,15 @@ def main(argv=None):
     if not os.path.isfile(args.db):
         print(f"figures: no database \"{args.db}\"", file=sys.stderr)
         return 1
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("figures: needs matplotlib (Debian: apt-get install python3-matplotlib)", file=sys.stderr)
-        return 1
+    need("matplotlib", "python3-matplotlib").use("Agg")
+    import matplotlib.pyplot as plt
     db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
-    studies = db.execute("select id, name, base from studies" + (" where name = ?" if args.study else "") +
-                         " order by id", (args.study,) if args.study else ()).fetchall()
+    try:
+        studies = db.execute("select id, name, base from studies" + (" where name = ?" if args.study else "") +
+                             " order by id", (args.study,) if args.study else ()).fetchall()
+    except sqlite3.DatabaseError as error:
+        print(f"figures: {args.db} is not a shearstudy results database ({error})", file=sys.stderr)
+        return 1
     if args.study and not studies:
         print(f"figures: no study \"{args.study}\" in {args.db}", file=sys.stderr)
         return 1

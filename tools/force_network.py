@@ -1,7 +1,7 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """The strong-force network of a shearstudy snapshot, projected on the x-y plane (the paper's Fig. 2), as PNG.
 
-    python3 tools/force_network.py --contacts S_0_contacts.vtp [--particles S_0_particles.vtp] --out S_0.png
+    tools/force_network.py --contacts S_0_contacts.vtp [--particles S_0_particles.vtp] --out S_0.png
 
 Reads the VTK XML PolyData files that `shearstudy snapshot` writes (engine/snapshot.cpp). Contacts whose normal
 force exceeds the mean normal force of all contacts are drawn as lines of width proportional to the force and
@@ -14,6 +14,8 @@ import argparse
 import math
 import sys
 import xml.etree.ElementTree as ET
+
+from needs import need
 
 
 def read_polydata(path):
@@ -60,8 +62,7 @@ def main(argv=None):
     parser.add_argument("--dpi", type=int, default=150)
     args = parser.parse_args(argv)
 
-    import matplotlib
-    matplotlib.use("Agg")
+    need("matplotlib", "python3-matplotlib").use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection, PatchCollection
     from matplotlib.patches import Circle

@@ -10,6 +10,8 @@ set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 binary=${SHEARSTUDY:-$root/build/shearstudy}
+# Debian's python3, which has what tools/setup.sh installs; the first python3 on PATH may be another (pyenv).
+python=/usr/bin/python3; [[ -x $python ]] || python=python3
 study=$root/studies/quick.json
 threads=$(nproc)
 bar=0.9
@@ -37,7 +39,7 @@ echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
 # leaves out the command's start-up before the first run, which the summary's wall time counts. The bar is judged on
 # the summary's figure, the conservative one.
 line=$(grep 'parallel efficiency' "$work/summary.txt") || { echo "study-throughput: no efficiency in the summary" >&2; exit 2; }
-python3 - "$line" "$threads" "$bar" "$work/throughput.sqlite" <<'PYTHON'
+"$python" - "$line" "$threads" "$bar" "$work/throughput.sqlite" <<'PYTHON'
 import re, sqlite3, sys
 line, threads, bar, db = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 reported = int(re.search(r"parallel efficiency (\d+)%", line).group(1))
