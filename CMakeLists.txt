@@ -13,9 +13,9 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 # The contact loop is vectorised. Target the highest x86-64 level this machine runs: x86-64-v4 (AVX-512: eight
-# contacts at a time, 10-15% faster on the reference state) or else x86-64-v3 (AVX2, FMA; every x86-64 server since
-# about 2015). Never -march=native: a run's bits then depend only on its parameters and this one setting, which a
-# study resumed elsewhere must share (README).
+# contacts at a time; bench/README.md, item 6) or else x86-64-v3 (AVX2, FMA; every x86-64 server since about
+# 2015). Never -march=native: a run's bits then depend only on its parameters and this one setting, which a
+# study resumed elsewhere must share (docs/reliability.md, "Bitwise determinism").
 set(SHEARSTUDY_ARCH "auto" CACHE STRING "Target ISA for -march: auto, none, or a -march value such as x86-64-v3")
 if(SHEARSTUDY_ARCH STREQUAL "auto")
   set(SHEARSTUDY_ARCH "none")
@@ -50,6 +50,11 @@ find_package(fmt REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
+# Debian's python3 has the packages tools/setup.sh installs; the first python3 on PATH may be another (pyenv, a
+# virtualenv) without them. The tests start the one found here (SHEARSTUDY_PYTHON).
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "python3 for the tests and tools")
+endif()
 find_package(Python3 COMPONENTS Interpreter)
 
 set(SHEARSTUDY_WARNINGS -Wall -Wextra)
@@ -94,6 +99,11 @@ target_compile_options(shearstudy_tests PRIVATE ${SHEARSTUDY_WARNINGS})
 target_compile_definitions(shearstudy_tests PRIVATE
   SHEARSTUDY_BINARY="$<TARGET_FILE:shearstudy>"
   SHEARSTUDY_TEST_DATA="${CMAKE_SOURCE_DIR}/tests")
+if(Python3_Interpreter_FOUND)
+  target_compile_definitions(shearstudy_tests PRIVATE SHEARSTUDY_PYTHON="${Python3_EXECUTABLE}")
+else()
+  target_compile_definitions(shearstudy_tests PRIVATE SHEARSTUDY_PYTHON="python3")
+endif()
 include(GoogleTest)
 # Tests labelled "long" (name prefix Long) are left out of the default run; see README.
 gtest_discover_tests(shearstudy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1200)
