@@ -293,6 +293,34 @@ void expect_quantity_columns(Database& db, const std::string& relation, bool wit
   EXPECT_EQ(std::adjacent_find(folded.begin(), folded.end()), folded.end()) << relation << " repeats a column name";
 }
 
+// The runs table's parameter columns are the table's, in its order, and the parameters table describes them.
+TEST_F(ResultsStoreTest, RunsColumnsAndTheParametersTableFollowTheParameterTable) {
+  ResultsStore store(db_path());
+  Database db(db_path(), std::chrono::milliseconds(0));
+  const auto names = column_names(db, "runs");
+  const std::vector<std::string> expected = run_columns();
+  // After id, study_id and spec, as schemas/results.sql writes them.
+  ASSERT_GE(names.size(), expected.size() + 3);
+  EXPECT_EQ(std::vector<std::string>(names.begin() + 3, names.begin() + 3 + static_cast<std::ptrdiff_t>(expected.size())),
+            expected);
+  Statement rows = db.prepare("select name, key from parameters order by position");
+  std::vector<std::string> described;
+  while (rows.step()) {
+    described.push_back(rows.column_text(0));
+    EXPECT_NE(find_parameter(rows.column_text(1)), nullptr) << rows.column_text(1);
+  }
+  EXPECT_EQ(described, expected);
+}
+
+// The GENERATED block of results.sql is what tools/generate-schema.py writes from the quantity list and the
+// parameter table the binary prints.
+TEST(ResultsSchema, GeneratedBlockIsUpToDate) {
+  const std::string command = std::string(SHEARSTUDY_PYTHON) + " '" + SHEARSTUDY_SOURCE_DIR +
+                              "/tools/generate-schema.py' --check --shearstudy '" + SHEARSTUDY_BINARY + "' '" +
+                              results_schema_path() + "' 2>&1";
+  EXPECT_EQ(std::system(command.c_str()), 0) << command;
+}
+
 TEST_F(ResultsStoreTest, SummaryViewsHaveMeanAndErrColumnsForExactlyTheQuantities) {
   ResultsStore store(db_path());
   expect_quantity_columns(store.database(), "summary", true);

@@ -29,6 +29,7 @@ import os
 import sqlite3
 import subprocess
 import sys
+import urllib.parse
 import tempfile
 import time
 
@@ -36,10 +37,15 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEY_QUANTITIES = ["W", "Gamma", "P", "E", "sigma_xy", "sigma_yy"]  # kKeyQuantities of sim/quantities.h
 DEFAULT_MAX_STRAIN = 200.0  # SteadyStateSettings::max_strain (engine/run_spec.h)
 SEED_OFFSET = 1000
-# The columns that identify a physical point within the two variants (they differ in min_strain and seed).
-POINT_COLUMNS = ["C", "kstar", "restitution", "mu", "stiffness_ratio", "box_a", "box_b", "box_c",
-                 "polydispersity", "n_dt", "sample_interval", "target_error", "min_samples", "max_strain",
-                 "check_interval", "replica"]
+# The columns that identify a physical point within the two variants (they differ in min_strain and seed),
+# read from the database's parameters table by load(): the point parameters and the replica.
+POINT_COLUMNS = []
+
+
+def point_columns(con):
+    rows = con.execute("select name, role from parameters order by position").fetchall()
+    return [name for name, role in rows if (role == "point" and name not in ("min_strain", "density", "diameter",
+                                                                             "shear_rate")) or name == "replica"]
 
 
 def variants(study, kstar_max):
@@ -81,8 +87,9 @@ def run_study(binary, path, db, threads):
 
 
 def load(db_path, study, read_only):
-    uri = f"file:{db_path}?mode=ro" if read_only else f"file:{db_path}"
+    uri = f"file:{urllib.parse.quote(os.path.abspath(db_path))}" + ("?mode=ro" if read_only else "")
     con = sqlite3.connect(uri, uri=True)
+    POINT_COLUMNS[:] = point_columns(con)
     quantities = ", ".join(f"{q}, {q}_err" for q in KEY_QUANTITIES)
     rows = con.execute(
         f"select {', '.join(POINT_COLUMNS)}, status, total_strain, N, steps, wall_packing_s, wall_shearing_s, "

@@ -26,21 +26,35 @@ import os
 import re
 import sqlite3
 import sys
+import urllib.parse
 
 from needs import need
 
-POINT_COLUMNS = ["C", "kstar", "restitution", "mu", "stiffness_ratio", "box_a", "box_b", "box_c", "polydispersity",
-                 "n_dt", "sample_interval", "target_error", "min_samples", "min_strain", "max_strain",
-                 "check_interval", "density", "diameter", "shear_rate"]
-# Study-file keys of the base settings (engine/study.cpp) and the runs columns they fill.
-BASE_KEYS = {"C": "C", "kstar": "kstar", "e": "restitution", "mu": "mu", "stiffness_ratio": "stiffness_ratio",
-             "polydispersity": "polydispersity", "n_dt": "n_dt", "sample_interval": "sample_interval",
-             "target_error": "target_error", "min_samples": "min_samples", "min_strain": "min_strain",
-             "max_strain": "max_strain", "check_interval": "check_interval", "density": "density",
-             "diameter": "diameter", "shear_rate": "shear_rate"}
-# The parameters a sensitivity scan can vary: box_a, box_b and box_c together are one.
-PARAMETERS = [(c, [c]) for c in POINT_COLUMNS if c not in ("box_a", "box_b", "box_c")]
-PARAMETERS.insert(5, ("box", ["box_a", "box_b", "box_c"]))
+# The parameter columns, read from the database's parameters table by load_parameters() (the one list is the
+# parameter table of engine/parameters.h): the point columns in order, the study-file key of each number-valued
+# one, the parameters a sensitivity scan can vary (box_a, box_b and box_c together are "box") and the defaults.
+POINT_COLUMNS = []
+BASE_KEYS = {}
+PARAMETERS = []
+DEFAULTS = {}
+
+
+def load_parameters(db):
+    rows = db.execute("select name, key, kind, role, default_value from parameters order by position").fetchall()
+    for name, key, kind, role, default in rows:
+        if role != "point":
+            continue
+        POINT_COLUMNS.append(name)
+        DEFAULTS[name] = default
+        if kind == "box":
+            if not PARAMETERS or PARAMETERS[-1][0] != key:
+                PARAMETERS.append((key, []))
+            PARAMETERS[-1][1].append(name)
+        else:
+            BASE_KEYS[key] = name
+            PARAMETERS.append((name, [name]))
+
+
 INDICATORS = [("Gamma", "Gamma", None), ("W", "W", None), ("E", "E", None), ("sigma_yy", "sigma_yy", None),
               ("Gamma_f/Gamma", "Gamma_f", "Gamma_c"), ("T_r/T", "T_r", "T_t"), ("P_s/P", "P_s", "P_n"),
               ("sigma_yy_contact/sigma_yy", "sigma_yy_contact", "sigma_yy_kinetic")]
@@ -118,11 +132,8 @@ def load_points(db, study_id, quantities):
 
 
 def reference_of(base_text):
-    """The study's base settings as runs columns; RunSpec defaults (engine/run_spec.h) where missing."""
-    reference = {"C": 0.6, "kstar": 1e4, "restitution": 0.7, "mu": 0.5, "stiffness_ratio": 0.8, "box_a": 10.0,
-                 "box_b": 10.0, "box_c": 10.0, "polydispersity": 0.2, "n_dt": 50, "sample_interval": 0.02,
-                 "target_error": 0.02, "min_samples": 30, "min_strain": 10.0, "max_strain": 200.0,
-                 "check_interval": 2.0, "density": 1000.0, "diameter": 0.01, "shear_rate": 31.62}
+    """The study's base settings as runs columns; the parameters' defaults where missing."""
+    reference = dict(DEFAULTS)
     try:
         base = json.loads(base_text)
     except (TypeError, ValueError):
@@ -383,8 +394,9 @@ def main(argv=None):
         return 1
     need("matplotlib", "python3-matplotlib").use("Agg")
     import matplotlib.pyplot as plt
-    db = sqlite3.connect(f"file:{args.db}?mode=ro", uri=True)
+    db = sqlite3.connect(f"file:{urllib.parse.quote(os.path.abspath(args.db))}?mode=ro", uri=True)
     try:
+        load_parameters(db)
         studies = db.execute("select id, name, base from studies" + (" where name = ?" if args.study else "") +
                              " order by id", (args.study,) if args.study else ()).fetchall()
     except sqlite3.DatabaseError as error:
