@@ -462,9 +462,9 @@ class Coordinator {
     study_ = std::move(*parsed.study);
     labels_ = run_labels(study_);
     try {
-      store_.emplace(options_.db_path);
       writer_lock_.emplace(options_.db_path);
-      study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump());
+      store_.emplace(options_.db_path);
+      study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump(), study_.runs);
     } catch (const StoreError& error) {
       fmt::print(stderr, "shearstudy: {}\n", error.what());
       return kExitUsage;
@@ -636,6 +636,7 @@ class Coordinator {
                              "{:.0f}%\n",
                              duration_text(wall), world_size_, threads, duration_text(run_seconds_), 100 * efficiency);
     }
+    if (store_error_.empty() && store_) store_error_ = store_->lost_file_problem();
     return finish_study_summary(std::move(summary), counts, options_.db_path, stop_.load(), store_error_,
                                 ", with or without MPI");
   }

@@ -4,6 +4,7 @@
 
 #include <sqlite3.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
 
@@ -14,11 +15,15 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
+#include <set>
 #include <sstream>
 #include <utility>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+
+#include "engine/study.h"
 
 #ifndef SHEARSTUDY_SOURCE_DIR
 #error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it; by hand: -DSHEARSTUDY_SOURCE_DIR=\"/work/main\")"
@@ -76,47 +81,117 @@ std::string io_failure_reason(const std::string& path) {
 // ---------------------------------------------------------------------------------------------------------
 // Database
 
-Database::Database(const std::string& path, std::chrono::milliseconds busy_timeout) : path_(path) {
-  const int rc = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+namespace {
+
+bool file_exists(const std::string& path) {
+  struct stat info {};
+  return ::lstat(path.c_str(), &info) == 0;
+}
+
+// "file:" + the absolute path with every byte outside [A-Za-z0-9/._-] percent-escaped + "?immutable=1": the
+// one URI the store builds, for a file that is read but cannot be written (OpenMode::read_only).
+std::string immutable_uri(const std::string& path) {
+  std::string absolute = std::filesystem::absolute(path).string();
+  std::string uri = "file:";
+  for (unsigned char ch : absolute) {
+    if (std::isalnum(ch) || ch == '/' || ch == '.' || ch == '_' || ch == '-') uri += static_cast<char>(ch);
+    else uri += fmt::format("%{:02X}", ch);
+  }
+  return uri + "?immutable=1";
+}
+
+// Whether this process could write the file and make files beside it.
+bool writable_here(const std::string& path) {
+  std::string directory = std::filesystem::path(path).parent_path().string();
+  if (directory.empty()) directory = ".";
+  return ::access(path.c_str(), W_OK) == 0 && ::access(directory.c_str(), W_OK | X_OK) == 0;
+}
+
+}  // namespace
+
+Database::Database(const std::string& path, std::chrono::milliseconds busy_timeout, OpenMode mode)
+    : path_(path), mode_(mode) {
+  int rc = SQLITE_OK;
+  if (mode == OpenMode::read_only) {
+    had_wal_ = file_exists(path + "-wal");
+    had_shm_ = file_exists(path + "-shm");
+    // No -wal: no writer is at work and the file holds every commit. If SQLite could not make (or remove) the
+    // -wal and -shm a reader of a WAL database needs, the file is read as immutable instead.
+    if (!had_wal_ && !writable_here(path))
+      rc = sqlite3_open_v2(immutable_uri(path).c_str(), &db_, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr);
+    else
+      rc = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READONLY, nullptr);
+  } else {
+    rc = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+  }
   if (rc != SQLITE_OK) {
     const std::string message = db_ ? sqlite3_errmsg(db_) : sqlite3_errstr(rc);
-    sqlite3_close_v2(db_);
-    db_ = nullptr;
+    close();
     throw StoreError(fmt::format("cannot open results store '{}': {}", path, message));
   }
   try {
     sqlite3_busy_timeout(db_, static_cast<int>(std::min<std::chrono::milliseconds::rep>(
                                   busy_timeout.count(), std::numeric_limits<int>::max())));
     // The first statement that reads the file: a file that is not a database fails here.
-    auto journal = prepare("pragma journal_mode = wal");
-    if (!journal.step()) fail("pragma journal_mode = wal returned nothing");
-    const std::string mode = journal.column_text(0);
-    if (mode != "wal" && mode != "memory")
-      throw StoreError(fmt::format("results store '{}': cannot switch to WAL journal (got '{}'); readers would "
-                                   "block the writer",
-                                   path, mode));
-    // NORMAL is durable against a crash of the process in WAL mode; only a power loss can lose the last commits.
-    exec("pragma synchronous = normal");
+    auto pages = prepare("pragma page_count");
+    if (!pages.step()) fail("pragma page_count returned nothing");
+    const bool empty = pages.column_int64(0) == 0;
+    pages.reset();
+    if (mode == OpenMode::read_write) {
+      if (!empty) use_wal();
+      // NORMAL is durable against a crash of the process in WAL mode; only a power loss can lose the last commits.
+      exec("pragma synchronous = normal");
+    }
     exec("pragma foreign_keys = on");
   } catch (...) {
-    sqlite3_close_v2(db_);
-    db_ = nullptr;
+    close();
     throw;
   }
 }
 
-Database::~Database() {
-  if (db_) sqlite3_close_v2(db_);
+void Database::use_wal() {
+  auto journal = prepare("pragma journal_mode = wal");
+  if (!journal.step()) fail("pragma journal_mode = wal returned nothing");
+  const std::string mode = journal.column_text(0);
+  if (mode != "wal" && mode != "memory")
+    throw StoreError(fmt::format("results store '{}': cannot switch to WAL journal (got '{}'); readers would "
+                                 "block the writer",
+                                 path_, mode));
 }
 
+void Database::close() {
+  if (!db_) return;
+  sqlite3_close_v2(db_);
+  db_ = nullptr;
+  if (mode_ != OpenMode::read_only || (had_wal_ && had_shm_)) return;
+  if ((had_wal_ || !file_exists(path_ + "-wal")) && (had_shm_ || !file_exists(path_ + "-shm"))) return;
+  // This reader made the -wal and -shm files and cannot remove them (a reader cannot checkpoint). The last
+  // connection that can write removes them as it closes, and SQLite's locks tell it whether it is the last:
+  // if a writer has started meanwhile, it keeps them.
+  sqlite3* tidy = nullptr;
+  if (sqlite3_open_v2(path_.c_str(), &tidy, SQLITE_OPEN_READWRITE, nullptr) == SQLITE_OK &&
+      sqlite3_db_readonly(tidy, "main") == 0)
+    sqlite3_exec(tidy, "select count(*) from sqlite_master", nullptr, nullptr, nullptr);
+  sqlite3_close_v2(tidy);
+}
+
+Database::~Database() { close(); }
+
 Database::Database(Database&& other) noexcept
-    : path_(std::move(other.path_)), db_(std::exchange(other.db_, nullptr)) {}
+    : path_(std::move(other.path_)),
+      db_(std::exchange(other.db_, nullptr)),
+      mode_(other.mode_),
+      had_wal_(other.had_wal_),
+      had_shm_(other.had_shm_) {}
 
 Database& Database::operator=(Database&& other) noexcept {
   if (this != &other) {
-    if (db_) sqlite3_close_v2(db_);
+    close();
     path_ = std::move(other.path_);
     db_ = std::exchange(other.db_, nullptr);
+    mode_ = other.mode_;
+    had_wal_ = other.had_wal_;
+    had_shm_ = other.had_shm_;
   }
   return *this;
 }
@@ -125,6 +200,10 @@ void Database::fail(std::string_view context) const {
   const int code = sqlite3_errcode(db_);
   std::string message = sqlite3_errmsg(db_);
   if (code == SQLITE_NOTADB) throw StoreError(fmt::format("'{}' is not an SQLite database ({})", path_, message));
+  if (code == SQLITE_CORRUPT)
+    throw StoreError(fmt::format("results store '{}' is damaged ({}, in: {}): nothing in it is trusted; restore "
+                                 "it from a copy (sqlite3's .recover may save what is left)",
+                                 path_, message, context));
   if (code == SQLITE_IOERR || code == SQLITE_FULL || code == SQLITE_CANTOPEN || code == SQLITE_READONLY) {
     if (const std::string reason = io_failure_reason(path_); !reason.empty()) message += ": " + reason;
   }
@@ -286,58 +365,196 @@ constexpr std::string_view kResultsSchema =
     ;
 constexpr std::string_view kResultsSchemaName = "schemas/results.sql";
 
-// The N of the schema's `pragma user_version = N` line (a statement, not a mention in a comment).
-int schema_version_of(const std::string& schema) {
-  std::istringstream lines(schema);
+// The N of the schema's `pragma NAME = N` line (a statement, not a mention in a comment).
+std::int64_t schema_pragma(std::string_view schema, std::string_view name) {
+  std::istringstream lines{std::string(schema)};
   std::string line;
+  const std::string prefix = fmt::format("pragma{}=", name);
   while (std::getline(lines, line)) {
     std::string lower;
     for (char ch : line)
       if (!std::isspace(static_cast<unsigned char>(ch))) lower += static_cast<char>(std::tolower(ch));
-    constexpr std::string_view prefix = "pragmauser_version=";
-    if (lower.starts_with(prefix)) return std::stoi(lower.substr(prefix.size()));
+    if (lower.starts_with(prefix)) return std::stoll(lower.substr(prefix.size()));
   }
-  throw StoreError(fmt::format("the results schema {} has no 'pragma user_version = N' line", kResultsSchemaName));
+  throw StoreError(fmt::format("the results schema {} has no 'pragma {} = N' line", kResultsSchemaName, name));
 }
 
-// An existing file that is not a results store is refused before the read-write open, which would switch it
-// to WAL mode and so change someone else's file. Read-only here; apply_schema() checks again under the lock.
-void refuse_foreign_file(const std::string& path) {
-  std::error_code error;
-  if (!std::filesystem::is_regular_file(path, error) || std::filesystem::file_size(path, error) == 0) return;
-  sqlite3* db = nullptr;
-  std::string problem;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK) {
-    sqlite3_stmt* statement = nullptr;
-    const char* sql =
-        "select (select count(*) from sqlite_master where name not like 'sqlite_%'), "
-        "(select user_version from pragma_user_version)";
-    if (sqlite3_prepare_v2(db, sql, -1, &statement, nullptr) == SQLITE_OK && sqlite3_step(statement) == SQLITE_ROW) {
-      if (sqlite3_column_int64(statement, 0) > 0 && sqlite3_column_int64(statement, 1) == 0)
-        problem = fmt::format("'{}' is an SQLite database but not a shearstudy results store (it has tables and no "
-                              "schema version): use another file",
-                              path);
-    } else if (sqlite3_errcode(db) == SQLITE_NOTADB) {
-      problem = fmt::format("'{}' is not an SQLite database ({})", path, sqlite3_errmsg(db));
-    }
-    sqlite3_finalize(statement);
-  }
-  sqlite3_close_v2(db);
-  if (!problem.empty()) throw StoreError(problem);
+int schema_version_of(const std::string& schema) { return static_cast<int>(schema_pragma(schema, "user_version")); }
+
+// The application_id every results store carries (pragma application_id of schemas/results.sql).
+std::int64_t our_application_id() {
+  static const std::int64_t id = schema_pragma(kResultsSchema, "application_id");
+  return id;
 }
 
-// Fails early, with a message that says what to fix, where SQLite would only say "unable to open".
-const std::string& checked_location(const std::string& path) {
-  namespace fs = std::filesystem;
-  // SQLite would take both for a private database that vanishes at exit, with every result in it.
+// The first schema version with application_id. It changed no table, so a store of the version before reads
+// as one of this version; older stores carry application_id 0 and are told apart from other files by their
+// tables.
+constexpr int kApplicationIdVersion = 4;
+constexpr std::array<std::string_view, 5> kLegacyTables = {"studies", "quantities", "runs", "results", "samples"};
+
+std::int64_t pragma_value(Database& db, std::string_view name) {
+  auto value = db.prepare(fmt::format("pragma {}", name));  // finalized at once: a pending read blocks a drop
+  if (!value.step()) db.fail(fmt::format("pragma {} returned nothing", name));
+  return value.column_int64(0);
+}
+
+bool table_exists(Database& db, std::string_view name) {
+  auto found = db.prepare("select count(*) from sqlite_master where type = 'table' and name = ?");
+  found.bind(name);
+  found.step();
+  return found.column_int64(0) > 0;
+}
+
+// What a database file is to the store, judged before anything is written to it.
+struct StoreIdentity {
+  enum class Kind { empty, ours, legacy, foreign } kind = Kind::foreign;
+  std::int64_t version = 0;  // user_version
+  std::string problem;       // for foreign: why, as the refusal says it
+};
+
+// `was_empty`: the file had no page when this connection looked before its write transaction, which makes
+// page 1 (of an empty database) in its cache.
+StoreIdentity identify(Database& db, bool was_empty = false) {
+  StoreIdentity identity;
+  const std::int64_t application_id = pragma_value(db, "application_id");
+  identity.version = pragma_value(db, "user_version");
+  std::int64_t objects = 0;
+  {
+    auto count = db.prepare("select count(*) from sqlite_master where name not like 'sqlite_%'");
+    count.step();
+    objects = count.column_int64(0);
+  }
+  if (pragma_value(db, "page_count") == 0 || (was_empty && application_id == 0 && identity.version == 0 && objects == 0)) {
+    identity.kind = StoreIdentity::Kind::empty;
+    return identity;
+  }
+  const auto refuse = [&](std::string why) {
+    identity.kind = StoreIdentity::Kind::foreign;
+    identity.problem = fmt::format("'{}' is an SQLite database but not a shearstudy results store ({}): use another "
+                                   "file",
+                                   db.path(), why);
+    return identity;
+  };
+  if (application_id == our_application_id()) {
+    identity.kind = StoreIdentity::Kind::ours;
+    return identity;
+  }
+  if (application_id != 0)
+    return refuse(fmt::format("its application_id is {:#x}, a results store's is {:#x}", application_id,
+                              our_application_id()));
+  if (objects == 0)
+    return refuse(identity.version == 0 ? "it has no tables and no schema version" : "it has no tables");
+  const bool our_tables = std::all_of(kLegacyTables.begin(), kLegacyTables.end(),
+                                      [&](std::string_view table) { return table_exists(db, table); });
+  if (!our_tables) return refuse(identity.version == 0 ? "it has tables and no schema version" : "its tables are not a results store's");
+  if (identity.version < 1 || identity.version >= kApplicationIdVersion)
+    return refuse(fmt::format("it has the tables of one, schema version {} and no application_id", identity.version));
+  identity.kind = StoreIdentity::Kind::legacy;
+  return identity;
+}
+
+// pragma quick_check: the b-tree pages, their cells and records (not the indexes' agreement with the tables,
+// which integrity_check adds at many times the cost). A damaged store is refused, not read.
+void check_not_damaged(Database& db) {
+  auto check = db.prepare("pragma quick_check(1)");
+  if (!check.step()) db.fail("pragma quick_check returned nothing");
+  std::string verdict = check.column_text(0);
+  // SQLite's report spans lines ("*** in database main ***\nOn tree page ..."): one line here.
+  std::replace(verdict.begin(), verdict.end(), '\n', ' ');
+  if (const auto header = verdict.find("*** in database main *** "); header == 0) verdict.erase(0, 25);
+  if (verdict != "ok")
+    throw StoreError(fmt::format("results store '{}' is damaged (pragma quick_check: {}): nothing in it is trusted; "
+                                 "restore it from a copy (sqlite3's .recover may save what is left)",
+                                 db.path(), verdict.substr(0, 160)));
+}
+
+// Names SQLite reads as something else than a file of that name.
+void check_store_name(const std::string& path) {
   if (path.empty()) throw StoreError("the results store path is empty: name a database file");
+  // SQLite would take it for a private database that vanishes at exit, with every result in it.
   if (path == ":memory:")
     throw StoreError("results store ':memory:' would vanish when the program ends: name a database file");
+  // With URI names enabled in the SQLite build, "file:x?mode=memory" would be a memory database too.
+  std::string head = path.substr(0, 5);
+  for (char& ch : head) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  if (head == "file:")
+    throw StoreError(fmt::format("results store '{}': a name starting with 'file:' is an SQLite URI, not a file; "
+                                 "name the file as './{}' if that is its name",
+                                 path, path));
+}
+
+// Why stat(2) failed on a path, in words a user acts on.
+std::string stat_failure(const std::string& path, int error) {
+  switch (error) {
+    case ENOENT: {
+      struct stat link {};
+      if (::lstat(path.c_str(), &link) == 0 && S_ISLNK(link.st_mode))
+        return "it is a symbolic link to a file that does not exist";
+      return "no such file";
+    }
+    case ELOOP: return "its symbolic links form a loop (or are nested too deep)";
+    case EACCES: return "permission denied (a directory on its path cannot be searched)";
+    case ENOTDIR: return "a component of the path is not a directory";
+    case ENAMETOOLONG: return "the name is too long";
+    default: return std::strerror(error);
+  }
+}
+
+std::string file_type_name(mode_t mode) {
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
+  if (S_ISSOCK(mode)) return "a socket";
+  return "not a regular file";
+}
+
+// The checks of a store that is only read (StoreOptions::read_only): it must be there, a non-empty regular file.
+void check_readable_store(const std::string& path) {
+  check_store_name(path);
+  struct stat info {};
+  if (::stat(path.c_str(), &info) != 0) {
+    const int error = errno;
+    if (error == ENOENT && !file_exists(path))
+      throw StoreError(fmt::format("no results store at '{}' (`shearstudy run` makes one)", path));
+    throw StoreError(fmt::format("cannot open results store '{}': {}", path, stat_failure(path, error)));
+  }
+  if (!S_ISREG(info.st_mode)) {
+    if (S_ISDIR(info.st_mode)) throw StoreError(fmt::format("results store '{}' is a directory", path));
+    throw StoreError(fmt::format("results store '{}' is {}, not a database file", path, file_type_name(info.st_mode)));
+  }
+  if (::access(path.c_str(), R_OK) != 0)
+    throw StoreError(fmt::format("cannot open results store '{}': the file is not readable ({})", path,
+                                 std::strerror(errno)));
+  if (info.st_size == 0)
+    throw StoreError(fmt::format("'{}' is an empty file, not a results store (`shearstudy run` makes one)", path));
+}
+
+}  // namespace
+
+void check_store_location(const std::string& path) {
+  namespace fs = std::filesystem;
+  check_store_name(path);
   const fs::path file(path);
   fs::path directory = file.parent_path();
   if (directory.empty()) directory = ".";
+  struct stat info {};
+  const int found = ::stat(path.c_str(), &info) == 0 ? 0 : errno;
+  if (found == 0) {
+    if (S_ISDIR(info.st_mode)) throw StoreError(fmt::format("results store '{}' is a directory", path));
+    if (!S_ISREG(info.st_mode))
+      throw StoreError(fmt::format("results store '{}' is {}, not a database file", path, file_type_name(info.st_mode)));
+    // SQLite names the -wal and -shm files after the path: two names of one file would each get their own
+    // and corrupt the database; and two names would take two writer locks.
+    if (info.st_nlink > 1)
+      throw StoreError(fmt::format("results store '{}' has {} hard links: SQLite keeps its journal by name, so "
+                                   "writing one database under two names can corrupt it; use one name (or a copy)",
+                                   path, info.st_nlink));
+  } else if (found != ENOENT || file_exists(path)) {
+    throw StoreError(fmt::format("cannot open results store '{}': {}", path, stat_failure(path, found)));
+  }
   std::error_code error;
-  if (fs::is_directory(file, error)) throw StoreError(fmt::format("results store '{}' is a directory", path));
   if (!fs::is_directory(directory, error))
     throw StoreError(fmt::format("cannot create results store '{}': directory '{}' does not exist", path,
                                  directory.string()));
@@ -345,11 +562,11 @@ const std::string& checked_location(const std::string& path) {
     throw StoreError(fmt::format("cannot open results store '{}': directory '{}' is not writable (SQLite's WAL "
                                  "mode creates '{}-wal' and '{}-shm' beside the database)",
                                  path, directory.string(), file.filename().string(), file.filename().string()));
-  if (fs::exists(file, error) && ::access(file.c_str(), R_OK | W_OK) != 0)
+  if (file_exists(path) && ::access(path.c_str(), R_OK | W_OK) != 0)
     throw StoreError(fmt::format("cannot open results store '{}': the file is not writable", path));
-  refuse_foreign_file(path);
-  return path;
 }
+
+namespace {
 
 std::string canonical_in(const std::string& store_path, std::string_view what, const std::string& text) {
   try {
@@ -388,9 +605,8 @@ void fill_quantities(Database& db) {
 // rows of `tables` (exact: quote() prints reals to the last bit), one text per line.
 std::string schema_state(Database& db, const std::vector<std::string>& tables) {
   std::string state;
-  auto version = db.prepare("pragma user_version");
-  version.step();
-  state += fmt::format("user_version {}\n", version.column_int64(0));
+  state += fmt::format("user_version {}\napplication_id {}\n", pragma_value(db, "user_version"),
+                       pragma_value(db, "application_id"));
   auto objects = db.prepare(
       "select type || ' ' || name || ' ' || tbl_name || ' ' || coalesce(sql, '') from sqlite_master "
       "where name not like 'sqlite_%' order by type, name");
@@ -432,13 +648,6 @@ bool schema_is_applied(Database& db, const std::string& schema, int file_version
     if (rows.column_int64(0)) filled.push_back(table);
   }
   return schema_state(db, filled) == schema_state(fresh, filled);
-}
-
-bool table_exists(Database& db, std::string_view name) {
-  auto found = db.prepare("select count(*) from sqlite_master where type = 'table' and name = ?");
-  found.bind(name);
-  found.step();
-  return found.column_int64(0) > 0;
 }
 
 bool is_finished(std::string_view status) { return status == run_status::done || status == run_status::not_converged; }
@@ -498,9 +707,68 @@ std::vector<Sample> downsample(std::span<const Sample> samples, std::size_t max_
 // ---------------------------------------------------------------------------------------------------------
 // ResultsStore
 
+namespace {
+
+// The store's connection, opened after every check that can be made before it: a refused file is left as it was.
+Database open_store(const std::string& path, const StoreOptions& options, bool& created) {
+  const int file_version = schema_version_of(std::string(kResultsSchema));
+  const auto refuse_newer = [&](const StoreIdentity& identity) {
+    if (identity.kind == StoreIdentity::Kind::ours && identity.version > file_version)
+      throw StoreError(fmt::format("results store '{}' has schema version {}, newer than version {} of {}: use the "
+                                   "shearstudy that wrote it, or another database",
+                                   path, identity.version, file_version, kResultsSchemaName));
+  };
+  if (options.read_only) {
+    check_readable_store(path);
+    Database db(path, options.busy_timeout, OpenMode::read_only);
+    const StoreIdentity identity = identify(db);
+    if (identity.kind == StoreIdentity::Kind::foreign) throw StoreError(identity.problem);
+    if (identity.kind == StoreIdentity::Kind::empty)
+      throw StoreError(fmt::format("'{}' is an empty database, not a results store (`shearstudy run` makes one)", path));
+    refuse_newer(identity);
+    // A store of the version before application_id has the tables of the current one.
+    const bool current = identity.version == file_version ||
+                         (identity.kind == StoreIdentity::Kind::legacy && identity.version == kApplicationIdVersion - 1 &&
+                          file_version == kApplicationIdVersion);
+    if (!current)
+      throw StoreError(fmt::format("results store '{}' has schema version {} of an older shearstudy, and reading "
+                                   "does not migrate it: `shearstudy run` of any of its studies does, once",
+                                   path, identity.version));
+    check_not_damaged(db);
+    return db;
+  }
+  check_store_location(path);
+  created = !file_exists(path);
+  struct stat info {};
+  if (!created && ::stat(path.c_str(), &info) == 0 && info.st_size > 0) {
+    // Looked at read-only first: the read-write open below would switch a foreign file to WAL mode.
+    Database probe(path, options.busy_timeout, OpenMode::read_only);
+    const StoreIdentity identity = identify(probe);
+    if (identity.kind == StoreIdentity::Kind::foreign) throw StoreError(identity.problem);
+    refuse_newer(identity);
+    check_not_damaged(probe);
+  }
+  return Database(path, options.busy_timeout, OpenMode::read_write);
+}
+
+}  // namespace
+
 ResultsStore::ResultsStore(const std::string& path, StoreOptions options)
-    : db_(checked_location(path), options.busy_timeout) {
-  apply_schema();
+    : db_(open_store(path, options, created_)), busy_timeout_(options.busy_timeout) {
+  try {
+    if (!options.read_only) apply_schema();
+  } catch (...) {
+    // A file this open made and could not fill is removed again, so that a failed creation leaves nothing.
+    { Database closing = std::move(db_); }
+    struct stat info {};
+    if (created_ && ::stat(path.c_str(), &info) == 0 && info.st_size == 0) ::unlink(path.c_str());
+    throw;
+  }
+  struct stat info {};
+  if (::stat(path.c_str(), &info) == 0) {
+    device_ = info.st_dev;
+    inode_ = info.st_ino;
+  }
 }
 
 void ResultsStore::apply_schema() {
@@ -511,32 +779,27 @@ void ResultsStore::apply_schema() {
   // write lock, and a refused `run` (a changed base, another writer) leaves the file exactly as it was.
   if (schema_is_applied(db_, schema, file_version)) return;
 
-  // Inside the write lock, so that two processes creating the same store do not both see it empty.
+  // Inside the write lock, so that two processes creating the same store do not both see it empty, and a
+  // file that changed since open_store() looked at it is judged again.
+  const bool was_empty = pragma_value(db_, "page_count") == 0;
   Transaction transaction(db_);
-  const std::int64_t db_version = [&] {
-    auto version = db_.prepare("pragma user_version");  // finalized at once: a pending read blocks a drop
-    version.step();
-    return version.column_int64(0);
-  }();
+  const StoreIdentity identity = identify(db_, was_empty);
+  if (identity.kind == StoreIdentity::Kind::foreign) throw StoreError(identity.problem);
+  const std::int64_t db_version = identity.version;
   if (db_version > file_version)
     throw StoreError(fmt::format("results store '{}' has schema version {}, newer than version {} of {}: use the "
                                  "shearstudy that wrote it, or another database",
                                  path(), db_version, file_version, kResultsSchemaName));
-  if (db_version == 0) {
-    auto objects = db_.prepare("select count(*) from sqlite_master where name not like 'sqlite_%'");
-    objects.step();
-    if (objects.column_int64(0) > 0)
-      throw StoreError(fmt::format("'{}' is an SQLite database but not a shearstudy results store (it has tables "
-                                   "and no schema version): use another file",
-                                   path()));
-  } else if (db_version < file_version) {
-    // Migrations, one per version bump; the schema below then brings views and user_version up to date.
+  if (identity.kind != StoreIdentity::Kind::empty && db_version < file_version) {
+    // Migrations, one per version bump; the schema below then brings views, user_version and application_id
+    // up to date.
     // 1 -> 2: the quantity contact_time_number (a column of samples; results rows need nothing).
     if (db_version < 2) db_.exec("alter table samples add column contact_time_number real");
     // 2 -> 3: the analyses kind 'accuracy' in a CHECK constraint, which SQLite cannot alter: the table is
     // renamed here, made anew by the schema below, refilled and dropped.
     if (db_version < 3 && table_exists(db_, "analyses")) db_.exec("alter table analyses rename to analyses_before_v3");
-    if (file_version > 3)
+    // 3 -> 4: application_id, set by the schema; no table changes.
+    if (file_version > 4)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));
@@ -554,10 +817,54 @@ void ResultsStore::apply_schema() {
   }
   fill_quantities(db_);
   transaction.commit();
+  if (identity.kind == StoreIdentity::Kind::empty) db_.use_wal();
 }
 
+Database& ResultsStore::recorder() {
+  if (!db_.read_only()) return db_;
+  if (!recorder_) {
+    if (const std::string lost = lost_file_problem(); !lost.empty()) throw StoreError(lost);
+    Database writer(path(), busy_timeout_, OpenMode::read_write);
+    if (sqlite3_db_readonly(writer.handle(), "main") != 0)
+      throw StoreError(fmt::format("results store '{}' is read-only to this process", path()));
+    recorder_.emplace(std::move(writer));
+  }
+  return *recorder_;
+}
+
+std::string ResultsStore::lost_file_problem() const {
+  struct stat info {};
+  if (::stat(path().c_str(), &info) != 0)
+    return fmt::format("results store '{}' was deleted while this command had it open: what was written to it "
+                       "since is in no file and is lost; run again into a database that stays in place",
+                       path());
+  if (info.st_dev != device_ || info.st_ino != inode_)
+    return fmt::format("results store '{}' was replaced by another file while this command had it open: what was "
+                       "written to it since is not in the file now at that path",
+                       path());
+  return {};
+}
+
+std::string run_identity(const std::string& run_spec_json) {
+  nlohmann::json run = nlohmann::json::parse(run_spec_json);
+  // Wall-clock bookkeeping: when a run checkpoints changes none of its results.
+  if (run.is_object()) run.erase("checkpoint_interval_s");
+  return run.dump();
+}
+
+namespace {
+
+// The base settings as compared between registrations: without those that cannot change a result.
+nlohmann::json comparable_base(const std::string& base_json) {
+  nlohmann::json base = nlohmann::json::parse(base_json);
+  if (base.is_object()) base.erase("checkpoint_interval_s");
+  return base;
+}
+
+}  // namespace
+
 std::int64_t ResultsStore::register_study(const std::string& name, const std::string& spec_json,
-                                          const std::string& base_json) {
+                                          const std::string& base_json, const std::vector<RunSpec>& runs) {
   std::lock_guard lock(mutex_);
   const std::string spec = canonical_in(path(), "study spec", spec_json);
   const std::string base = canonical_in(path(), "study base settings", base_json);
@@ -567,15 +874,41 @@ std::int64_t ResultsStore::register_study(const std::string& name, const std::st
   std::int64_t id = 0;
   if (find.step()) {
     id = find.column_int64(0);
-    const std::string stored_base = find.column_text(1);
+    const nlohmann::json stored_base = comparable_base(find.column_text(1)), new_base = comparable_base(base);
     // Compared as JSON values, so that 10000 and 1e4 are the same setting.
-    if (nlohmann::json::parse(stored_base) != nlohmann::json::parse(base))
+    if (stored_base != new_base)
       throw StoreError(fmt::format("results store '{}': study '{}' exists with other base settings (they differ at "
                                    "{}); to run these settings, give the study a new name or use a new results "
                                    "database",
-                                   path(), name, differing_paths(stored_base, base)));
-    db_.prepare(std::string("update studies set spec = ?, updated = ") + kNow + " where id = ?")
+                                   path(), name, differing_paths(stored_base.dump(), new_base.dump())));
+    // Every stored run must still be one of the study's: a study file that drops or changes points would
+    // leave runs behind that the stored definition no longer explains (and `status` would count both).
+    std::set<std::string> now;
+    for (const RunSpec& run : runs) now.insert(run_identity(run_spec_to_json(run).dump()));
+    std::size_t dropped = 0;
+    std::string first;
+    auto stored = db_.prepare("select id, spec from runs where study_id = ? order by id");
+    stored.bind(id);
+    while (stored.step()) {
+      const std::string spec_text = stored.column_text(1);
+      if (now.contains(run_identity(spec_text))) continue;
+      if (dropped++ == 0) {
+        first = spec_text;
+        try {
+          first = describe_run(run_spec_from_json(nlohmann::json::parse(spec_text)));
+        } catch (const std::exception&) {
+        }
+        first = fmt::format("run {}: {}", stored.column_int64(0), first);
+      }
+    }
+    if (dropped > 0)
+      throw StoreError(fmt::format("results store '{}': study '{}' holds {} run(s) that this study file no longer "
+                                   "has (the first: {}); a stored study may grow but keep its points and replicas: "
+                                   "add them back, or give the changed study a new name or another database",
+                                   path(), name, dropped, first));
+    db_.prepare(std::string("update studies set spec = ?, base = ?, updated = ") + kNow + " where id = ?")
         .bind(spec)
+        .bind(base)
         .bind(id)
         .run();
   } else {
@@ -611,10 +944,22 @@ std::vector<ResultsStore::RunRow> ResultsStore::sync_runs(std::int64_t study_id,
       "insert into runs (study_id, spec, {}) values ({}) on conflict (study_id, spec) do nothing", kRunColumnNames,
       placeholders(kRunColumnCount + 2)));
   auto find = db_.prepare("select id, status from runs where study_id = ? and spec = ?");
+  // The stored runs by run_identity(): a run given with another checkpoint interval is the stored run.
+  std::map<std::string, RunRow> stored;
+  {
+    auto all = db_.prepare("select id, status, spec from runs where study_id = ? order by id");
+    all.bind(study_id);
+    while (all.step())
+      stored.try_emplace(run_identity(all.column_text(2)), RunRow{all.column_int64(0), all.column_text(1), all.column_text(2)});
+  }
   std::vector<RunRow> rows;
   rows.reserve(run_spec_jsons.size());
   for (std::size_t i = 0; i < run_spec_jsons.size(); ++i) {
     const std::string spec = canonical_in(path(), "run spec", run_spec_jsons[i]);
+    if (const auto known = stored.find(run_identity(spec)); known != stored.end()) {
+      rows.push_back(known->second);
+      continue;
+    }
     insert.reset().bind(study_id).bind(spec);
     bind_columns(insert, columns[i]);
     insert.run();
@@ -710,6 +1055,8 @@ void ResultsStore::store_finished_run(const FinishedRun& run) {
                                           ? downsample(run.samples, kMaxSamplesPerRun)
                                           : std::vector<Sample>();
   const std::vector<Sample>& samples = run.samples.size() > kMaxSamplesPerRun ? thinned : run.samples;
+  // A database deleted under a running study takes every later result with it: stop at the first.
+  if (const std::string lost = lost_file_problem(); !lost.empty()) throw StoreError(lost);
 
   std::lock_guard lock(mutex_);
   Transaction transaction(db_);

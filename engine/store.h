@@ -18,6 +18,8 @@
 #include <type_traits>
 #include <vector>
 
+#include <sys/types.h>
+
 #include "engine/run_spec.h"
 #include "sim/quantities.h"
 
@@ -37,12 +39,24 @@ class StoreError : public std::runtime_error {
 
 class Statement;
 
-// One connection. Opening sets what every connection of shearstudy needs: foreign keys enforced, WAL journal
-// (readers such as the sqlite3 shell never block the writer, nor it them) and a busy timeout, so that a
-// write that meets another process's write lock waits for it instead of failing at once.
+// How a connection opens its file.
+enum class OpenMode {
+  // Read-write, the file created if missing; WAL journal (readers such as the sqlite3 shell never block the
+  // writer, nor it them). An empty file stays empty, in rollback mode, until the store that creates it has
+  // committed its schema and calls use_wal(): a creation that fails leaves at most an empty file.
+  read_write,
+  // SQLITE_OPEN_READONLY: never creates, writes or converts the file. SQLite makes the -wal and -shm files of a
+  // WAL database even for a reader; those it made and no one else uses are removed at close. A file this
+  // process cannot write, with no -wal beside it (no writer is at work), is read as immutable.
+  read_only,
+};
+
+// One connection. Opening sets what every connection of shearstudy needs: foreign keys enforced, the journal
+// as OpenMode says, and a busy timeout, so that a write that meets another process's write lock waits for it
+// instead of failing at once. The path is a file name, never a URI.
 class Database {
  public:
-  Database(const std::string& path, std::chrono::milliseconds busy_timeout);
+  Database(const std::string& path, std::chrono::milliseconds busy_timeout, OpenMode mode = OpenMode::read_write);
   ~Database();
   Database(Database&& other) noexcept;
   Database& operator=(Database&& other) noexcept;
@@ -52,18 +66,26 @@ class Database {
   // Runs one or more statements that return nothing of interest.
   void exec(const std::string& sql);
   Statement prepare(std::string_view sql);
+  // Switches the journal to WAL (see OpenMode::read_write); a no-op on a database already in WAL mode.
+  void use_wal();
 
   std::int64_t last_insert_rowid() const;
   std::int64_t changes() const;  // rows changed by the last insert, update or delete
   const std::string& path() const { return path_; }
   sqlite3* handle() { return db_; }
+  bool read_only() const { return mode_ == OpenMode::read_only; }
 
   // Throws StoreError naming the file, with SQLite's message for the last error and `context`.
   [[noreturn]] void fail(std::string_view context) const;
 
  private:
+  void close();
+
   std::string path_;
   sqlite3* db_ = nullptr;
+  OpenMode mode_ = OpenMode::read_write;
+  bool had_wal_ = true;  // read_only: whether the -wal and -shm files were there before this connection
+  bool had_shm_ = true;
 };
 
 // One prepared statement. Parameters are bound in order with chained bind() calls:
@@ -220,6 +242,10 @@ struct StoreOptions {
   // How long a write waits for another process's write lock before it fails. Results of hours of
   // simulation are at stake, so the default is generous.
   std::chrono::milliseconds busy_timeout{std::chrono::minutes(10)};
+  // For the commands that only read (status, analyze, refine's analysis): the store must exist, be a results
+  // store of the current schema, and is opened with OpenMode::read_only. Nothing is created, migrated or
+  // written; a command that records a result asks for recorder().
+  bool read_only = false;
 };
 
 // The engine's view of the database. Thread-safe: every member locks one mutex, so worker threads may save
@@ -227,18 +253,25 @@ struct StoreOptions {
 class ResultsStore {
  public:
   // Opens or creates the database and applies schemas/results.sql. Throws StoreError with a one-line message
-  // naming the file when it cannot: unwritable or missing directory, not an SQLite database, an SQLite
-  // database that is not a results store, or a schema version newer than this program's.
+  // naming the file when it cannot: a name SQLite would read as something else than a file (":memory:",
+  // "file:..."), an unwritable or missing directory, not a regular file, more than one hard link, not an SQLite
+  // database, damaged (pragma quick_check), an SQLite file of another application, or a schema version newer
+  // than this program's. A file is ours by its application_id (schemas/results.sql); one written before
+  // application_id existed (user_version 1-3, application_id 0) is recognised by its tables and migrated. A
+  // refused file is left exactly as it was.
   explicit ResultsStore(const std::string& path, StoreOptions options = {});
 
-  // Registers a study, or finds it again. A study of the same name with other base settings (compared as
-  // JSON values: key order, spacing and 10000 versus 1e4 do not matter) is refused: its runs would not be comparable. Growing the grid keeps the base and is
-  // allowed; the stored study spec is then replaced by the new one. Returns the study id.
-  std::int64_t register_study(const std::string& name, const std::string& spec_json, const std::string& base_json);
+  // Registers a study, or finds it again. A study of a stored name may grow (more grid points, more replicas):
+  // `runs`, the study's runs now, must hold every run stored for it, and its base settings must equal the stored
+  // ones (compared as JSON values: key order, spacing and 10000 versus 1e4 do not matter). Settings that cannot
+  // change a result (checkpoint_interval_s) may differ. Otherwise StoreError says what changed and nothing is
+  // written. The stored study spec and base are then replaced by the new ones. Returns the study id.
+  std::int64_t register_study(const std::string& name, const std::string& spec_json, const std::string& base_json,
+                              const std::vector<RunSpec>& runs = {});
   std::optional<std::int64_t> find_study(const std::string& name);
 
-  // Inserts the runs that are not there yet, as pending, keyed by their canonical JSON; existing runs keep
-  // their id, status and results. Returns every given run, in the given order, with its id and status.
+  // Inserts the runs that are not there yet, as pending, keyed by their canonical JSON less the settings that
+  // cannot change a result (run_identity); existing runs keep their id, status, stored spec and results. Returns every given run, in the given order, with its id and status.
   struct RunRow {
     std::int64_t id = 0;
     std::string status;
@@ -275,13 +308,34 @@ class ResultsStore {
   const std::string& path() const { return db_.path(); }
   // For analysis code that reads the views with its own SQL. Not locked: do not share with a writer thread.
   Database& database() { return db_; }
+  // A connection that writes, for a command that reads a store and records its result (analyze): db_ itself, or
+  // on a read-only store a second connection to the same file, opened at the first call. Throws StoreError
+  // when the file cannot be written.
+  Database& recorder();
+
+  // Empty while the file this store opened is still the one at its path; otherwise says that it was deleted
+  // or replaced (what was written since went to a file no one can open) for the command to report.
+  std::string lost_file_problem() const;
 
  private:
   void apply_schema();
 
+  bool created_ = false;  // set by the open, before db_ is made: this open made the file
   Database db_;
+  std::chrono::milliseconds busy_timeout_;
+  std::optional<Database> recorder_;  // declared after db_: closed before it
+  dev_t device_ = 0;
+  ino_t inode_ = 0;
   std::mutex mutex_;
 };
+
+// The checks of a path for a results store that will be written, before anything is made there: a plain file
+// name, an existing writable directory, no directory, FIFO or device at the path, at most one hard link.
+// ResultsStore makes them too; WriterLock makes them first, so that a bad path is reported as such.
+void check_store_location(const std::string& path);
+
+// A run's JSON (canonical) less the settings that cannot change its results: runs equal in it are one run.
+std::string run_identity(const std::string& run_spec_json);
 
 // The schema's source file, SHEARSTUDY_SOURCE_DIR "/schemas/results.sql". The store does not read it: CMake
 // compiles it in. Tests read it to check the compiled-in copy against the file.

@@ -353,10 +353,10 @@ class StudyRun {
 
   int execute() {
     try {
-      // The store first: it says best what is wrong with an unusable path, and opening writes nothing.
-      store_.emplace(options_.db_path);
+      // The lock first (it checks the path as the store does): a second writer is refused before it opens.
       writer_lock_.emplace(options_.db_path);
-      study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump());
+      store_.emplace(options_.db_path);
+      study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump(), study_.runs);
     } catch (const StoreError& error) {
       fmt::print(stderr, "shearstudy: {}\n", error.what());
       return kExitUsage;
@@ -568,6 +568,7 @@ class StudyRun {
                              duration_text(wall), threads_, threads_ == 1 ? "" : "s", duration_text(run_seconds_),
                              100 * efficiency);
     }
+    if (store_error_.empty()) store_error_ = store_->lost_file_problem();
     return finish_study_summary(std::move(summary), counts, options_.db_path, stop_.load(), store_error_,
                                 "");
   }
@@ -661,13 +662,8 @@ int validate_study_command(const std::string& path) {
 }
 
 int status_command(const std::string& db_path) {
-  std::error_code error;
-  if (!std::filesystem::is_regular_file(db_path, error)) {
-    fmt::print(stderr, "shearstudy: no results store at '{}'\n", db_path);
-    return kExitUsage;
-  }
   try {
-    ResultsStore store(db_path);
+    ResultsStore store(db_path, {.read_only = true});
     const std::vector<StudyStatus> studies = store.study_status();
     if (studies.empty()) fmt::print("{}: no studies\n", db_path);
     for (const StudyStatus& study : studies) {

@@ -7,7 +7,10 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <climits>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 
 #include <fmt/format.h>
 
@@ -17,20 +20,78 @@ namespace shearstudy {
 
 namespace {
 
-// The pid the holder wrote into the lock file, or "" if it cannot be read.
-std::string holder_of(int fd) {
-  char buffer[32] = {};
+// What the holder wrote into the lock file (its pid), "" if it cannot be read.
+std::string content_of(int fd) {
+  char buffer[64] = {};
   const ssize_t n = ::pread(fd, buffer, sizeof buffer - 1, 0);
-  std::string text(buffer, n > 0 ? static_cast<std::size_t>(n) : 0);
+  return std::string(buffer, n > 0 ? static_cast<std::size_t>(n) : 0);
+}
+
+std::string holder_of(int fd) {
+  std::string text = content_of(fd);
   while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
   return text;
 }
 
+// A lock file is empty (its maker died before writing) or holds a pid and a newline.
+bool looks_like_lock_file(int fd) {
+  struct stat info {};
+  if (::fstat(fd, &info) != 0 || info.st_size > 32) return false;
+  const std::string text = content_of(fd);
+  if (text.empty()) return true;
+  if (text.back() != '\n') return false;
+  return text.find_first_not_of("0123456789") == text.size() - 1 && text.size() > 1;
+}
+
+std::string resolved(const std::string& path) {
+  char real[PATH_MAX];
+  if (::realpath(path.c_str(), real) == nullptr)
+    throw StoreError(fmt::format("cannot resolve the path of results store '{}': {}", path, std::strerror(errno)));
+  return real;
+}
+
 }  // namespace
 
-WriterLock::WriterLock(const std::string& db_path) : path_(db_path + ".lock") {
+std::string writer_lock_path(const std::string& db_path) {
+  namespace fs = std::filesystem;
+  struct stat link {};
+  if (::lstat(db_path.c_str(), &link) == 0) {
+    struct stat target {};
+    if (S_ISLNK(link.st_mode) && ::stat(db_path.c_str(), &target) != 0)
+      throw StoreError(fmt::format("results store '{}' is a symbolic link to a file that does not exist: name the "
+                                   "database file itself",
+                                   db_path));
+    return resolved(db_path) + ".lock";
+  }
+  // A new database: its directory's real path, and its name.
+  const fs::path file(db_path);
+  const std::string directory = file.parent_path().empty() ? "." : file.parent_path().string();
+  return (fs::path(resolved(directory)) / file.filename()).string() + ".lock";
+}
+
+WriterLock::WriterLock(const std::string& db_path) {
+  check_store_location(db_path);
+  path_ = writer_lock_path(db_path);
   for (;;) {
-    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    // O_NOFOLLOW: a symbolic link at the lock's name would have the holder write its pid into, and at the end
+    // remove, whatever it points to.
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0644);
+    if (fd_ < 0 && errno == EEXIST) {
+      fd_ = ::open(path_.c_str(), O_RDWR | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK);
+      if (fd_ < 0 && errno == ENOENT) continue;  // its holder removed it just now
+      if (fd_ < 0 && errno == ELOOP)
+        throw StoreError(fmt::format("the lock file '{}' of results store '{}' is a symbolic link; a lock file is "
+                                     "never opened through one: remove the link",
+                                     path_, db_path));
+      struct stat info {};
+      if (fd_ >= 0 && (::fstat(fd_, &info) != 0 || !S_ISREG(info.st_mode) || !looks_like_lock_file(fd_))) {
+        ::close(fd_);
+        fd_ = -1;
+        throw StoreError(fmt::format("'{}' is in the place of the lock file of results store '{}' and is not one "
+                                     "(a lock file holds a pid): it is left as it is; move it away",
+                                     path_, db_path));
+      }
+    }
     if (fd_ < 0)
       throw StoreError(fmt::format("cannot create the lock file '{}' of results store '{}': {}", path_, db_path,
                                    std::strerror(errno)));
@@ -46,19 +107,23 @@ WriterLock::WriterLock(const std::string& db_path) : path_(db_path + ".lock") {
       throw StoreError(fmt::format("cannot lock '{}' for results store '{}': {}", path_, db_path, std::strerror(error)));
     }
     struct stat locked {}, named {};
-    if (::fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &named) == 0 && locked.st_dev == named.st_dev &&
+    if (::fstat(fd_, &locked) == 0 && ::lstat(path_.c_str(), &named) == 0 && locked.st_dev == named.st_dev &&
         locked.st_ino == named.st_ino)
       break;
     ::close(fd_);  // the holder before us removed the file after we opened it: lock the new one
   }
   const std::string pid = std::to_string(::getpid()) + "\n";
   if (::ftruncate(fd_, 0) == 0) {
-    [[maybe_unused]] const ssize_t written = ::write(fd_, pid.data(), pid.size());
+    [[maybe_unused]] const ssize_t written = ::pwrite(fd_, pid.data(), pid.size(), 0);
   }
 }
 
 WriterLock::~WriterLock() {
-  ::unlink(path_.c_str());
+  // Only the file this lock holds: whatever took its name since is someone else's.
+  struct stat locked {}, named {};
+  if (::fstat(fd_, &locked) == 0 && ::lstat(path_.c_str(), &named) == 0 && locked.st_dev == named.st_dev &&
+      locked.st_ino == named.st_ino)
+    ::unlink(path_.c_str());
   ::close(fd_);
 }
 

@@ -499,4 +499,9 @@ group by p.study_id,
   p.diameter, p.shear_rate;
 -- END GENERATED
 
-pragma user_version = 3;
+-- What makes a file a shearstudy results store: the store refuses an SQLite file with another application_id
+-- (0x53485354, "SHST" in ASCII), and recognises the stores of versions 1-3, written before it existed
+-- (application_id 0), by their tables. Version 4 added it and changed no table.
+pragma application_id = 1397248852;
+
+pragma user_version = 4;
