@@ -472,13 +472,15 @@ struct StudyRow {
 }  // namespace
 
 int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(options.db_path, ec)) {
-    err << fmt::format("shearstudy analyze accuracy: no database \"{}\"\n", options.db_path);
-    return 1;
-  }
+  std::optional<ResultsStore> opened;
   try {
-    ResultsStore store(options.db_path);
+    opened.emplace(options.db_path, StoreOptions{.read_only = true});
+  } catch (const StoreError& e) {
+    err << fmt::format("shearstudy analyze accuracy: {}\n", e.what());
+    return 2;
+  }
+  ResultsStore& store = *opened;
+  try {
     Database& db = store.database();
     std::vector<StudyRow> studies;
     {
@@ -493,7 +495,7 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
       while (all.step()) known += (known.empty() ? "" : ", ") + all.column_text(0);
       err << fmt::format("shearstudy analyze accuracy: no study \"{}\" in {} (studies: {})\n", *options.study,
                          options.db_path, known.empty() ? "none" : known);
-      return 1;
+      return 2;
     }
 
     const auto all = load_accuracy_points(db, options.study);
@@ -583,7 +585,7 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
       row["sigmas"] = kAccuracySigmas;
       row["quantities"] = quantity_names;
       try {
-        record_analysis(db, "accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
+        record_analysis(store.recorder(), "accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
       } catch (const StoreError& e) {
         if (!warned) err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({})\n", e.what());
         warned = true;

@@ -834,23 +834,27 @@ struct StudyRow {
   std::string base;
 };
 
+// The exit statuses of docs/exit-status.md.
+constexpr int kExitOk = 0;
+constexpr int kExitFailed = 1;  // a store failure mid-work
+constexpr int kExitUsage = 2;   // bad input, nothing done
+
 // An open store and the studies to analyse, or the exit status of a failure already reported.
 struct Session {
   std::unique_ptr<ResultsStore> store;
   std::vector<StudyRow> studies;
-  int status = 0;
+  int status = kExitOk;
+  std::string command;
+  bool warned = false;  // that the analyses are not recorded
 };
 
+// The store is opened read-only: analysing never creates, migrates or converts a file; the analyses row is
+// written through ResultsStore::recorder().
 Session open_session(const AnalyzeOptions& options, std::string_view command, std::ostream& err) {
   Session s;
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(options.db_path, ec)) {
-    err << fmt::format("shearstudy analyze {}: no database \"{}\"\n", command, options.db_path);
-    s.status = 1;
-    return s;
-  }
+  s.command = std::string(command);
   try {
-    s.store = std::make_unique<ResultsStore>(options.db_path);
+    s.store = std::make_unique<ResultsStore>(options.db_path, StoreOptions{.read_only = true});
     Database& db = s.store->database();
     Statement rows = db.prepare(std::string("select id, name, base from studies") +
                                 (options.study ? " where name = ?" : "") + " order by id");
@@ -862,19 +866,26 @@ Session open_session(const AnalyzeOptions& options, std::string_view command, st
       while (all.step()) known += (known.empty() ? "" : ", ") + all.column_text(0);
       err << fmt::format("shearstudy analyze {}: no study \"{}\" in {} (studies: {})\n", command, *options.study,
                          options.db_path, known.empty() ? "none" : known);
-      s.status = 1;
+      s.status = kExitUsage;
       return s;
     }
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze {}: {}\n", command, e.what());
-    s.status = 1;
+    s.status = kExitUsage;
   }
   return s;
 }
 
-void record(Session& s, std::string_view kind, std::int64_t study_id, std::optional<std::string_view> quantity,
-            double C_t, double C_t_err, const json& result) {
-  record_analysis(s.store->database(), kind, study_id, quantity, C_t, C_t_err, result.dump());
+// Records one analysis; a store that cannot take it (read-only, busy) gets a warning once, and the analysis
+// printed stands.
+void record(Session& s, std::ostream& err, std::string_view kind, std::int64_t study_id,
+            std::optional<std::string_view> quantity, double C_t, double C_t_err, const json& result) {
+  try {
+    record_analysis(s.store->recorder(), kind, study_id, quantity, C_t, C_t_err, result.dump());
+  } catch (const StoreError& e) {
+    if (!s.warned) err << fmt::format("shearstudy analyze {}: warning: not recorded in the analyses table ({})\n", s.command, e.what());
+    s.warned = true;
+  }
 }
 
 }  // namespace
@@ -1048,6 +1059,19 @@ std::vector<GridPoint> points_of(std::span<const GridPoint> all, std::int64_t st
   return out;
 }
 
+// Whether any finished run of the points has a value of q (a quantity a study did not measure, such as
+// contact_time_number without "contact_time": true, is NULL in every run).
+bool measured(std::span<const GridPoint> points, Quantity q) {
+  return std::any_of(points.begin(), points.end(),
+                     [&](const GridPoint& p) { return !std::isnan(p.mean[static_cast<std::size_t>(q)]); });
+}
+
+std::string not_measured_text(const std::string& study, Quantity q) {
+  return fmt::format("study \"{}\" never measured {}: none of its finished runs has a value of it{}", study,
+                     quantity_name(q),
+                     q == Quantity::contact_time_number ? " (a study measures it with \"contact_time\": true)" : "");
+}
+
 }  // namespace
 
 int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
@@ -1056,13 +1080,29 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
     std::string names;
     for (const QuantityInfo& q : kQuantities) names += (names.empty() ? "" : ", ") + std::string(q.name);
     err << fmt::format("shearstudy analyze transition: unknown quantity \"{}\" (known: {})\n", options.quantity, names);
-    return 2;
+    return kExitUsage;
   }
   Session session = open_session(options, "transition", err);
   if (session.status) return session.status;
   try {
     const CrossingOptions crossing_options;
     const auto all = load_grid_points(session.store->database(), options.study);
+    // A quantity never measured has no crossings to find: that is bad input, not a result. Without --study,
+    // the studies that measured it are analysed and the others named.
+    std::vector<StudyRow> unmeasured;
+    for (const StudyRow& study : session.studies) {
+      const auto points = points_of(all, study.id);
+      if (!points.empty() && !measured(points, *quantity)) unmeasured.push_back(study);
+    }
+    if (!unmeasured.empty() && (options.study || unmeasured.size() == session.studies.size())) {
+      err << fmt::format("shearstudy analyze transition: {}\n", not_measured_text(unmeasured.front().name, *quantity));
+      return kExitUsage;
+    }
+    std::erase_if(session.studies, [&](const StudyRow& study) {
+      return std::any_of(unmeasured.begin(), unmeasured.end(), [&](const StudyRow& u) { return u.id == study.id; });
+    });
+    for (const StudyRow& study : unmeasured)
+      if (!options.json) out << fmt::format("{} (left out)\n\n", not_measured_text(study.name, *quantity));
     json document{{"analysis", "transition"},
                   {"quantity", options.quantity},
                   {"resamples", crossing_options.resamples},
@@ -1086,15 +1126,15 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
       json row = section;
       row["analysis"] = "transition";
       row["quantity"] = options.quantity;
-      record(session, "transition", study.id, options.quantity, C_t, C_t_err, row);
+      record(session, err, "transition", study.id, options.quantity, C_t, C_t_err, row);
       document["studies"].push_back(std::move(section));
     }
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze transition: {}\n", e.what());
-    return 1;
+    return kExitFailed;
   }
-  return 0;
+  return kExitOk;
 }
 
 int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
@@ -1151,15 +1191,15 @@ int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out
       if (!options.json) out << "\n";
       json row = section;
       row["analysis"] = "sensitivity";
-      record(session, "sensitivity", study.id, std::nullopt, kNaN, kNaN, row);
+      record(session, err, "sensitivity", study.id, std::nullopt, kNaN, kNaN, row);
       document["studies"].push_back(std::move(section));
     }
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze sensitivity: {}\n", e.what());
-    return 1;
+    return kExitFailed;
   }
-  return 0;
+  return kExitOk;
 }
 
 int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
@@ -1206,15 +1246,15 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
       json row = section;
       row["analysis"] = "balance";
       row["sigmas"] = kBalanceSigmas;
-      record(session, "balance", study.id, std::nullopt, kNaN, kNaN, row);
+      record(session, err, "balance", study.id, std::nullopt, kNaN, kNaN, row);
       document["studies"].push_back(std::move(section));
     }
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze balance: {}\n", e.what());
-    return 1;
+    return kExitFailed;
   }
-  return 0;
+  return kExitOk;
 }
 
 int analyze_transition_command(const AnalyzeOptions& options) {

@@ -352,9 +352,11 @@ std::vector<RunBalance> load_run_balances(Database& db, const std::optional<std:
 
 // ---------------------------------------------------------------------------------------------------------
 // The commands behind `shearstudy analyze transition|sensitivity|balance`. Each prints a table (or one JSON
-// document with --json) and writes one row per analysed study into `analyses` if that table exists (a
-// warning on stderr otherwise). Exit status: 0 done (flagged runs included), 1 a database or study that cannot
-// be read, 2 an unknown quantity. The database must exist: the commands never create one.
+// document with --json) and writes one row per analysed study into `analyses` (a warning on stderr when the
+// store cannot take it, e.g. a read-only file). The store is opened read-only: it must exist, and is never
+// created, migrated or converted. Exit status (docs/exit-status.md): 0 done (flagged runs included); 1 a
+// store failure mid-work; 2 bad input, nothing analysed: no store, not a results store, damaged, an unknown
+// study or quantity, a quantity the study never measured.
 struct AnalyzeOptions {
   std::string db_path;
   std::optional<std::string> study;

@@ -1,5 +1,6 @@
 // The shearstudy command line: one subcommand per job. Parsing lives here; the work lives in engine/.
-// Bad arguments give one line naming the flag and exit status 2.
+// Bad arguments give one line naming the flag and exit status 2; every command keeps the exit statuses of
+// docs/exit-status.md, which kExitStatusHelp repeats under --help.
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -77,6 +78,29 @@ CLI::Validator unsigned_64() {
       "an integer in [0, 2^64)");
 }
 
+// A study name given on the command line: "" would otherwise read as "no --study" (every study).
+CLI::Validator study_name() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string { return text.empty() ? "expected a study name, got an empty one" : ""; },
+      "NAME");
+}
+
+CLI::Validator non_empty_path() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string { return text.empty() ? "expected a file name, got an empty one" : ""; },
+      "FILE");
+}
+
+// The exit statuses of every command (docs/exit-status.md).
+constexpr const char* kExitStatusHelp =
+    "Exit status (every command; docs/exit-status.md):\n"
+    "  0    success (refine: the target was met)\n"
+    "  1    work was done and some of it failed: a run failed, the results store failed mid-work, or refine\n"
+    "       did not meet its target\n"
+    "  2    bad input, nothing done: bad arguments, an invalid or unreadable study file, an unusable,\n"
+    "       foreign, damaged or missing database, a changed study, another writer at work\n"
+    "  130  interrupted (SIGINT or SIGTERM): running runs were checkpointed; the same command continues";
+
 const char* end_name(RunEnd end) {
   switch (end) {
     case RunEnd::converged: return "converged";
@@ -147,6 +171,7 @@ int main(int argc, char** argv) {
   using namespace shearstudy;
   CLI::App app{"shearstudy: parameter studies of granular shear flow with DEM"};
   app.require_subcommand(1);
+  app.footer(kExitStatusHelp);  // before the subcommands are added: they copy it
 
   SimulateOptions sim_options;
   std::uint64_t seed = 1;
@@ -176,7 +201,7 @@ int main(int argc, char** argv) {
   RunCommandOptions run_options;
   CLI::App* run = app.add_subcommand("run", "run a study file into a results database (resumes where it stopped)");
   run->add_option("study", run_options.study_path, "study file (JSON)")->required();
-  run->add_option("--db", run_options.db_path, "results database (SQLite)");
+  run->add_option("--db", run_options.db_path, "results database (SQLite)")->check(non_empty_path());
   run->add_option("--threads", run_options.threads, "simulations at once (default: all cores)")
       ->check(integer_in(1, 4096));
   run->add_flag("--yes", run_options.yes, "run studies of more than 10,000 runs");
@@ -188,7 +213,7 @@ int main(int argc, char** argv) {
 
   std::string status_db = "results.sqlite";
   CLI::App* status = app.add_subcommand("status", "what a results database holds: runs by status, cost left, failures");
-  status->add_option("--db", status_db, "results database (SQLite)");
+  status->add_option("--db", status_db, "results database (SQLite)")->check(non_empty_path());
 
   AnalyzeOptions analyze_options;
   std::string analyze_study;
@@ -196,8 +221,9 @@ int main(int argc, char** argv) {
   analyze->require_subcommand(1);
   auto add_analysis = [&](const char* name, const char* what, bool has_quantity) {
     CLI::App* sub = analyze->add_subcommand(name, what);
-    sub->add_option("--db", analyze_options.db_path, "results database (SQLite)")->required();
-    sub->add_option("--study", analyze_study, "study name (default: every study in the database)");
+    sub->add_option("--db", analyze_options.db_path, "results database (SQLite)")->required()->check(non_empty_path());
+    sub->add_option("--study", analyze_study, "study name (default: every study in the database)")
+        ->check(study_name());
     if (has_quantity) sub->add_option("--quantity", analyze_options.quantity, "quantity whose curves cross (default P)");
     sub->add_flag("--json", analyze_options.json, "print JSON");
     return sub;
@@ -211,8 +237,10 @@ int main(int argc, char** argv) {
   std::string refine_study_out;
   CLI::App* refine = app.add_subcommand(
       "refine", "add C points where the transition is least certain, run them, repeat until C_t's error is small");
-  refine->add_option("--db", refine_options.db_path, "results database (SQLite) holding the study")->required();
-  refine->add_option("--study", refine_options.study, "study name")->required();
+  refine->add_option("--db", refine_options.db_path, "results database (SQLite) holding the study")
+      ->required()
+      ->check(non_empty_path());
+  refine->add_option("--study", refine_options.study, "study name")->required()->check(study_name());
   refine->add_option("--target", refine_options.target, "stop once C_t's error is at most this (default 0.005)")
       ->check(positive_number());
   refine->add_option("--budget", refine_options.budget_runs, "new runs at most, over all rounds (default 40)")
@@ -227,8 +255,11 @@ int main(int argc, char** argv) {
   refine->add_option("--quantity", refine_options.quantity, "quantity whose curves cross (default P)");
   refine->add_option("--threads", refine_options.threads, "simulations at once (default: all cores)")
       ->check(integer_in(1, 4096));
-  refine->add_option("--study-out", refine_study_out,
-                     "where the grown study file is written (default: DB-STEM.STUDY.refined.json beside the database)");
+  CLI::Option* study_out = refine->add_option(
+      "--study-out", refine_study_out,
+      "where the grown study file is written (default: DB-STEM.STUDY.refined.json beside the database); an "
+      "existing file is replaced only if it holds the study's stored definition");
+  study_out->check(non_empty_path());
   refine->add_flag("--quiet", refine_options.quiet, "print only each round's summary");
 
   SnapshotOptions snapshot_options;
@@ -293,13 +324,13 @@ int main(int argc, char** argv) {
   if (run->parsed()) return run_study_command(run_options);
 #endif
   if (refine->parsed()) {
-    if (!refine_study_out.empty()) refine_options.study_out = refine_study_out;
+    if (study_out->count() > 0) refine_options.study_out = refine_study_out;
     return refine_command(refine_options);
   }
   if (validate->parsed()) return validate_study_command(validate_path);
   if (status->parsed()) return status_command(status_db);
   if (analyze->parsed()) {
-    if (!analyze_study.empty()) analyze_options.study = analyze_study;
+    if (!analyze_study.empty()) analyze_options.study = analyze_study;  // "" is refused by study_name()
     if (transition->parsed()) return analyze_transition_command(analyze_options);
     if (sensitivity->parsed()) return analyze_sensitivity_command(analyze_options);
     if (balance->parsed()) return analyze_balance_command(analyze_options);

@@ -4,7 +4,13 @@
 // study file (written before each round) reproduces the whole study.
 #include "engine/refine.h"
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -17,6 +23,7 @@
 
 #include "engine/store.h"
 #include "engine/study.h"
+#include "engine/writer_lock.h"
 
 namespace shearstudy {
 
@@ -151,17 +158,80 @@ std::string default_study_out(const RefineOptions& options) {
   return (db.parent_path() / fmt::format("{}.{}.refined.json", db.stem().string(), options.study)).string();
 }
 
-void write_atomically(const std::string& path, const std::string& text) {
-  const std::string temporary = path + ".tmp";
-  {
-    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.close();
-    if (!out) throw std::runtime_error(fmt::format("cannot write {}", temporary));
+bool same_file(const struct stat& a, const std::string& path) {
+  struct stat b {};
+  return ::stat(path.c_str(), &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino;
+}
+
+// Why refine may not write the grown study file at `path`, or "" if it may. refine never writes over a file
+// it did not write: an existing file is replaced only if it holds exactly the study's stored definition (what
+// refine wrote in an earlier round or run, or the study file last run), so that nothing is lost that the
+// database does not hold; never the database, its journal or its lock, never through a symbolic link.
+std::string study_out_problem(const std::string& path, const std::string& db_path, const json& stored_spec) {
+  namespace fs = std::filesystem;
+  if (path.empty()) return "--study-out is empty: name the file to write the grown study to";
+  std::vector<std::string> own_files;
+  for (const char* suffix : {"", "-wal", "-shm", "-journal"}) own_files.push_back(db_path + suffix);
+  try {
+    own_files.push_back(writer_lock_path(db_path));
+  } catch (const StoreError&) {
   }
+  struct stat info {};
+  if (::lstat(path.c_str(), &info) == 0) {
+    if (S_ISLNK(info.st_mode))
+      return fmt::format("--study-out '{}' is a symbolic link: refine writes its study file only to a plain path",
+                         path);
+    if (S_ISDIR(info.st_mode)) return fmt::format("--study-out '{}' is a directory: name a file", path);
+    if (!S_ISREG(info.st_mode)) return fmt::format("--study-out '{}' is not a regular file", path);
+    for (const std::string& own : own_files)
+      if (same_file(info, own))
+        return fmt::format("--study-out '{}' is the results database '{}' or its journal or lock: name another file",
+                           path, db_path);
+    const StudyParseResult existing = load_study_file(path);
+    if (!existing.study || existing.study->spec != stored_spec)
+      return fmt::format("--study-out '{}' exists and is not the stored definition of study \"{}\": refine replaces "
+                         "only a study file that holds what the database holds; move it away or choose another "
+                         "--study-out",
+                         path, stored_spec.value("name", ""));
+    return {};
+  }
+  if (errno != ENOENT) return fmt::format("--study-out '{}': {}", path, std::strerror(errno));
+  // A name that does not exist yet may still be one the database's journal or lock takes later.
   std::error_code ec;
-  std::filesystem::rename(temporary, path, ec);
-  if (ec) throw std::runtime_error(fmt::format("cannot write {}: {}", path, ec.message()));
+  const fs::path target = fs::weakly_canonical(fs::absolute(path), ec);
+  for (const std::string& own : own_files)
+    if (!ec && target == fs::weakly_canonical(fs::absolute(own), ec))
+      return fmt::format("--study-out '{}' is a name the results database '{}' uses for its journal or lock: name "
+                         "another file",
+                         path, db_path);
+  const fs::path directory = fs::path(path).parent_path().empty() ? fs::path(".") : fs::path(path).parent_path();
+  if (!fs::is_directory(directory, ec))
+    return fmt::format("--study-out '{}': directory '{}' does not exist", path, directory.string());
+  return {};
+}
+
+// Writes the file through a temporary of its own (O_EXCL, in the same directory) renamed into place, so that a
+// reader never sees half a file and a failure leaves nothing behind.
+void write_atomically(const std::string& path, const std::string& text) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path directory = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+  std::string temporary = (directory / fmt::format(".{}.XXXXXX", target.filename().string())).string();
+  const int fd = ::mkstemp(temporary.data());
+  if (fd < 0) throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(errno)));
+  bool ok = ::fchmod(fd, 0644) == 0;
+  for (std::size_t done = 0; ok && done < text.size();) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    ok = n > 0;
+    if (ok) done += static_cast<std::size_t>(n);
+  }
+  const int error = errno;
+  ok = ::close(fd) == 0 && ok;
+  if (ok && ::rename(temporary.c_str(), path.c_str()) == 0) return;
+  const int rename_error = ok ? errno : error;
+  ::unlink(temporary.c_str());
+  throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(rename_error)));
 }
 
 std::string bad_option(const RefineOptions& o) {
@@ -204,11 +274,6 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
     fmt::print(stderr, "shearstudy refine: unknown quantity \"{}\" for --quantity\n", options.quantity);
     return kExitUsage;
   }
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(options.db_path, ec)) {
-    fmt::print(stderr, "shearstudy refine: no database \"{}\" (run the study first)\n", options.db_path);
-    return kExitUsage;
-  }
   const std::string study_out = options.study_out.value_or(default_study_out(options));
   int budget = options.budget_runs;
   bool failures = false;
@@ -219,14 +284,34 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
     std::optional<StudyFile> study;
     std::optional<json> grid;
     std::vector<RefinePoint> points;
+    // Read-only: the analysis part of refine never creates, migrates or converts a file.
+    std::optional<ResultsStore> opened;
     try {
-      ResultsStore store(options.db_path);
+      opened.emplace(options.db_path, StoreOptions{.read_only = true});
+    } catch (const StoreError& e) {
+      fmt::print(stderr, "shearstudy refine: {}\n", e.what());
+      return kExitUsage;
+    }
+    try {
+      ResultsStore& store = *opened;
       study = stored_study(store.database(), options.study);
       if (!study) {
         fmt::print(stderr, "shearstudy refine: no study \"{}\" in {}\n", options.study, options.db_path);
         return kExitUsage;
       }
+      if (const std::string problem = study_out_problem(study_out, options.db_path, study->spec); !problem.empty()) {
+        fmt::print(stderr, "shearstudy refine: {}\n", problem);
+        return kExitUsage;
+      }
       const auto all = load_grid_points(store.database(), options.study);
+      if (!all.empty() && std::all_of(all.begin(), all.end(), [&](const GridPoint& p) {
+            return std::isnan(p.mean[static_cast<std::size_t>(*quantity)]);
+          })) {
+        fmt::print(stderr, "shearstudy refine: study \"{}\" never measured {}: none of its finished runs has a value "
+                   "of it, so its curves have no crossing to refine toward\n",
+                   options.study, options.quantity);
+        return kExitUsage;
+      }
       const auto families = analyze_transition(all, *quantity);
       if (families.empty()) {
         fmt::print(stderr, "shearstudy refine: study \"{}\" has no C x K* grid with two or more K* values\n",
@@ -235,6 +320,13 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
       }
       family = families.front();
       const TransitionEstimate& t = family->transition;
+      if (!std::isfinite(t.C_t)) {
+        // New points need a C_t to close in on; runs toward "nan" would be spent on nothing.
+        fmt::print(stderr, "shearstudy refine: study \"{}\" has no C_t of {} to refine toward (no crossing of its "
+                   "K* curves is reproduced by enough resamples): widen its C range or lengthen its runs first\n",
+                   options.study, options.quantity);
+        return round == 1 ? kExitUsage : kExitNotMet;
+      }
       if (!options.quiet || round == 1)
         fmt::print("refine \"{}\" round {}: {} points over C = {:g} .. {:g}; C_t = {:.4f} +- {:.2g} (statistical "
                    "{:.2g}, model {:.2g}, Birge ratio {:.3g}); target {:g}\n",
@@ -287,10 +379,12 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
     json grown = study->spec;
     grown["grids"].push_back(*grid);
     try {
+      // Under the writer lock: a refine that another `run` would refuse writes no study file either.
+      WriterLock lock(options.db_path);
       write_atomically(study_out, grown.dump(2) + "\n");
     } catch (const std::exception& e) {
       fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return kExitUsage;
+      return round == 1 ? kExitUsage : kExitNotMet;
     }
     fmt::print("  running {} new runs (study file {})\n", static_cast<int>(points.size()) *
                                                                static_cast<int>(family->kstars.size()) * study->replicas,

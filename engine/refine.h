@@ -25,7 +25,8 @@ struct RefineOptions {
   int threads = 0;              // as `run --threads`; 0: every core
   bool quiet = false;
   // Where the grown study file is written before each round (it reproduces the study with `shearstudy run`).
-  // Default: next to the database, "<db stem>.<study>.refined.json".
+  // Default: next to the database, "<db stem>.<study>.refined.json". An existing file there is replaced only
+  // if it holds the study's stored definition; never the database or its lock.
   std::optional<std::string> study_out;
 };
 
@@ -45,9 +46,11 @@ struct RefinePoint {
 // min_spacing from both ends is skipped. The list is empty when nothing is left to refine.
 std::vector<RefinePoint> propose_refinement(const TransitionFamily& family, const RefineOptions& options);
 
-// Exit statuses: 0 the target was met; 1 it was not (budget or rounds spent, nothing left to refine, the
-// crossings disagreeing beyond what refinement can narrow, or failed runs); 2 bad input (no database, unknown
-// study or quantity, a study without a C x K* family, a bad option); 130 interrupted.
+// Exit statuses (docs/exit-status.md): 0 the target was met; 1 work was done and did not meet it (budget or
+// rounds spent, nothing left to refine, the crossings disagreeing beyond what refinement can narrow, failed
+// runs, a store failure mid-work); 2 bad input, nothing run (no or unusable database, unknown study or quantity,
+// a quantity the study never measured, no C_t to refine toward, a study without a C x K* family, a --study-out
+// refine may not write, another writer at work, a bad option); 130 interrupted.
 int refine_command(const RefineOptions& options);
 // The same with the study runner's test hooks (a stand-in simulation).
 int refine_command(const RefineOptions& options, const StudyRunHooks& hooks);

@@ -418,10 +418,10 @@ TEST_F(AccuracyDatabase, CommandPrintsTheTablesAndRecordsTheAnalysisOrWarns) {
 
 TEST_F(AccuracyDatabase, RefusesMissingDatabaseAndStudy) {
   std::ostringstream out, err;
-  EXPECT_EQ(analyze_accuracy_command(options(), out, err), 1);
+  EXPECT_EQ(analyze_accuracy_command(options(), out, err), 2);
   EXPECT_FALSE(fs::exists(db_path()));
   build();
-  EXPECT_EQ(analyze_accuracy_command(options("nonesuch"), out, err), 1);
+  EXPECT_EQ(analyze_accuracy_command(options("nonesuch"), out, err), 2);
   EXPECT_NE(err.str().find("synthetic-accuracy"), std::string::npos);
 }
 

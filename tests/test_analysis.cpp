@@ -711,10 +711,10 @@ TEST_F(AnalysisDatabase, TablesNameTheResults) {
 
 TEST_F(AnalysisDatabase, RefusesMissingDatabaseStudyAndQuantity) {
   std::ostringstream out, err;
-  EXPECT_EQ(analyze_sensitivity_command(options(), out, err), 1);
+  EXPECT_EQ(analyze_sensitivity_command(options(), out, err), 2);
   EXPECT_FALSE(fs::exists(db_path()));  // never created by an analysis
   build();
-  EXPECT_EQ(analyze_transition_command(options("nonesuch"), out, err), 1);
+  EXPECT_EQ(analyze_transition_command(options("nonesuch"), out, err), 2);
   EXPECT_NE(err.str().find("synthetic"), std::string::npos);  // names the studies there are
   EXPECT_EQ(analyze_transition_command(options(std::nullopt, "pressure"), out, err), 2);
 }

@@ -284,7 +284,7 @@ TEST_F(Refine, RefusesAMissingDatabaseAnUnknownStudyAndBadOptionsWithoutWriting)
   o.quantity = "pressure";
   EXPECT_EQ(refine_command(o), 2);
   const std::string errors = testing::internal::GetCapturedStderr();
-  EXPECT_NE(errors.find("no database"), std::string::npos) << errors;
+  EXPECT_NE(errors.find("no results store"), std::string::npos) << errors;
   EXPECT_NE(errors.find("no study \"nonesuch\""), std::string::npos) << errors;
   EXPECT_NE(errors.find("--target"), std::string::npos) << errors;
   EXPECT_NE(errors.find("--quantity"), std::string::npos) << errors;
