@@ -163,8 +163,10 @@ void Database::close() {
   if (!db_) return;
   sqlite3_close_v2(db_);
   db_ = nullptr;
-  if (mode_ != OpenMode::read_only || (had_wal_ && had_shm_)) return;
-  if ((had_wal_ || !file_exists(path_ + "-wal")) && (had_shm_ || !file_exists(path_ + "-shm"))) return;
+  // A -wal that was there before is someone's (a writer at work, or one that died): left alone, and with it
+  // a -shm this reader may have added.
+  if (mode_ != OpenMode::read_only || had_wal_) return;
+  if (!file_exists(path_ + "-wal") && (had_shm_ || !file_exists(path_ + "-shm"))) return;
   // This reader made the -wal and -shm files and cannot remove them (a reader cannot checkpoint). The last
   // connection that can write removes them as it closes, and SQLite's locks tell it whether it is the last:
   // if a writer has started meanwhile, it keeps them.
@@ -436,7 +438,10 @@ StoreIdentity identify(Database& db, bool was_empty = false) {
                                    db.path(), why);
     return identity;
   };
+  const bool our_tables = std::all_of(kLegacyTables.begin(), kLegacyTables.end(),
+                                      [&](std::string_view table) { return table_exists(db, table); });
   if (application_id == our_application_id()) {
+    if (!our_tables) return refuse("it carries a results store's application_id but not its tables");
     identity.kind = StoreIdentity::Kind::ours;
     return identity;
   }
@@ -445,8 +450,6 @@ StoreIdentity identify(Database& db, bool was_empty = false) {
                               our_application_id()));
   if (objects == 0)
     return refuse(identity.version == 0 ? "it has no tables and no schema version" : "it has no tables");
-  const bool our_tables = std::all_of(kLegacyTables.begin(), kLegacyTables.end(),
-                                      [&](std::string_view table) { return table_exists(db, table); });
   if (!our_tables) return refuse(identity.version == 0 ? "it has tables and no schema version" : "its tables are not a results store's");
   if (identity.version < 1 || identity.version >= kApplicationIdVersion)
     return refuse(fmt::format("it has the tables of one, schema version {} and no application_id", identity.version));
@@ -475,6 +478,13 @@ void check_store_name(const std::string& path) {
   // SQLite would take it for a private database that vanishes at exit, with every result in it.
   if (path == ":memory:")
     throw StoreError("results store ':memory:' would vanish when the program ends: name a database file");
+  // A name that prints on more than one line (or moves the cursor) would garble every message naming it.
+  if (const auto control = std::find_if(path.begin(), path.end(),
+                                        [](unsigned char ch) { return std::iscntrl(ch) != 0; });
+      control != path.end())
+    throw StoreError(fmt::format("the results store name has a control character (byte {:#04x} at position {}): "
+                                 "name a database file whose name prints on one line",
+                                 static_cast<unsigned char>(*control), control - path.begin()));
   // With URI names enabled in the SQLite build, "file:x?mode=memory" would be a memory database too.
   std::string head = path.substr(0, 5);
   for (char& ch : head) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));

@@ -54,6 +54,7 @@ struct ProcessResult {
 struct ProcessLimits {
   unsigned alarm_s = 60;                 // SIGALRM ends a command that would hang or start a long job by mistake
   rlim_t address_space = RLIM_INFINITY;  // RLIMIT_AS: a command that would read without bound fails instead
+  rlim_t file_size = RLIM_INFINITY;      // RLIMIT_FSIZE (ulimit -f): a write that crosses it fails
   std::optional<uid_t> user{};           // run as this user (and its group of the same number); root only
 };
 
@@ -81,6 +82,10 @@ inline ProcessResult run_binary(const std::vector<std::string>& args, const fs::
     if (limits.address_space != RLIM_INFINITY) {
       const struct rlimit limit {limits.address_space, limits.address_space};
       if (::setrlimit(RLIMIT_AS, &limit) != 0) ::_exit(126);
+    }
+    if (limits.file_size != RLIM_INFINITY) {
+      const struct rlimit limit {limits.file_size, limits.file_size};
+      if (::setrlimit(RLIMIT_FSIZE, &limit) != 0) ::_exit(126);
     }
     if (limits.user) {
       const gid_t group = static_cast<gid_t>(*limits.user);

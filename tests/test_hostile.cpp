@@ -310,6 +310,25 @@ TEST_F(Hostile, StudyWhoseDatabaseIsDeletedOrReplacedMeanwhileSaysSoAndFails) {
   }
 }
 
+TEST_F(Hostile, DbNameThatPrintsOnMoreThanOneLineIsRefused) {
+  const auto before = state();
+  for (const std::string db : {"two\nlines.sqlite", "clear\033[2J.sqlite", "tab\t.sqlite"}) {
+    expect_refusal(shearstudy({"run", kTiny.string(), "--db", db}), {"control character"});
+    expect_refusal(shearstudy({"status", "--db", db}), {"control character"});
+  }
+  EXPECT_UNCHANGED(before);
+}
+
+TEST_F(Hostile, StoreThatCannotBeCreatedLeavesNothingBehind) {
+  const auto before = state();
+  // 48 KiB: the messages fit, the store's schema does not.
+  const ProcessResult result = shearstudy({"run", kTiny.string(), "--db", "results.sqlite", "--quiet"},
+                                          {.file_size = rlim_t{48} << 10});
+  EXPECT_EQ(result.status, 2) << result.err;
+  EXPECT_NE(result.err.find("file size limit"), std::string::npos) << result.err;
+  EXPECT_UNCHANGED(before);
+}
+
 // ---------------------------------------------------------------------------------------------------------
 // Study files that are not files
 
@@ -385,6 +404,28 @@ TEST_F(Hostile, SqliteFileOfAnotherApplicationIsRefused) {
   expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}), {"results.sqlite", "application_id"});
   expect_refusal(shearstudy({"status", "--db", "results.sqlite"}), {"results.sqlite", "application_id"});
   EXPECT_UNCHANGED(before);
+}
+
+TEST_F(Hostile, FileWithOurApplicationIdButNotOurTablesIsRefused) {
+  const fs::path db = at("results.sqlite");
+  sql(db, "create table notes (text)");
+  sql(db, "pragma application_id = 1397248852");
+  sql(db, "pragma user_version = 3");
+  const auto before = state();
+  expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}), {"results.sqlite", "not its tables"});
+  expect_refusal(shearstudy({"status", "--db", "results.sqlite"}), {"results.sqlite", "not its tables"});
+  EXPECT_UNCHANGED(before);
+}
+
+TEST_F(Hostile, ReaderLeavesAWalFileItDidNotMakeAsItWas) {
+  const fs::path db = store();
+  const std::string junk(5000, '\x5a');  // a -wal of a writer that died, or any file under that name
+  write_file(at("results.sqlite-wal"), junk);
+  const std::string bytes = read_file(db);
+  const ProcessResult status = shearstudy({"status", "--db", "results.sqlite"});
+  EXPECT_EQ(status.status, 0) << status.err;
+  EXPECT_EQ(read_file(at("results.sqlite-wal")), junk);
+  EXPECT_EQ(read_file(db), bytes);
 }
 
 TEST_F(Hostile, StoreOfAnEarlierVersionIsReadAsItIsAndAdoptedOnceByARun) {
