@@ -32,6 +32,8 @@
 
 #include <fmt/format.h>
 
+#include "sim/packing.h"
+
 namespace shearstudy {
 namespace {
 
@@ -734,12 +736,7 @@ StudyParseResult load_study_file(const std::string& path) {
   return parse_study(document);
 }
 
-double estimated_particle_count(const SceneParams& scene) {
-  const double w = scene.polydispersity;
-  const double mean_d3 = 1.0 + w * w / 4.0;  // <d^3> for d uniform in [1 - w/2, 1 + w/2]
-  const double volume = scene.box[0] * scene.box[1] * scene.box[2];
-  return scene.volume_fraction * volume / (std::numbers::pi / 6.0 * mean_d3);
-}
+double estimated_particle_count(const SceneParams& scene) { return static_cast<double>(particle_count(scene)); }
 
 double estimated_cost(const RunSpec& run) {
   return estimated_particle_count(run.scene) * steps_per_unit_strain(run.scene) * run.steady.max_strain;

@@ -65,8 +65,7 @@ StudyParseResult load_study_file(const std::string& path);
 const std::vector<std::string>& study_base_keys();
 const std::vector<std::string>& study_grid_keys();
 
-// N = C V / (pi/6 <d^3>) with <d^3> = 1 + w^2/4 for diameters uniform in [1 - w/2, 1 + w/2] (units of D).
-// The packer's N is an integer near this.
+// The packer's N for the scene (sim/packing.h).
 double estimated_particle_count(const SceneParams& scene);
 // Relative cost of a run in particle-steps: estimated_particle_count * steps_per_unit_strain * max_strain.
 // An upper bound (a run may converge before max_strain; packing and sampling are not counted), used to order
@@ -74,7 +73,7 @@ double estimated_particle_count(const SceneParams& scene);
 double estimated_cost(const RunSpec& run);
 
 // One line naming a run: "C=0.6 K*=1e4 e=0.7 mu=0.5 n_dt=50 box=10 seed=1", followed by any other setting
-// that differs from the RunSpec default (by its study key, e.g. "polydispersity=0.3"), and "replica=r" if r > 0.
+// that differs from the RunSpec default (by its study key, e.g. "max_strain=50"), and "replica=r" if r > 0.
 std::string describe_run(const RunSpec& run);
 
 // Sets one parameter of a run from a value written as in a study file, checked by the same rules (kind and

@@ -44,11 +44,15 @@ std::string short_number(double v) {
 
 std::string duration_text(double seconds) {
   if (!std::isfinite(seconds) || seconds < 0) return "?";
-  const auto s = static_cast<long long>(std::llround(seconds));
-  if (s < 60) return fmt::format("{}s", s);
-  if (s < 3600) return fmt::format("{}m{:02}s", s / 60, s % 60);
-  if (s < 86400 * 2) return fmt::format("{}h{:02}m", s / 3600, (s % 3600) / 60);
-  return fmt::format("{:.1f} days", seconds / 86400.0);
+  if (seconds < 86400 * 2) {
+    const auto s = static_cast<long long>(std::llround(seconds));
+    if (s < 60) return fmt::format("{}s", s);
+    if (s < 3600) return fmt::format("{}m{:02}s", s / 60, s % 60);
+    return fmt::format("{}h{:02}m", s / 3600, (s % 3600) / 60);
+  }
+  const double days = seconds / 86400.0;
+  if (days < 730) return fmt::format("{:.1f} days", days);
+  return short_number(days / 365.25) + " years";
 }
 
 std::string timestamp() {

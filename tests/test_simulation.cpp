@@ -200,9 +200,10 @@ TEST(NeighborList, KeepsFindingEveryContactWhileShearing) {
 TEST(ShearFlow, MeanVelocityProfileHasTheImposedSlope) {
   Simulation sim(small_reference_scene());
   sim.advance(2 * sim.steps_per_unit_strain());
-  // Least-squares slope of the lab-frame u_x = u'_x + gammadot y against y, over many snapshots.
+  // Least-squares slope of the lab-frame u_x = u'_x + gammadot y against y, over snapshots spanning strain 16:
+  // in a 6 D box the mean profile of a 4-strain window still wanders by several percent.
   double sy = 0, su = 0, syy = 0, syu = 0, n = 0;
-  for (int k = 0; k < 40; ++k) {
+  for (int k = 0; k < 160; ++k) {
     sim.advance(sim.steps_per_unit_strain() / 10);
     const Particles& p = sim.particles();
     for (std::size_t i = 0; i < p.size(); ++i) {

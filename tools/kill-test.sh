@@ -73,7 +73,7 @@ fi
 # fails without one. A checkpoint's strain must never go back across a restart (a run started again from its
 # packing would, unless it got past its old checkpoint before the next kill).
 RANDOM=$seed
-interval_ms=$(q "$work/reference.sqlite" 'select cast(round(max(checkpoint_interval) * 1000) as integer) from runs')
+interval_ms=$(q "$work/reference.sqlite" 'select cast(round(max(checkpoint_interval_s) * 1000) as integer) from runs')
 (( interval_ms > 0 )) || interval_ms=1
 now_utc() { sqlite3 :memory: "select strftime('%Y-%m-%dT%H:%M:%fZ', 'now')"; }  # the clock the store stamps with
 db=$work/killed.sqlite
