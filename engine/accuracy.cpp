@@ -18,6 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/run_spec.h"
+#include "engine/study_text.h"
 
 
 namespace shearstudy {
@@ -302,10 +303,6 @@ namespace {
 // NaN as JSON null (nlohmann would write null for NaN anyway; this keeps the intent visible).
 json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 
-std::string num(double x, int digits = 4) {
-  if (std::isnan(x)) return "-";
-  return fmt::format("{:.{}g}", x, digits);
-}
 
 std::string percent(double x, int decimals = 2) {
   if (std::isnan(x)) return "-";
@@ -314,16 +311,9 @@ std::string percent(double x, int decimals = 2) {
 
 std::string tolerance_text(double tolerance) { return fmt::format("{:g}%", 100.0 * tolerance); }
 
-// K* = 1e4 rather than 10000: powers of ten from 1e3 on in exponent form.
-std::string compact(double x) {
-  const double exponent = std::round(std::log10(std::abs(x)));
-  if (x > 0.0 && exponent >= 3.0 && x == std::pow(10.0, exponent)) return fmt::format("1e{:g}", exponent);
-  return fmt::format("{:g}", x);
-}
-
 // "C = 0.6, K* = 1e4, e = 0.7, mu = 0.5" and every other physical parameter off its RunSpec default.
 std::string describe_state(const RunSpec& state) {
-  std::string out = fmt::format("C = {:g}, K* = {}, e = {:g}, mu = {:g}", state.scene.volume_fraction, compact(state.scene.kstar),
+  std::string out = fmt::format("C = {:g}, K* = {}, e = {:g}, mu = {:g}", state.scene.volume_fraction, compact_number(state.scene.kstar),
                                 state.scene.restitution, state.scene.friction);
   const RunSpec defaults = RunSpec{};
   for (const PointParameter& p : point_parameters()) {
@@ -432,8 +422,8 @@ void print_series(std::ostream& out, const AccuracySeries& s, std::span<const Ac
     const double fraction =
         reference.cost.particle_steps > 0.0 ? r.cost.particle_steps / reference.cost.particle_steps : kNaN;
     out << fmt::format("  {:>10} {:>5} {:>8} {:>9} {:>8} {:>9}", setting_text(points[r.point].point.params, *setting),
-                       runs, num(r.cost.strain, 4), num(r.cost.particle_steps, 2), num(fraction, 3),
-                       num(r.cost.wall_s, 4));
+                       runs, table_number(r.cost.strain, 4), table_number(r.cost.particle_steps, 2), table_number(fraction, 3),
+                       table_number(r.cost.wall_s, 4));
     for (std::size_t q = 0; q < kAccuracyQuantityCount; ++q) {
       // The reference row shows its own relative error bars: what every deviation is measured against.
       const std::string cell =
@@ -448,7 +438,7 @@ void print_series(std::ostream& out, const AccuracySeries& s, std::span<const Ac
       const AccuracyRow& r = s.rows[*rec.row];
       out << fmt::format("  within {}: {} = {} ({} of the reference's particle-steps; {} s, {} of its wall time)\n",
                          tolerance_text(rec.tolerance), s.setting, setting_text(points[r.point].point.params, *setting),
-                         num(rec.cost_fraction, 2), num(r.cost.wall_s, 3), num(rec.wall_fraction, 2));
+                         table_number(rec.cost_fraction, 2), table_number(r.cost.wall_s, 3), table_number(rec.wall_fraction, 2));
       continue;
     }
     // Why not: the smallest bound any cheaper setting reached.

@@ -20,6 +20,7 @@
 
 #include "engine/run_spec.h"
 #include "engine/study.h"
+#include "engine/study_text.h"
 #include "sim/random.h"
 
 #ifndef SHEARSTUDY_VERSION
@@ -893,13 +894,8 @@ void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
 
 namespace {
 
-// A number for the tables: "-" for NaN, so that missing values stand out from small ones.
-std::string num(double x, int digits = 4) {
-  if (std::isnan(x)) return "-";
-  return fmt::format("{:.{}g}", x, digits);
-}
 
-std::string with_err(ValueError v) { return num(v.value) + "+-" + num(v.err, 2); }
+std::string with_err(ValueError v) { return table_number(v.value) + "+-" + table_number(v.err, 2); }
 
 json fixed_parameters_json(const RunSpec& fixed) {
   json j = json::object();
@@ -1008,7 +1004,7 @@ void print_transition_family(std::ostream& out, const TransitionFamily& f, Quant
                        name, name, "K*_a", "K*_b", "C", "err", "stat", "model", "prob", "interval", "interp", "used");
     for (const Crossing& c : t.crossings)
       out << fmt::format("  {:>10g} {:>10g} {:>9.5f} {:>9} {:>9} {:>9} {:>6.3f}  {:<16} {:<6} {}\n", c.label_a,
-                         c.label_b, c.x, num(c.x_err, 3), num(c.x_err_statistical, 3), num(c.x_err_model, 3),
+                         c.label_b, c.x, table_number(c.x_err, 3), table_number(c.x_err_statistical, 3), table_number(c.x_err_model, 3),
                          c.probability, fmt::format("[{:g}, {:g}]", c.x_low, c.x_high),
                          c.logarithmic ? "log" : "linear", c.used ? "yes" : "no");
   }
@@ -1016,8 +1012,8 @@ void print_transition_family(std::ostream& out, const TransitionFamily& f, Quant
     out << fmt::format("  C_t = {:.4f} +- {} (statistical {} from joint resampling, {} if the pairs were "
                        "independent; interpolation model {}; scaled by the Birge ratio {} of the crossings about "
                        "C_t when above 1); spread {} of {} crossings\n",
-                       t.C_t, num(t.C_t_err, 2), num(t.C_t_err_statistical, 2), num(t.C_t_err_independent, 2),
-                       num(t.C_t_err_model, 2), num(t.birge, 3), num(t.spread, 2), t.used);
+                       t.C_t, table_number(t.C_t_err, 2), table_number(t.C_t_err_statistical, 2), table_number(t.C_t_err_independent, 2),
+                       table_number(t.C_t_err_model, 2), table_number(t.birge, 3), table_number(t.spread, 2), t.used);
     if (t.birge > 2.0)
       out << "  the crossings disagree beyond their errors: the curves do not cross at one C (the crossing drifts "
              "with K*, or the error bars are too small); C_t is then a summary, not a point\n";
@@ -1031,8 +1027,8 @@ void print_transition_family(std::ostream& out, const TransitionFamily& f, Quant
     out << fmt::format("  {}\n  {:>8} {:>9} {:>8} {:>10}  {}\n", quantity_name(s.quantity), "C", "exponent", "err",
                        "chi2/dof", "regime");
     for (const RegimeSlope& r : s.per_C)
-      out << fmt::format("  {:>8g} {:>9.4f} {:>8} {:>10}  {}\n", r.C, r.fit.exponent, num(r.fit.exponent_err, 2),
-                         r.fit.line.dof > 0 ? fmt::format("{}/{}", num(r.fit.line.chi2, 3), r.fit.line.dof) : "-",
+      out << fmt::format("  {:>8g} {:>9.4f} {:>8} {:>10}  {}\n", r.C, r.fit.exponent, table_number(r.fit.exponent_err, 2),
+                         r.fit.line.dof > 0 ? fmt::format("{}/{}", table_number(r.fit.line.chi2, 3), r.fit.line.dof) : "-",
                          r.regime ? regime_name(*r.regime) : "");
   }
 }
@@ -1213,8 +1209,8 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
                         {"z", b.check.z},
                         {"closed", b.check.closed}});
         table += fmt::format("  {:>6} {:>6g} {:>9g} {:>6g} {:>6g} {:>4} {:<14} {:>11} {:>9} {:>7}  {}\n", b.run_id,
-                             b.C, b.kstar, b.restitution, b.mu, b.replica, b.status, num(b.check.balance, 3),
-                             num(b.check.err, 2), num(b.check.z, 3), b.check.closed ? "" : "NOT CLOSED");
+                             b.C, b.kstar, b.restitution, b.mu, b.replica, b.status, table_number(b.check.balance, 3),
+                             table_number(b.check.err, 2), table_number(b.check.z, 3), b.check.closed ? "" : "NOT CLOSED");
       }
       json section{{"study", study.name}, {"study_id", study.id}, {"runs_checked", checked},
                    {"not_closed", not_closed}, {"runs", runs}};

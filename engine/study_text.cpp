@@ -42,6 +42,11 @@ std::string short_number(double v) {
   return text.substr(0, e) + "e" + (negative ? "-" : "") + (exponent.empty() ? "0" : exponent);
 }
 
+std::string table_number(double v, int digits) {
+  if (std::isnan(v)) return "-";
+  return fmt::format("{:.{}g}", v, digits);
+}
+
 std::string duration_text(double seconds) {
   if (!std::isfinite(seconds) || seconds < 0) return "?";
   if (seconds < 86400 * 2) {

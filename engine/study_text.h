@@ -15,7 +15,9 @@ namespace shearstudy {
 
 // Three significant digits, exponents without "+" and leading zeros: 10000 -> "1e4", 0.55 -> "0.55".
 std::string short_number(double v);
-// "42s", "3m07s", "5h02m", "2.5 days"; "?" for a negative or non-finite time.
+// A number in a printed table: `digits` significant digits, "-" for NaN so that missing values stand out.
+std::string table_number(double v, int digits = 4);
+// "42s", "3m07s", "5h02m", "2.5 days", "3.1e8 years"; "?" for a negative or non-finite time.
 std::string duration_text(double seconds);
 // Local wall-clock time, "2026-12-13 17:30:00".
 std::string timestamp();
