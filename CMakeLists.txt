@@ -63,7 +63,7 @@ target_compile_options(shearstudy_sim PRIVATE ${SHEARSTUDY_WARNINGS} -fno-math-e
 target_link_libraries(shearstudy_sim PUBLIC fmt::fmt)
 
 # The study engine: study files, statistics, results store, scheduling, analysis.
-file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
+file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp ${CMAKE_SOURCE_DIR}/engine/run/*.cpp)
 list(REMOVE_ITEM ENGINE_SOURCES ${CMAKE_SOURCE_DIR}/engine/main.cpp)
 add_library(shearstudy_engine STATIC ${ENGINE_SOURCES})
 target_include_directories(shearstudy_engine PUBLIC ${CMAKE_SOURCE_DIR})
@@ -105,7 +105,7 @@ if(BENCH_SOURCES)
   target_compile_options(shearstudy_bench PRIVATE ${SHEARSTUDY_WARNINGS})
 endif()
 
-# The MPI study driver, only with -DSHEARSTUDY_MPI=ON: engine/mpi_driver.cpp compiles to nothing without
+# The MPI study driver, only with -DSHEARSTUDY_MPI=ON: engine/run/mpi_*.cpp compile to nothing without
 # SHEARSTUDY_WITH_MPI, and tests/test_mpi.cpp launches the built binary with mpiexec.
 if(SHEARSTUDY_MPI)
   set(MPI_CXX_SKIP_MPICXX ON)  # the C API only: the deprecated C++ bindings are not used

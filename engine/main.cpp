@@ -17,10 +17,10 @@
 #include "engine/refine.h"
 #include "engine/run_simulation.h"
 #include "engine/snapshot.h"
+#include "engine/run/commands.h"
 #ifdef SHEARSTUDY_WITH_MPI
-#include "engine/mpi_driver.h"
+#include "engine/run/mpi_transport.h"
 #endif
-#include "engine/study_runner.h"
 #include "sim/packing.h"
 
 namespace shearstudy {

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "engine/analysis.h"
-#include "engine/study_runner.h"
+#include "engine/run/commands.h"
 
 namespace shearstudy {
 

@@ -9,6 +9,7 @@
 
 #include <fmt/format.h>
 
+#include "engine/run/clock.h"
 #include "sim/packing.h"
 
 namespace shearstudy {
@@ -16,10 +17,6 @@ namespace shearstudy {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
 
 template <class T>
 void append(std::string& out, const T& value) {

@@ -94,6 +94,10 @@ std::string result_text(const FinishedRun& run) {
                      quantity(Quantity::P), short_number(run.energy_balance), short_number(run.energy_balance_err));
 }
 
+void print_study_errors(const std::string& path, const std::vector<StudyError>& errors) {
+  for (const StudyError& error : errors) fmt::print(stderr, "{}: {}\n", path, error.to_string());
+}
+
 void RunTally::add(std::string_view status) {
   if (status == run_status::pending) ++pending;
   else if (status == run_status::interrupted) ++interrupted;

@@ -1,6 +1,5 @@
-// The text the study commands print, shared by the one-process runner (study_runner.cpp) and the MPI driver
-// (mpi_driver.cpp), so that both say the same thing the same way: numbers, durations, run labels, run counts by
-// status, and a finished run's one-line result.
+// The text the study commands print (engine/run/), so that every command says the same thing the same way:
+// numbers, durations, run labels, run counts by status, a finished run's one-line result, a study's errors.
 #pragma once
 
 #include <cstddef>
@@ -24,6 +23,8 @@ std::string timestamp();
 std::vector<std::string> run_labels(const Study& study);
 // "strain 20.0, steady from 0.3; sigma_yy 151 +- 1.7, mu_eff 0.393 +- 0.004, P 5.85 +- 0.1, (W - Gamma)/W ...".
 std::string result_text(const FinishedRun& run);
+// Every error of a study file, one line each on stderr: "PATH: /base/e: ...".
+void print_study_errors(const std::string& path, const std::vector<StudyError>& errors);
 
 // Runs counted by status, and the summary line "19 done, 2 not_converged, 0 failed[, ...]".
 struct RunTally {

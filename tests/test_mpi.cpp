@@ -1,16 +1,15 @@
-// Tests of the MPI study driver (engine/mpi_driver.h), in a build with -DSHEARSTUDY_MPI=ON only: a finished run
+// Tests of the MPI transport (engine/run/mpi_transport.h), in a build with -DSHEARSTUDY_MPI=ON only: a finished run
 // crosses the wire bitwise; `mpiexec -n 3 shearstudy run` stores bitwise what one process stores, with every rank
 // running runs; a study stopped or killed under MPI resumes with or without MPI (and one stopped without MPI
 // resumes with it) to the uninterrupted results; an MPI run and a one-process run never write one database at
 // once; an invalid study exits 2 on every rank and writes nothing.
 #ifdef SHEARSTUDY_WITH_MPI
 
-#include "engine/mpi_driver.h"
+#include "engine/run/mpi_transport.h"
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <spawn.h>
-#include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -35,6 +34,8 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+
+#include "stored_rows.h"
 
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable built with MPI (CMake defines it)"
@@ -136,63 +137,9 @@ json interruptible_study() {
   return study;
 }
 
-// One text per row with every value exact: reals by their bits.
-std::vector<std::string> dump(const std::string& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-    sqlite3_close(db);
-    throw std::runtime_error("cannot open " + db_path);
-  }
-  sqlite3_busy_timeout(db, 10000);
-  sqlite3_stmt* statement = nullptr;
-  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
-    const std::string message = sqlite3_errmsg(db);
-    sqlite3_close(db);
-    throw std::runtime_error(message + " in " + sql);
-  }
-  std::vector<std::string> rows;
-  while (sqlite3_step(statement) == SQLITE_ROW) {
-    std::string row;
-    for (int i = 0; i < sqlite3_column_count(statement); ++i) {
-      switch (sqlite3_column_type(statement, i)) {
-        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, i)); break;
-        case SQLITE_FLOAT: {
-          const double value = sqlite3_column_double(statement, i);
-          row += fmt::format("{}#{:016x}", value, bits(value));
-          break;
-        }
-        case SQLITE_NULL: row += "NULL"; break;
-        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, i)); break;
-      }
-      row += " | ";
-    }
-    rows.push_back(std::move(row));
-  }
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
-}
-
-std::int64_t count(const std::string& db_path, const std::string& sql) { return std::stoll(dump(db_path, sql).at(0)); }
-
-// Everything a finished run stores that depends neither on wall time nor on where and when it ran.
-std::vector<std::string> stored_results(const std::string& db_path) {
-  std::vector<std::string> rows = dump(db_path,
-                                       "select r.spec, r.status, r.N, r.steps, r.total_strain, "
-                                       "r.steady_state_start_strain, r.energy_balance, r.energy_balance_err, r.error "
-                                       "from runs r order by r.spec");
-  for (std::string& row : dump(db_path,
-                               "select r.spec, q.quantity, q.mean, q.stderr, q.n_eff, q.stddev from results q join "
-                               "runs r on r.id = q.run_id order by r.spec, q.quantity"))
-    rows.push_back(std::move(row));
-  std::string columns = "r.spec, s.sample_index, s.strain";
-  for (const QuantityInfo& q : kQuantities) columns += fmt::format(", s.{}", q.name);
-  for (std::string& row : dump(db_path, fmt::format("select {} from samples s join runs r on r.id = s.run_id order "
-                                                    "by r.spec, s.sample_index",
-                                                    columns)))
-    rows.push_back(std::move(row));
-  return rows;
-}
+using testing_support::count;
+using testing_support::dump;
+using testing_support::stored_results;
 
 // Equal row lists, or a message with the first row that differs (whole dumps would drown the output).
 testing::AssertionResult same_rows(const std::vector<std::string>& actual, const std::vector<std::string>& expected) {

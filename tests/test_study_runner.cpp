@@ -1,11 +1,10 @@
-// Tests of the study commands (engine/study_runner.h) on tiny studies with the real kernel: nothing is written
+// Tests of the study commands (engine/run/commands.h) on tiny studies with the real kernel: nothing is written
 // for an invalid study, every run is stored once, reruns skip finished runs and run only new points, a changed
 // base is refused, results do not depend on the thread count nor on an interruption and resume (bitwise), and
 // a failing run is stored failed while the others finish. Also the shipped studies in studies/.
-#include "engine/study_runner.h"
+#include "engine/run/commands.h"
 
 #include <gtest/gtest.h>
-#include <sqlite3.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -29,8 +28,10 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/run/progress.h"
 #include "engine/store.h"
 #include "engine/study.h"
+#include "stored_rows.h"
 
 #ifndef SHEARSTUDY_SOURCE_DIR
 #error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it; by hand: -DSHEARSTUDY_SOURCE_DIR=...)"
@@ -51,65 +52,9 @@ json tiny_study(const std::string& name, const json& C_values, const json& kstar
           {"grids", json::array({{{"C", C_values}, {"kstar", kstar_values}}})}};
 }
 
-// One text per row with every value exact: reals by their bits, so that equal texts mean bitwise equal rows.
-std::vector<std::string> dump(const std::string& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-    sqlite3_close(db);
-    throw std::runtime_error("cannot open " + db_path);
-  }
-  sqlite3_stmt* statement = nullptr;
-  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
-    const std::string message = sqlite3_errmsg(db);
-    sqlite3_close(db);
-    throw std::runtime_error(message + " in " + sql);
-  }
-  std::vector<std::string> rows;
-  while (sqlite3_step(statement) == SQLITE_ROW) {
-    std::string row;
-    for (int i = 0; i < sqlite3_column_count(statement); ++i) {
-      switch (sqlite3_column_type(statement, i)) {
-        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, i)); break;
-        case SQLITE_FLOAT: {
-          const double value = sqlite3_column_double(statement, i);
-          std::uint64_t bits = 0;
-          std::memcpy(&bits, &value, sizeof bits);
-          row += fmt::format("{}#{:016x}", value, bits);
-          break;
-        }
-        case SQLITE_NULL: row += "NULL"; break;
-        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, i)); break;
-      }
-      row += " | ";
-    }
-    rows.push_back(std::move(row));
-  }
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
-}
-
-std::int64_t count(const std::string& db_path, const std::string& sql) { return std::stoll(dump(db_path, sql).at(0)); }
-
-// Everything a finished run stores that does not depend on wall time or on the order runs were scheduled in,
-// keyed by run spec.
-std::vector<std::string> stored_results(const std::string& db_path) {
-  std::vector<std::string> rows = dump(
-      db_path,
-      "select r.spec, r.status, r.N, r.steps, r.total_strain, r.steady_state_start_strain, r.energy_balance, "
-      "r.energy_balance_err, r.error from runs r order by r.spec");
-  for (std::string& row : dump(db_path,
-                               "select r.spec, q.quantity, q.mean, q.stderr, q.n_eff, q.stddev from results q join "
-                               "runs r on r.id = q.run_id order by r.spec, q.quantity"))
-    rows.push_back(std::move(row));
-  std::string columns = "r.spec, s.sample_index, s.strain";
-  for (const QuantityInfo& q : kQuantities) columns += fmt::format(", s.{}", q.name);
-  for (std::string& row : dump(db_path, fmt::format("select {} from samples s join runs r on r.id = s.run_id order "
-                                                    "by r.spec, s.sample_index",
-                                                    columns)))
-    rows.push_back(std::move(row));
-  return rows;
-}
+using testing_support::count;
+using testing_support::dump;
+using testing_support::stored_results;
 
 // The simulations a study run asked for, and how many of them continued from a checkpoint.
 struct SimulationLog {

@@ -1,16 +1,15 @@
-// `shearstudy run` across the processes of an MPI job (mpirun, or srun under Slurm). Rank 0 owns the results
-// store and the order of work; every rank, rank 0 included, runs simulations in its own oneTBB flow graph;
-// results, samples, failures and checkpoints travel back to rank 0, which writes them. Defined only in a build
-// with -DSHEARSTUDY_MPI=ON (CMake then defines SHEARSTUDY_WITH_MPI); this header needs no MPI to be included.
+// `shearstudy run` across the processes of an MPI job (mpirun, or srun under Slurm): a transport of the study
+// session's jobs and run events. Rank 0 holds the session (session.h: the store, the order of work, the
+// progress lines, the summary); every rank, rank 0 included, runs simulations with execute_run in its own
+// oneTBB flow graph, and the events travel back to rank 0 in the wire form below. Defined only in a build with
+// -DSHEARSTUDY_MPI=ON (CMake then defines SHEARSTUDY_WITH_MPI); this header needs no MPI to be included.
 #pragma once
-
-#include <cstdint>
-#include <string>
 
 #include <nlohmann/json.hpp>
 
+#include "engine/run/commands.h"
+#include "engine/run/events.h"
 #include "engine/store.h"
-#include "engine/study_runner.h"
 
 namespace shearstudy {
 
@@ -27,9 +26,14 @@ namespace shearstudy {
 // with exit status 2, since each task would otherwise run the whole study.
 int run_study_command_mpi(const RunCommandOptions& options);
 
-// The wire form of a finished run, as it travels from a rank to rank 0 (inside MessagePack, which keeps every
-// bit of a double, NaN and infinities included). finished_run_from_wire(finished_run_to_wire(r)) equals r
-// bitwise. Throws (a std::exception) on a malformed message, or one from a build with other quantities.
+// The wire forms of a job, a run event and a finished run, as they travel between ranks (inside MessagePack,
+// which keeps every bit of a double, NaN and infinities included): X_from_wire(X_to_wire(x)) equals x bitwise.
+// Each message is an object whose "k" names its kind. The from_wire functions throw (a std::exception) on a
+// malformed message, or one from a build with other quantities.
+nlohmann::json job_to_wire(const RunJob& job);
+RunJob job_from_wire(const nlohmann::json& wire);
+nlohmann::json event_to_wire(const RunEvent& event);
+RunEvent event_from_wire(const nlohmann::json& wire);
 nlohmann::json finished_run_to_wire(const FinishedRun& run);
 FinishedRun finished_run_from_wire(const nlohmann::json& wire);
 

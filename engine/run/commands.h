@@ -1,19 +1,17 @@
-// The study commands: `run` (a study file through a oneTBB flow graph into the results store, resumable),
-// `validate` (a study file's size and cost) and `status` (what a results store holds). engine/main.cpp parses
-// the command line and calls these; each returns the process exit status.
+// The study commands: `run` (a study file into the results store, resumable), `validate` (a study file's size
+// and cost) and `status` (what a results store holds). engine/main.cpp parses the command line and calls these;
+// each returns the process exit status. A `run` is one study session (session.h) carried out by the oneTBB flow
+// graph (flow_graph.h) or, under an MPI launcher, across MPI ranks (mpi_transport.h).
 // Exit statuses: 0 every run finished (done or not_converged); 1 some run failed, or the store failed mid-study;
 // 2 nothing was run (invalid study, too large without --yes, changed base, unusable store); 130 interrupted.
 #pragma once
 
 #include <atomic>
-#include <cstdint>
 #include <functional>
-#include <optional>
 #include <string>
 
 #include "engine/run_simulation.h"
 #include "engine/run_spec.h"
-#include "engine/store.h"
 
 namespace shearstudy {
 
@@ -40,27 +38,17 @@ struct StudyRunHooks {
 };
 int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hooks);
 
-// What a run's outcome stores: converged is done, max_strain not_converged, the samples thinned by downsample().
-// Nothing when the outcome lacks an estimate of some quantity (it cannot be stored as finished).
-std::optional<FinishedRun> finished_run(std::int64_t run_id, const RunOutcome& outcome);
-
 // Prints "NAME: R runs (P points x K replicas), estimated cost C particle-steps (...)" and returns 0, or prints
 // every error, one per line, to stderr and returns 2.
 int validate_study_command(const std::string& path);
 
 // Per study in the store: counts by status, the estimated cost left (pending, interrupted and running runs, each
-// counted to its max_strain) and every
-// failed run with its reason. Returns 2 if there is no store at db_path (it is not created).
+// counted to its max_strain) and every failed run with its reason. Returns 2 if there is no store at db_path (it
+// is not created).
 int status_command(const std::string& db_path);
 
 // The single-core speed the cost estimates are converted to time with: what the kernel reaches on one core of a
 // 2020s x86-64 machine for dense frictional scenes (sim/, measured with the quick study).
 inline constexpr double kReferenceParticleStepsPerSecond = 1.0e7;
-
-// How far a running run is from passing the stopping rule, in [0, 1] (1 once it has): the least complete of
-// strain / min_strain, steady window / its required length, and, over the key quantities, n_eff / min_samples
-// and target / relative error. For the progress display only; it decides nothing.
-double steady_state_progress(const SteadyStateAssessment& assessment, const SteadyStateSettings& settings,
-                             double strain);
 
 }  // namespace shearstudy

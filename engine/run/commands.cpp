@@ -1,0 +1,138 @@
+// The study commands behind `shearstudy run`, `validate` and `status`; see commands.h.
+#include "engine/run/commands.h"
+
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/run/clock.h"
+#include "engine/run/flow_graph.h"
+#include "engine/run/session.h"
+#include "engine/run/signals.h"
+#include "engine/store.h"
+#include "engine/study.h"
+#include "engine/study_text.h"
+
+namespace shearstudy {
+
+namespace {
+
+using json = nlohmann::json;
+
+constexpr int kExitOk = 0;
+constexpr int kExitFailures = 1;
+constexpr int kExitUsage = 2;
+
+// A cost in particle-steps as time on one core at the reference speed, rounded as the estimate deserves.
+std::string single_core_time_text(double particle_steps) {
+  const double minutes = particle_steps / kReferenceParticleStepsPerSecond / 60.0;
+  if (minutes < 1) return "under a minute";
+  if (minutes < 120) return fmt::format("{:.0f} min", minutes);
+  if (minutes < 48 * 60) return fmt::format("{:.1f} h", minutes / 60);
+  return fmt::format("{:.1f} days", minutes / (24 * 60));
+}
+
+}  // namespace
+
+int run_study_command(const RunCommandOptions& options) {
+  StopSignals signals(StopSignalSet::one_process);
+  StudyRunHooks hooks;
+  hooks.stop_flag = &signals.stop_requested();
+  return run_study_command(options, hooks);
+}
+
+int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hooks) {
+  std::atomic<bool> own_stop{false};
+  std::atomic<bool>& stop = hooks.stop_flag ? *hooks.stop_flag : own_stop;
+  const SimulateRun simulate =
+      hooks.simulate ? hooks.simulate : [](const RunSpec& s, const RunControl& c) { return run_simulation(s, c); };
+  const int threads = simulation_threads(options);
+  const std::string executor = fmt::format("{} thread{}", threads, threads == 1 ? "" : "s");
+  StudySession session(options, stop);
+  if (const std::optional<int> refused = session.prepare(progress_mode_of_stderr(options.quiet), executor))
+    return *refused;
+  try {
+    const auto start = std::chrono::steady_clock::now();
+    if (session.has_jobs()) run_in_flow_graph(session, threads, simulate, stop);
+    return session.summarize(seconds_since(start), threads, executor, "");
+  } catch (const std::exception& error) {
+    fmt::print(stderr, "shearstudy: {}\n", error.what());
+    return kExitFailures;
+  }
+}
+
+int validate_study_command(const std::string& path) {
+  const StudyParseResult parsed = load_study_file(path);
+  if (!parsed.study) {
+    print_study_errors(path, parsed.errors);
+    return kExitUsage;
+  }
+  const Study& study = *parsed.study;
+  double cost = 0;
+  for (const RunSpec& run : study.runs) cost += estimated_cost(run);
+  fmt::print("{}: {} runs ({} points x {} replica{}), estimated cost {} particle-steps (at most {} on one core at {} "
+             "particle-steps/s; runs that reach steady state stop sooner)\n",
+             study.name, study.runs.size(), study.point_count, study.replicas, study.replicas == 1 ? "" : "s",
+             short_number(cost), single_core_time_text(cost), short_number(kReferenceParticleStepsPerSecond));
+  if (study.runs.size() > kLargeStudyRuns)
+    fmt::print("note: more than {} runs; `shearstudy run` asks for --yes\n", kLargeStudyRuns);
+  return kExitOk;
+}
+
+int status_command(const std::string& db_path) {
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(db_path, error)) {
+    fmt::print(stderr, "shearstudy: no results store at '{}'\n", db_path);
+    return kExitUsage;
+  }
+  try {
+    ResultsStore store(db_path);
+    const std::vector<StudyStatus> studies = store.study_status();
+    if (studies.empty()) fmt::print("{}: no studies\n", db_path);
+    for (const StudyStatus& study : studies) {
+      const StatusCounts& c = study.counts;
+      fmt::print("{}: {} runs: {} done, {} not_converged, {} failed, {} running, {} interrupted, {} pending\n",
+                 study.name, c.total(), c.done, c.not_converged, c.failed, c.running, c.interrupted, c.pending);
+      double cost_left = 0;
+      std::size_t unreadable = 0;
+      for (const ResultsStore::RunRow& row : store.runs_of_study(study.id)) {
+        // Running runs too: work that is in progress is not done (and a killed process leaves them so).
+        if (row.status != run_status::pending && row.status != run_status::interrupted &&
+            row.status != run_status::running)
+          continue;
+        try {
+          cost_left += estimated_cost(run_spec_from_json(json::parse(row.spec_json)));
+        } catch (const std::exception&) {
+          ++unreadable;  // a run spec from another version of shearstudy
+        }
+      }
+      const std::string left =
+          cost_left > 0 ? fmt::format("{} particle-steps (at most {} on one core)", short_number(cost_left),
+                                      single_core_time_text(cost_left))
+                        : std::string("none");
+      fmt::print("  created {} by shearstudy {}; estimated cost left: {}{}\n", study.created, study.code_version, left,
+                 unreadable ? fmt::format(", {} run(s) not counted", unreadable) : std::string());
+      for (const RunFailure& failure : study.failures) {
+        std::string run = failure.spec_json;
+        try {
+          run = describe_run(run_spec_from_json(json::parse(failure.spec_json)));
+        } catch (const std::exception&) {
+        }
+        fmt::print("  failed: run {} ({}): {}\n", failure.run_id, run, failure.error);
+      }
+    }
+  } catch (const StoreError& e) {
+    fmt::print(stderr, "shearstudy: {}\n", e.what());
+    return kExitUsage;
+  }
+  return kExitOk;
+}
+
+}  // namespace shearstudy

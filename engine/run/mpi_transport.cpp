@@ -1,0 +1,421 @@
+// The MPI transport of a study session (mpi_transport.h). On every rank the main thread is the only one that
+// calls MPI (MPI_THREAD_FUNNELED); beside it a oneTBB flow graph runs the rank's simulations, a function_node
+// with concurrency = threads running execute_run and feeding a serial outbox node, as the one-process graph
+// feeds its writer. Rank 0's main thread holds the study session: it answers each "one thread free" request
+// with the session's next job and applies every event that comes back. Messages are the wire forms of
+// mpi_wire.cpp sent as MessagePack under one tag, so that MPI keeps those between two ranks in order (a run's
+// start, its checkpoints, its end), and sent without blocking, so that two ranks never wait on each other's
+// large sends.
+#ifdef SHEARSTUDY_WITH_MPI
+
+#include "engine/run/mpi_transport.h"
+
+#include <mpi.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <climits>
+#include <condition_variable>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <deque>
+#include <exception>
+#include <list>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <fmt/format.h>
+#include <oneapi/tbb/flow_graph.h>
+#include <oneapi/tbb/global_control.h>
+#include <oneapi/tbb/task_arena.h>
+
+#include "engine/run/clock.h"
+#include "engine/run/execute.h"
+#include "engine/run/session.h"
+#include "engine/run/signals.h"
+
+namespace shearstudy {
+
+namespace {
+
+using json = nlohmann::json;
+
+constexpr int kExitFailures = 1;
+constexpr int kExitUsage = 2;
+
+constexpr int kCoordinator = 0;
+// One tag for every message: MPI orders messages between two ranks only within a tag.
+constexpr int kTag = 1;
+// How long a main thread waits for its flow graph's events before it looks at MPI again: nothing next to a
+// run's length, and long enough that polling costs no measurable CPU.
+constexpr auto kPollInterval = std::chrono::milliseconds(2);
+
+// The "k" of the messages that steer the transport; a run's events (mpi_wire.cpp) have theirs. Rank to rank 0:
+// request (one thread is free: a run, please), stop_request (the rank was signalled), a run's events, then bye
+// (nothing in flight, nothing more to ask). Rank 0 to a rank: a job or no_more_work, one per request; stop;
+// final (the exit status, after every rank's bye).
+namespace kind {
+constexpr std::string_view request = "request", stop_request = "stop_request", bye = "bye", job = "job",
+                           no_more_work = "no_more_work", stop = "stop", final_status = "final";
+}  // namespace kind
+
+// ---------------------------------------------------------------------------------------------------------
+// MPI: nonblocking sends whose buffers live until they complete, and receives of whatever has arrived.
+
+class Channel {
+ public:
+  Channel() = default;
+  Channel(const Channel&) = delete;
+  Channel& operator=(const Channel&) = delete;
+
+  void send(int to, const json& message) {
+    Outgoing& out = pending_.emplace_back();
+    out.bytes = json::to_msgpack(message);
+    if (out.bytes.size() > static_cast<std::size_t>(INT_MAX)) {
+      pending_.pop_back();
+      throw std::length_error(fmt::format("a '{}' message of {} bytes is larger than one MPI message may be",
+                                          message.value("k", std::string()), out.bytes.size()));
+    }
+    MPI_Isend(out.bytes.data(), static_cast<int>(out.bytes.size()), MPI_BYTE, to, kTag, MPI_COMM_WORLD,
+              &out.request);
+    progress();
+  }
+
+  // The next message that has arrived, with its sender; nothing if none has.
+  std::optional<std::pair<int, json>> receive() {
+    int arrived = 0;
+    MPI_Status status;
+    MPI_Iprobe(MPI_ANY_SOURCE, kTag, MPI_COMM_WORLD, &arrived, &status);
+    if (!arrived) return std::nullopt;
+    int count = 0;
+    MPI_Get_count(&status, MPI_BYTE, &count);
+    std::vector<std::uint8_t> bytes(static_cast<std::size_t>(count));
+    // Only this thread receives, so the probed message is the one received.
+    MPI_Recv(bytes.data(), count, MPI_BYTE, status.MPI_SOURCE, kTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+    return std::make_pair(status.MPI_SOURCE, json::from_msgpack(bytes));
+  }
+
+  // Frees the buffers of sends that have completed.
+  void progress() {
+    for (auto it = pending_.begin(); it != pending_.end();) {
+      int done = 0;
+      MPI_Test(&it->request, &done, MPI_STATUS_IGNORE);
+      it = done ? pending_.erase(it) : std::next(it);
+    }
+  }
+
+  // Waits for every send: call when the receivers are known to receive them.
+  void flush() {
+    for (Outgoing& out : pending_) MPI_Wait(&out.request, MPI_STATUS_IGNORE);
+    pending_.clear();
+  }
+
+ private:
+  struct Outgoing {
+    std::vector<std::uint8_t> bytes;
+    MPI_Request request = MPI_REQUEST_NULL;
+  };
+  std::list<Outgoing> pending_;  // a list: a buffer must not move while MPI reads it
+};
+
+// ---------------------------------------------------------------------------------------------------------
+// A rank's flow graph.
+
+// The simulations of one rank. Jobs are put in by the main thread, never more than `threads` at once; the
+// events the runs report collect in the outbox, which the main thread empties with take().
+class RankEngine {
+ public:
+  RankEngine(int threads, std::atomic<bool>& stop)
+      : threads_(threads),
+        stop_(stop),
+        // threads simulations and the outbox, all on TBB workers: the main thread stays outside the arena.
+        parallelism_(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads) + 2),
+        arena_(threads + 1, 0) {
+    namespace flow = tbb::flow;
+    // Built inside the arena, the graph runs its tasks there, whichever thread puts a job in.
+    arena_.execute([this] {
+      graph_.emplace();
+      outbox_.emplace(*graph_, flow::serial, [this](const RunEvent& event) {
+        {
+          std::lock_guard lock(mutex_);
+          events_.push_back(event);
+        }
+        arrived_.notify_one();
+        return flow::continue_msg();
+      });
+      simulations_.emplace(*graph_, static_cast<std::size_t>(threads_), [this](const RunJob& job) {
+        const SimulateRun simulate = [](const RunSpec& s, const RunControl& c) { return run_simulation(s, c); };
+        return execute_run(job, simulate, stop_, [this](RunEvent event) { outbox_->try_put(std::move(event)); }, {});
+      });
+      flow::make_edge(*simulations_, *outbox_);
+    });
+  }
+  ~RankEngine() { wait(); }
+  RankEngine(const RankEngine&) = delete;
+  RankEngine& operator=(const RankEngine&) = delete;
+
+  int threads() const { return threads_; }
+  int free_threads() const { return threads_ - in_flight_; }
+  bool idle() const { return in_flight_ == 0; }
+
+  void submit(RunJob job) {
+    ++in_flight_;
+    simulations_->try_put(std::move(job));
+  }
+
+  // Every event the runs have reported, waiting up to `timeout` for the first. A run's events come in the
+  // order it reported them, its end last.
+  std::vector<RunEvent> take(std::chrono::milliseconds timeout) {
+    std::vector<RunEvent> out;
+    {
+      std::unique_lock lock(mutex_);
+      arrived_.wait_for(lock, timeout, [this] { return !events_.empty(); });
+      out.assign(std::make_move_iterator(events_.begin()), std::make_move_iterator(events_.end()));
+      events_.clear();
+    }
+    for (const RunEvent& event : out)
+      if (is_run_end(event)) --in_flight_;
+    return out;
+  }
+
+  void wait() {
+    if (graph_) graph_->wait_for_all();
+  }
+
+ private:
+  const int threads_;
+  std::atomic<bool>& stop_;
+  int in_flight_ = 0;  // jobs put in whose end has not been taken; main thread only
+  std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::deque<RunEvent> events_;
+  tbb::global_control parallelism_;
+  tbb::task_arena arena_;
+  std::optional<tbb::flow::graph> graph_;
+  std::optional<tbb::flow::function_node<RunEvent, tbb::flow::continue_msg>> outbox_;
+  std::optional<tbb::flow::function_node<RunJob, RunEvent>> simulations_;
+};
+
+// ---------------------------------------------------------------------------------------------------------
+// Ranks other than 0: ask for a run per free thread, run them, send every event back, until told to finish.
+
+int run_worker(const RunCommandOptions& options, std::atomic<bool>& stop, Channel& channel) {
+  RankEngine engine(simulation_threads(options), stop);
+  int requests = 0;        // sent and not yet answered
+  bool finishing = false;  // told no_more_work or stop: ask for nothing more
+  bool stop_reported = false;
+  bool bye_sent = false;
+  std::optional<int> final_status;
+  while (!final_status) {
+    if (stop.load() && !stop_reported) {
+      channel.send(kCoordinator, {{"k", kind::stop_request}});
+      stop_reported = true;
+    }
+    for (; !finishing && !stop.load() && engine.free_threads() > requests; ++requests)
+      channel.send(kCoordinator, {{"k", kind::request}, {"threads", engine.threads()}});
+    for (const RunEvent& event : engine.take(kPollInterval)) channel.send(kCoordinator, event_to_wire(event));
+    while (std::optional<std::pair<int, json>> received = channel.receive()) {
+      const json& message = received->second;
+      const std::string k = message.at("k").get<std::string>();
+      if (k == kind::job) {
+        --requests;
+        engine.submit(job_from_wire(message));
+      } else if (k == kind::no_more_work) {
+        --requests;
+        finishing = true;
+      } else if (k == kind::stop) {
+        stop.store(true);
+        stop_reported = true;  // rank 0 knows: it asked
+        finishing = true;
+      } else if (k == kind::final_status) {
+        final_status = message.at("status").get<int>();
+      }
+    }
+    channel.progress();
+    if (finishing && requests == 0 && engine.idle() && !bye_sent) {
+      channel.send(kCoordinator, {{"k", kind::bye}});
+      bye_sent = true;
+    }
+  }
+  engine.wait();
+  channel.flush();
+  return *final_status;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Rank 0: the study session, with its own simulations and every other rank's.
+
+class Coordinator {
+ public:
+  Coordinator(const RunCommandOptions& options, std::atomic<bool>& stop, Channel& channel, int world_size)
+      : options_(options),
+        stop_(stop),
+        channel_(channel),
+        world_size_(world_size),
+        rank_threads_(static_cast<std::size_t>(world_size), 0),
+        session_(options, stop) {}
+
+  int execute() {
+    // The ranks are served even when the study cannot run: they are then told there is no work.
+    const std::optional<int> refused = session_.prepare(options_.quiet ? ProgressMode::quiet : ProgressMode::lines,
+                                                        fmt::format("{} MPI ranks", world_size_));
+    if (!refused) {
+      engine_.emplace(simulation_threads(options_), stop_);
+      rank_threads_[kCoordinator] = engine_->threads();
+    }
+    const auto start = std::chrono::steady_clock::now();
+    serve();
+    const double wall = seconds_since(start);
+    engine_.reset();
+    int threads = 0;
+    for (int t : rank_threads_) threads += t;
+    const int status =
+        refused ? *refused
+                : session_.summarize(wall, threads,
+                                     fmt::format("{} MPI ranks with {} threads in all", world_size_, threads),
+                                     ", with or without MPI");
+    // Closed before the others hear the status: mpiexec kills what is left of a job once a rank exits non-zero.
+    session_.close();
+    for (int rank = 1; rank < world_size_; ++rank) channel_.send(rank, {{"k", kind::final_status}, {"status", status}});
+    channel_.flush();
+    return status;
+  }
+
+ private:
+  // Hands out runs and applies what comes back until every rank has said bye and rank 0's own runs have ended.
+  void serve() {
+    int ranks_left = world_size_ - 1;
+    bool stop_sent = false;
+    for (;;) {
+      if (stop_.load() && !stop_sent) {
+        if (!session_.failed())
+          session_.note("stopping: running runs checkpoint and are marked interrupted (a second signal exits at once)");
+        for (int rank = 1; rank < world_size_; ++rank) channel_.send(rank, {{"k", kind::stop}});
+        stop_sent = true;
+      }
+      if (engine_) {
+        while (engine_->free_threads() > 0)
+          if (std::optional<RunJob> job = session_.next_job()) engine_->submit(std::move(*job));
+          else break;
+        for (const RunEvent& event : engine_->take(kPollInterval)) session_.apply(event, kCoordinator);
+      } else {
+        std::this_thread::sleep_for(kPollInterval);
+      }
+      while (std::optional<std::pair<int, json>> received = channel_.receive())
+        handle(received->first, received->second, ranks_left);
+      channel_.progress();
+      if (ranks_left == 0 && (!engine_ || engine_->idle()) && (stop_.load() || !session_.jobs_left())) return;
+    }
+  }
+
+  void handle(int rank, const json& message, int& ranks_left) {
+    const std::string k = message.at("k").get<std::string>();
+    if (k == kind::request) {
+      rank_threads_[static_cast<std::size_t>(rank)] = message.at("threads").get<int>();
+      const std::optional<RunJob> job = session_.next_job();
+      channel_.send(rank, job ? job_to_wire(*job) : json{{"k", kind::no_more_work}});
+    } else if (k == kind::bye) {
+      --ranks_left;
+    } else if (k == kind::stop_request) {
+      if (!stop_.load()) session_.note(fmt::format("rank {} was signalled", rank));
+      stop_.store(true);
+    } else {
+      RunEvent event;
+      try {
+        event = event_from_wire(message);
+      } catch (const std::exception& error) {
+        session_.fail(error);  // a rank of another build: what it ran cannot be stored
+        return;
+      }
+      session_.apply(event, rank);
+    }
+  }
+
+  const RunCommandOptions& options_;
+  std::atomic<bool>& stop_;
+  Channel& channel_;
+  const int world_size_;
+  std::vector<int> rank_threads_;  // simulation threads of each rank, as its requests say
+  StudySession session_;
+  std::optional<RankEngine> engine_;  // rank 0's own simulations; declared last: its runs end before the store
+};
+
+// ---------------------------------------------------------------------------------------------------------
+// Launch environments.
+
+bool started_by_mpi_launcher() {
+  // OpenMPI's mpirun, PMIx launchers (srun --mpi=pmix, prterun), PMI-1/2 launchers (srun --mpi=pmi2, Hydra).
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
+    if (std::getenv(name)) return true;
+  return false;
+}
+
+// The number of tasks srun started for this job step (1 if srun did not start this process).
+long slurm_step_tasks() {
+  const char* text = std::getenv("SLURM_STEP_NUM_TASKS");
+  return text ? std::max(1L, std::strtol(text, nullptr, 10)) : 1;
+}
+
+int refuse_tasks_without_mpi(long tasks) {
+  fmt::print(stderr,
+             "shearstudy: started by srun as one of {} tasks without an MPI launch environment, so each task would "
+             "run the whole study: launch with `srun --mpi=pmix` (see `srun --mpi=list`), or with one task\n",
+             tasks);
+  return kExitUsage;
+}
+
+}  // namespace
+
+// -----------------------------------------------------------------------------------------------------------
+
+int run_study_command_mpi(const RunCommandOptions& options) {
+  if (!started_by_mpi_launcher()) {
+    if (const long tasks = slurm_step_tasks(); tasks > 1) return refuse_tasks_without_mpi(tasks);
+    return run_study_command(options);
+  }
+  int provided = 0;
+  MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
+  int world_size = 1, rank = 0;
+  MPI_Comm_size(MPI_COMM_WORLD, &world_size);
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  if (world_size == 1) {
+    MPI_Finalize();
+    if (const long tasks = slurm_step_tasks(); tasks > 1) return refuse_tasks_without_mpi(tasks);
+    return run_study_command(options);
+  }
+  if (provided < MPI_THREAD_FUNNELED) {
+    if (rank == kCoordinator)
+      fmt::print(stderr, "shearstudy: this MPI library does not support threads (MPI_THREAD_FUNNELED)\n");
+    MPI_Finalize();
+    return kExitUsage;
+  }
+  int status = kExitFailures;
+  {
+    StopSignals signals(StopSignalSet::mpi_rank);
+    try {
+      Channel channel;
+      status = rank == kCoordinator ? Coordinator(options, signals.stop_requested(), channel, world_size).execute()
+                                    : run_worker(options, signals.stop_requested(), channel);
+    } catch (const std::exception& error) {
+      // Nothing sensible is left to do on this rank; the others cannot finish without it. What finished is in
+      // the store, and a rerun continues from the last checkpoints.
+      fmt::print(stderr, "shearstudy: rank {}: {}\n", rank, error.what());
+      std::fflush(stderr);
+      MPI_Abort(MPI_COMM_WORLD, kExitFailures);
+    }
+  }
+  MPI_Finalize();
+  return status;
+}
+
+}  // namespace shearstudy
+
+#endif  // SHEARSTUDY_WITH_MPI

@@ -1,0 +1,205 @@
+// The study session; see session.h.
+#include "engine/run/session.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <span>
+#include <utility>
+
+#include <fmt/format.h>
+#include <oneapi/tbb/info.h>
+
+#include "engine/study_text.h"
+
+namespace shearstudy {
+
+namespace {
+
+constexpr int kExitFailures = 1;
+constexpr int kExitUsage = 2;
+
+}  // namespace
+
+int simulation_threads(const RunCommandOptions& options) {
+  return options.threads > 0 ? options.threads : std::max(1, tbb::info::default_concurrency());
+}
+
+StudySession::StudySession(const RunCommandOptions& options, std::atomic<bool>& stop)
+    : options_(options), stop_(stop) {}
+
+std::optional<int> StudySession::prepare(ProgressMode mode, const std::string& executor) {
+  // Until the study is known, notes (an MPI rank signalled while the study is refused) print as they will after.
+  progress_.emplace(mode, labels_, study_.runs, 0, 0);
+  if (const std::optional<int> refused = validate()) return refused;
+  try {
+    // The store first: it says best what is wrong with an unusable path, and opening writes nothing.
+    store_.emplace(options_.db_path);
+    writer_lock_.emplace(options_.db_path);
+    study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump());
+  } catch (const StoreError& error) {
+    fmt::print(stderr, "shearstudy: {}\n", error.what());
+    return kExitUsage;
+  }
+  try {
+    schedule(mode, executor);
+  } catch (const std::exception& error) {
+    fmt::print(stderr, "shearstudy: {}\n", error.what());
+    return kExitFailures;
+  }
+  return std::nullopt;
+}
+
+std::optional<int> StudySession::validate() {
+  if (options_.threads < 0) {
+    fmt::print(stderr, "shearstudy: --threads must be 0 (every core) or a positive number, got {}\n", options_.threads);
+    return kExitUsage;
+  }
+  StudyParseResult parsed = load_study_file(options_.study_path);
+  if (!parsed.study) {
+    print_study_errors(options_.study_path, parsed.errors);
+    return kExitUsage;
+  }
+  if (parsed.study->runs.size() > kLargeStudyRuns && !options_.yes) {
+    fmt::print(stderr, "{}: the study has {} runs, more than {}: check its grids, or pass --yes to run it\n",
+               options_.study_path, parsed.study->runs.size(), kLargeStudyRuns);
+    return kExitUsage;
+  }
+  study_ = std::move(*parsed.study);
+  labels_ = run_labels(study_);
+  return std::nullopt;
+}
+
+void StudySession::schedule(ProgressMode mode, const std::string& executor) {
+  const std::int64_t recovered = store_->recover_stale_runs(study_id_);
+  std::vector<std::string> specs;
+  std::vector<RunColumns> columns;
+  for (const RunSpec& run : study_.runs) {
+    specs.push_back(run_spec_to_json(run).dump());
+    columns.push_back(columns_of(run));
+  }
+  const std::vector<ResultsStore::RunRow> rows = store_->sync_runs(study_id_, specs, columns);
+  run_ids_.resize(rows.size());
+  status_.resize(rows.size());
+  std::size_t finished_before = 0;
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    run_ids_[i] = rows[i].id;
+    status_[i] = rows[i].status;
+    if (rows[i].status == run_status::pending || rows[i].status == run_status::interrupted)
+      jobs_.push_back({i, rows[i].status == run_status::interrupted});
+    else
+      ++finished_before;
+  }
+  // Most expensive first, so that the longest runs do not start last and stretch the makespan: each executor
+  // takes the next job as it frees a thread, which is greedy list scheduling in decreasing cost order, whose
+  // makespan is within 4/3 of the best possible.
+  std::stable_sort(jobs_.begin(), jobs_.end(), [&](const QueuedRun& a, const QueuedRun& b) {
+    return estimated_cost(study_.runs[a.index]) > estimated_cost(study_.runs[b.index]);
+  });
+
+  progress_.emplace(mode, labels_, study_.runs, study_.runs.size(), finished_before);
+  if (recovered > 0)
+    note(fmt::format("{} run(s) left running by a process that stopped are now interrupted; they continue from "
+                     "their last checkpoint",
+                     recovered));
+  note(fmt::format("{}: {} runs, {} finished before; running {} on {} into {}", study_.name, study_.runs.size(),
+                   finished_before, jobs_.size(), executor, options_.db_path));
+  for (const QueuedRun& job : jobs_) progress_->queue(job.index);
+}
+
+std::optional<RunJob> StudySession::next_job() {
+  if (stop_.load() || !jobs_left()) return std::nullopt;
+  const QueuedRun& queued = jobs_[next_++];
+  RunJob job{queued.index, run_ids_[queued.index], study_.runs[queued.index], std::nullopt};
+  try {
+    if (queued.resume)
+      if (const std::optional<Checkpoint> checkpoint = store_->load_checkpoint(job.run_id))
+        job.checkpoint.emplace(reinterpret_cast<const char*>(checkpoint->state.data()), checkpoint->state.size());
+  } catch (const std::exception& error) {
+    fail(error);
+    return std::nullopt;
+  }
+  return job;
+}
+
+void StudySession::apply(const RunEvent& event, std::optional<int> rank) {
+  // Under MPI the lines name the rank that ran the run.
+  const std::string on_rank = rank ? fmt::format(" on rank {}", *rank) : std::string();
+  const std::string of_rank = rank ? fmt::format(" (rank {})", *rank) : std::string();
+  try {
+    const std::size_t index = run_index(event);
+    const std::int64_t run_id = run_ids_.at(index);
+    const std::string& label = labels_.at(index);
+    std::visit(Overloaded{
+                   [&](const RunStarted& e) {
+                     store_->mark_running(run_id);
+                     progress_->started(index, e.resumed_at.value_or(0.0));
+                     if (rank && e.resumed_at)
+                       note(fmt::format("{}: continues from its checkpoint at strain {:.2f}{}", label, *e.resumed_at,
+                                        on_rank));
+                   },
+                   [&](const RunCheckpointed& e) {
+                     store_->save_checkpoint(run_id, e.strain, e.steps, std::as_bytes(std::span(e.state)));
+                   },
+                   [&](const RunNote& e) { note(fmt::format("{}: {}", label, e.text)); },
+                   [&](const RunFinished& e) {
+                     store_->store_finished_run(e.run);
+                     status_[index] = e.run.status;
+                     run_seconds_ += e.wall_s;
+                     progress_->ended(index, e.run.total_strain, true, true,
+                                      fmt::format("{:<13} {}: {}; {:.1f} s{}", e.run.status, label,
+                                                  result_text(e.run), e.wall_s, on_rank));
+                   },
+                   [&](const RunFailed& e) {
+                     store_->store_failed_run(run_id, e.reason, e.steps, e.strain);
+                     status_[index] = run_status::failed;
+                     run_seconds_ += e.wall_s;
+                     progress_->ended(index, e.strain, true, true,
+                                      fmt::format("{:<13} {}: {}{}", "failed", label, e.reason, of_rank));
+                   },
+                   [&](const RunInterrupted& e) {
+                     store_->mark_interrupted(run_id);
+                     status_[index] = run_status::interrupted;
+                     run_seconds_ += e.wall_s;
+                     // Under MPI without the count, as the MPI driver has always printed it.
+                     progress_->ended(index, e.strain, false, !rank,
+                                      fmt::format("{:<13} {}: at strain {:.2f}, checkpointed{}", "interrupted", label,
+                                                  e.strain, of_rank));
+                   },
+                   [](const RunNotStarted&) {},
+               },
+               event);
+  } catch (const std::exception& error) {
+    fail(error);
+  }
+}
+
+void StudySession::fail(const std::exception& error) {
+  // Only the first: once the store fails, every later write (runs marked interrupted) fails alike.
+  if (store_error_.empty()) {
+    store_error_ = error.what();
+    note(fmt::format("shearstudy: {}; stopping the study", error.what()));
+  }
+  stop_.store(true);
+}
+
+int StudySession::summarize(double wall_s, int threads, const std::string& executor, std::string_view resume_how) {
+  progress_->stop_display();
+  RunTally counts;
+  for (const std::string& status : status_) counts.add(status);
+  std::string summary = fmt::format("{}: {} runs: {}\n", study_.name, study_.runs.size(), counts.text());
+  if (jobs_.empty()) {
+    summary += "nothing to run: every run had finished before\n";
+  } else {
+    const double efficiency = wall_s > 0 && threads > 0 ? run_seconds_ / (wall_s * threads) : 0.0;
+    summary += fmt::format("wall time {} on {}, run time {}, parallel efficiency {:.0f}%\n", duration_text(wall_s),
+                           executor, duration_text(run_seconds_), 100 * efficiency);
+  }
+  return finish_study_summary(std::move(summary), counts, options_.db_path, stop_.load(), store_error_, resume_how);
+}
+
+void StudySession::close() {
+  store_.reset();
+  writer_lock_.reset();
+}
+
+}  // namespace shearstudy
