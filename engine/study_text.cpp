@@ -115,23 +115,4 @@ std::string RunTally::text() const {
   return line;
 }
 
-int finish_study_summary(std::string summary, const RunTally& counts, const std::string& db_path, bool stop_requested,
-                         const std::string& store_error, std::string_view resume_how) {
-  summary += fmt::format("results in {}: sqlite3 {} 'select C, kstar, P, P_err from summary'\n", db_path, db_path);
-  if (counts.failed)
-    summary += fmt::format("{} run(s) failed: their reasons are in `shearstudy status --db {}`\n", counts.failed,
-                           db_path);
-  const bool stopped = stop_requested && counts.interrupted + counts.pending > 0;
-  if (stopped && store_error.empty())
-    summary += fmt::format("stopped: {} interrupted and {} pending run(s) continue when the same command runs "
-                           "again{}\n",
-                           counts.interrupted, counts.pending, resume_how);
-  if (!store_error.empty()) summary += fmt::format("stopped by a results store error: {}\n", store_error);
-  fmt::print("{}", summary);
-  std::fflush(stdout);
-  if (!store_error.empty()) return 1;
-  if (stopped) return 130;
-  return counts.failed ? 1 : 0;
-}
-
 }  // namespace shearstudy

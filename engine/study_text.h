@@ -33,11 +33,4 @@ struct RunTally {
   std::string text() const;
 };
 
-// How a study command ends, after its own timing line: where the results are, how many runs failed, how a
-// stopped study continues (`resume_how` completes "continue when the same command runs again"), a store
-// error; printed to stdout. Returns the exit status: 1 for a store error, 130 for a stop that left runs to
-// continue, 1 if any run failed, else 0. A stop after the last run ended leaves nothing to continue.
-int finish_study_summary(std::string summary, const RunTally& counts, const std::string& db_path, bool stop_requested,
-                         const std::string& store_error, std::string_view resume_how);
-
 }  // namespace shearstudy

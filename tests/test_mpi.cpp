@@ -35,7 +35,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "stored_rows.h"
+#include "study_fixtures.h"
 
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable built with MPI (CMake defines it)"
@@ -51,6 +51,7 @@ namespace {
 
 using json = nlohmann::json;
 namespace fs = std::filesystem;
+using namespace testing_support;  // study_fixtures.h
 
 // ---------------------------------------------------------------------------------------------------------
 // The wire.
@@ -114,17 +115,6 @@ TEST(MpiWire, SampleOfAnotherQuantityCountIsRefused) {
 // ---------------------------------------------------------------------------------------------------------
 // Whole studies through the binary, with and without mpiexec.
 
-// ~60 particles, two units of strain, soft contacts: a run takes well under a second.
-json tiny_study(const std::string& name, const json& C_values, const json& kstar_values) {
-  return {{"name", name},
-          {"base",
-           {{"box", 4}, {"max_strain", 2}, {"min_strain", 0.5}, {"sample_interval", 0.05}, {"check_interval", 0.25},
-            {"min_samples", 5}, {"target_error", 0.05}}},
-          {"grids", json::array({{{"C", C_values}, {"kstar", kstar_values}}})}};
-}
-
-// Runs of about a second that cannot converge before strain 7 and checkpoint every 50 ms, so that a stop sent
-// once the first checkpoint is stored lands mid-run.
 // Runs of about a second each (strain 30): long enough that a signal sent after the first checkpoint, and
 // mpiexec's SIGKILL a second after its SIGTERM, land while runs are still going, even on an idle machine (at
 // strain 8 a fast machine finished all three before the kill).
@@ -137,9 +127,6 @@ json interruptible_study() {
   return study;
 }
 
-using testing_support::count;
-using testing_support::dump;
-using testing_support::stored_results;
 
 // Equal row lists, or a message with the first row that differs (whole dumps would drown the output).
 testing::AssertionResult same_rows(const std::vector<std::string>& actual, const std::vector<std::string>& expected) {

@@ -31,7 +31,7 @@
 #include "engine/run/progress.h"
 #include "engine/store.h"
 #include "engine/study.h"
-#include "stored_rows.h"
+#include "study_fixtures.h"
 
 #ifndef SHEARSTUDY_SOURCE_DIR
 #error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it; by hand: -DSHEARSTUDY_SOURCE_DIR=...)"
@@ -43,18 +43,7 @@ namespace {
 using json = nlohmann::json;
 namespace fs = std::filesystem;
 
-// A study small enough to run in well under a second: ~60 particles, two units of strain, soft contacts.
-json tiny_study(const std::string& name, const json& C_values, const json& kstar_values) {
-  return {{"name", name},
-          {"base",
-           {{"box", 4}, {"max_strain", 2}, {"min_strain", 0.5}, {"sample_interval", 0.05}, {"check_interval", 0.25},
-            {"min_samples", 5}, {"target_error", 0.05}}},
-          {"grids", json::array({{{"C", C_values}, {"kstar", kstar_values}}})}};
-}
-
-using testing_support::count;
-using testing_support::dump;
-using testing_support::stored_results;
+using namespace testing_support;  // study_fixtures.h
 
 // The simulations a study run asked for, and how many of them continued from a checkpoint.
 struct SimulationLog {

@@ -26,10 +26,6 @@ namespace {
 
 using json = nlohmann::json;
 
-constexpr int kExitOk = 0;
-constexpr int kExitFailures = 1;
-constexpr int kExitUsage = 2;
-
 // A cost in particle-steps as time on one core at the reference speed, rounded as the estimate deserves.
 std::string single_core_time_text(double particle_steps) {
   const double minutes = particle_steps / kReferenceParticleStepsPerSecond / 60.0;
@@ -64,7 +60,7 @@ int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hoo
     return session.summarize(seconds_since(start), threads, executor, "");
   } catch (const std::exception& error) {
     fmt::print(stderr, "shearstudy: {}\n", error.what());
-    return kExitFailures;
+    return exit_status::failures;
   }
 }
 
@@ -72,7 +68,7 @@ int validate_study_command(const std::string& path) {
   const StudyParseResult parsed = load_study_file(path);
   if (!parsed.study) {
     print_study_errors(path, parsed.errors);
-    return kExitUsage;
+    return exit_status::usage;
   }
   const Study& study = *parsed.study;
   double cost = 0;
@@ -83,14 +79,14 @@ int validate_study_command(const std::string& path) {
              short_number(cost), single_core_time_text(cost), short_number(kReferenceParticleStepsPerSecond));
   if (study.runs.size() > kLargeStudyRuns)
     fmt::print("note: more than {} runs; `shearstudy run` asks for --yes\n", kLargeStudyRuns);
-  return kExitOk;
+  return exit_status::ok;
 }
 
 int status_command(const std::string& db_path) {
   std::error_code error;
   if (!std::filesystem::is_regular_file(db_path, error)) {
     fmt::print(stderr, "shearstudy: no results store at '{}'\n", db_path);
-    return kExitUsage;
+    return exit_status::usage;
   }
   try {
     ResultsStore store(db_path);
@@ -130,9 +126,9 @@ int status_command(const std::string& db_path) {
     }
   } catch (const StoreError& e) {
     fmt::print(stderr, "shearstudy: {}\n", e.what());
-    return kExitUsage;
+    return exit_status::usage;
   }
-  return kExitOk;
+  return exit_status::ok;
 }
 
 }  // namespace shearstudy

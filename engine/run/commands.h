@@ -2,8 +2,6 @@
 // and cost) and `status` (what a results store holds). engine/main.cpp parses the command line and calls these;
 // each returns the process exit status. A `run` is one study session (session.h) carried out by the oneTBB flow
 // graph (flow_graph.h) or, under an MPI launcher, across MPI ranks (mpi_transport.h).
-// Exit statuses: 0 every run finished (done or not_converged); 1 some run failed, or the store failed mid-study;
-// 2 nothing was run (invalid study, too large without --yes, changed base, unusable store); 130 interrupted.
 #pragma once
 
 #include <atomic>
@@ -14,6 +12,15 @@
 #include "engine/run_spec.h"
 
 namespace shearstudy {
+
+// The exit statuses of the study commands.
+namespace exit_status {
+inline constexpr int ok = 0;            // every run finished (done or not_converged)
+inline constexpr int failures = 1;      // some run failed, or the store failed mid-study
+inline constexpr int usage = 2;         // nothing was run: invalid study, too large without --yes, changed base,
+                                        // unusable store
+inline constexpr int interrupted = 130; // stopped by a signal; the same command continues the study
+}  // namespace exit_status
 
 struct RunCommandOptions {
   std::string study_path;

@@ -48,9 +48,6 @@ namespace {
 
 using json = nlohmann::json;
 
-constexpr int kExitFailures = 1;
-constexpr int kExitUsage = 2;
-
 constexpr int kCoordinator = 0;
 // One tag for every message: MPI orders messages between two ranks only within a tag.
 constexpr int kTag = 1;
@@ -369,7 +366,7 @@ int refuse_tasks_without_mpi(long tasks) {
              "shearstudy: started by srun as one of {} tasks without an MPI launch environment, so each task would "
              "run the whole study: launch with `srun --mpi=pmix` (see `srun --mpi=list`), or with one task\n",
              tasks);
-  return kExitUsage;
+  return exit_status::usage;
 }
 
 }  // namespace
@@ -395,9 +392,9 @@ int run_study_command_mpi(const RunCommandOptions& options) {
     if (rank == kCoordinator)
       fmt::print(stderr, "shearstudy: this MPI library does not support threads (MPI_THREAD_FUNNELED)\n");
     MPI_Finalize();
-    return kExitUsage;
+    return exit_status::usage;
   }
-  int status = kExitFailures;
+  int status = exit_status::failures;
   {
     StopSignals signals(StopSignalSet::mpi_rank);
     try {
@@ -409,7 +406,7 @@ int run_study_command_mpi(const RunCommandOptions& options) {
       // the store, and a rerun continues from the last checkpoints.
       fmt::print(stderr, "shearstudy: rank {}: {}\n", rank, error.what());
       std::fflush(stderr);
-      MPI_Abort(MPI_COMM_WORLD, kExitFailures);
+      MPI_Abort(MPI_COMM_WORLD, exit_status::failures);
     }
   }
   MPI_Finalize();

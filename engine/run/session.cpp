@@ -13,13 +13,6 @@
 
 namespace shearstudy {
 
-namespace {
-
-constexpr int kExitFailures = 1;
-constexpr int kExitUsage = 2;
-
-}  // namespace
-
 int simulation_threads(const RunCommandOptions& options) {
   return options.threads > 0 ? options.threads : std::max(1, tbb::info::default_concurrency());
 }
@@ -38,13 +31,13 @@ std::optional<int> StudySession::prepare(ProgressMode mode, const std::string& e
     study_id_ = store_->register_study(study_.name, study_.spec.dump(), study_.base.dump());
   } catch (const StoreError& error) {
     fmt::print(stderr, "shearstudy: {}\n", error.what());
-    return kExitUsage;
+    return exit_status::usage;
   }
   try {
     schedule(mode, executor);
   } catch (const std::exception& error) {
     fmt::print(stderr, "shearstudy: {}\n", error.what());
-    return kExitFailures;
+    return exit_status::failures;
   }
   return std::nullopt;
 }
@@ -52,17 +45,17 @@ std::optional<int> StudySession::prepare(ProgressMode mode, const std::string& e
 std::optional<int> StudySession::validate() {
   if (options_.threads < 0) {
     fmt::print(stderr, "shearstudy: --threads must be 0 (every core) or a positive number, got {}\n", options_.threads);
-    return kExitUsage;
+    return exit_status::usage;
   }
   StudyParseResult parsed = load_study_file(options_.study_path);
   if (!parsed.study) {
     print_study_errors(options_.study_path, parsed.errors);
-    return kExitUsage;
+    return exit_status::usage;
   }
   if (parsed.study->runs.size() > kLargeStudyRuns && !options_.yes) {
     fmt::print(stderr, "{}: the study has {} runs, more than {}: check its grids, or pass --yes to run it\n",
                options_.study_path, parsed.study->runs.size(), kLargeStudyRuns);
-    return kExitUsage;
+    return exit_status::usage;
   }
   study_ = std::move(*parsed.study);
   labels_ = run_labels(study_);
@@ -174,12 +167,18 @@ void StudySession::apply(const RunEvent& event, std::optional<int> rank) {
 }
 
 void StudySession::fail(const std::exception& error) {
+  std::lock_guard lock(error_mutex_);
   // Only the first: once the store fails, every later write (runs marked interrupted) fails alike.
   if (store_error_.empty()) {
     store_error_ = error.what();
     note(fmt::format("shearstudy: {}; stopping the study", error.what()));
   }
   stop_.store(true);
+}
+
+bool StudySession::failed() const {
+  std::lock_guard lock(error_mutex_);
+  return !store_error_.empty();
 }
 
 int StudySession::summarize(double wall_s, int threads, const std::string& executor, std::string_view resume_how) {
@@ -194,7 +193,22 @@ int StudySession::summarize(double wall_s, int threads, const std::string& execu
     summary += fmt::format("wall time {} on {}, run time {}, parallel efficiency {:.0f}%\n", duration_text(wall_s),
                            executor, duration_text(run_seconds_), 100 * efficiency);
   }
-  return finish_study_summary(std::move(summary), counts, options_.db_path, stop_.load(), store_error_, resume_how);
+  const std::string& db = options_.db_path;
+  summary += fmt::format("results in {}: sqlite3 {} 'select C, kstar, P, P_err from summary'\n", db, db);
+  if (counts.failed)
+    summary += fmt::format("{} run(s) failed: their reasons are in `shearstudy status --db {}`\n", counts.failed, db);
+  // A stop after the last run ended leaves nothing to continue.
+  const bool stopped = stop_.load() && counts.interrupted + counts.pending > 0;
+  if (stopped && store_error_.empty())
+    summary += fmt::format("stopped: {} interrupted and {} pending run(s) continue when the same command runs "
+                           "again{}\n",
+                           counts.interrupted, counts.pending, resume_how);
+  if (!store_error_.empty()) summary += fmt::format("stopped by a results store error: {}\n", store_error_);
+  fmt::print("{}", summary);
+  std::fflush(stdout);
+  if (!store_error_.empty()) return exit_status::failures;
+  if (stopped) return exit_status::interrupted;
+  return counts.failed ? exit_status::failures : exit_status::ok;
 }
 
 void StudySession::close() {

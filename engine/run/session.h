@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <exception>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -50,7 +51,7 @@ class StudySession {
   // An error the study cannot go on after (the store's, or a message it cannot read): stops the study, says so
   // once, and summarize() reports it.
   void fail(const std::exception& error);
-  bool failed() const { return !store_error_.empty(); }
+  bool failed() const;
 
   void note(const std::string& line) { progress_->note(line); }
   Progress& progress() { return *progress_; }
@@ -85,6 +86,7 @@ class StudySession {
   // Written by apply() only, which the executors call from one thread at a time.
   std::vector<std::string> status_;
   double run_seconds_ = 0;
+  mutable std::mutex error_mutex_;  // fail() is called by next_job() and apply(), which may run at once
   std::string store_error_;
 };
 

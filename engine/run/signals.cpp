@@ -4,6 +4,8 @@
 
 #include <unistd.h>
 
+#include "engine/run/commands.h"
+
 namespace shearstudy {
 
 namespace {
@@ -16,7 +18,7 @@ std::atomic<bool> g_announce{true};
 static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<int>::is_always_lock_free);
 
 extern "C" void on_stop_signal(int) {
-  if (g_signals_received.fetch_add(1) > 0) _exit(130);
+  if (g_signals_received.fetch_add(1) > 0) _exit(exit_status::interrupted);
   g_stop_requested.store(true);
   if (!g_announce.load()) return;
   constexpr char message[] =

@@ -1,6 +1,7 @@
-// The rows a results database holds, as texts that are equal only when the rows are bitwise equal (reals by
-// their bits), shared by the tests that compare the stores of two study runs (one process and MPI, one and two
-// threads, interrupted and not).
+// Fixtures of the tests that run whole studies (tests/test_study_runner.cpp, tests/test_mpi.cpp): a tiny study,
+// and the rows a results database holds as texts that are equal only when the rows are bitwise equal (reals by
+// their bits), to compare the stores of two study runs (one process and MPI, one and two threads, interrupted
+// and not).
 #pragma once
 
 #include <sqlite3.h>
@@ -13,10 +14,21 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "sim/quantities.h"
 
 namespace shearstudy::testing_support {
+
+// A study small enough to run in well under a second: ~60 particles, two units of strain, soft contacts.
+inline nlohmann::json tiny_study(const std::string& name, const nlohmann::json& C_values,
+                                 const nlohmann::json& kstar_values) {
+  return {{"name", name},
+          {"base",
+           {{"box", 4}, {"max_strain", 2}, {"min_strain", 0.5}, {"sample_interval", 0.05}, {"check_interval", 0.25},
+            {"min_samples", 5}, {"target_error", 0.05}}},
+          {"grids", nlohmann::json::array({{{"C", C_values}, {"kstar", kstar_values}}})}};
+}
 
 // One text per row of `sql`, every value exact: reals by their bits.
 inline std::vector<std::string> dump(const std::string& db_path, const std::string& sql) {
