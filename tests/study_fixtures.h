@@ -1,10 +1,11 @@
-// Fixtures of the tests that run whole studies (tests/test_study_runner.cpp, tests/test_mpi.cpp): a tiny study,
-// and the rows a results database holds as texts that are equal only when the rows are bitwise equal (reals by
-// their bits), to compare the stores of two study runs (one process and MPI, one and two threads, interrupted
-// and not).
+// Fixtures of the tests that run whole studies or the binary (test_study_runner, test_mpi, test_faults,
+// test_cli): a tiny study; the rows a results database holds as texts that are equal only when the rows are
+// bitwise equal (reals by their bits), to compare the stores of two study runs (one process and MPI, one and
+// two threads, interrupted and not); a child process's exit status.
 #pragma once
 
 #include <sqlite3.h>
+#include <sys/wait.h>
 
 #include <bit>
 #include <cstdint>
@@ -89,6 +90,11 @@ inline std::vector<std::string> stored_results(const std::string& db_path) {
                                                     columns)))
     rows.push_back(std::move(row));
   return rows;
+}
+
+// What waitpid() reports as a shell does: the exit status, or 128 + the signal that ended the process.
+inline int exit_status_of(int wait_status) {
+  return WIFEXITED(wait_status) ? WEXITSTATUS(wait_status) : 128 + WTERMSIG(wait_status);
 }
 
 }  // namespace shearstudy::testing_support

@@ -22,6 +22,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "study_fixtures.h"
+
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
 #endif
@@ -90,7 +92,7 @@ ProcessResult run_binary(const std::vector<std::string>& args, const fs::path& c
   int wait_status = 0;
   ::waitpid(pid, &wait_status, 0);
   ProcessResult result;
-  result.status = WIFEXITED(wait_status) ? WEXITSTATUS(wait_status) : 128 + WTERMSIG(wait_status);
+  result.status = testing_support::exit_status_of(wait_status);
   result.out = read_file(out_path);
   result.err = read_file(err_path);
   return result;

@@ -27,6 +27,8 @@
 
 #include <fmt/format.h>
 
+#include "study_fixtures.h"
+
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
 #endif
@@ -105,7 +107,7 @@ class Process {
     if (status_) return false;
     int status = 0;
     if (::waitpid(pid_, &status, WNOHANG) != pid_) return true;
-    status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    status_ = testing_support::exit_status_of(status);
     return false;
   }
   // The exit status, or 128 + the signal that ended it; -1 if it was still running after `timeout` (it is

@@ -1,8 +1,8 @@
-// Tests of the MPI transport (engine/run/mpi_transport.h), in a build with -DSHEARSTUDY_MPI=ON only: a finished run
-// crosses the wire bitwise; `mpiexec -n 3 shearstudy run` stores bitwise what one process stores, with every rank
-// running runs; a study stopped or killed under MPI resumes with or without MPI (and one stopped without MPI
-// resumes with it) to the uninterrupted results; an MPI run and a one-process run never write one database at
-// once; an invalid study exits 2 on every rank and writes nothing.
+// Tests of the MPI transport (engine/run/mpi_transport.h), in a build with -DSHEARSTUDY_MPI=ON only: a job,
+// every run event and a finished run cross the wire bitwise; `mpiexec -n 3 shearstudy run` stores bitwise what
+// one process stores, with every rank running runs; a study stopped or killed under MPI resumes with or without
+// MPI (and one stopped without MPI resumes with it) to the uninterrupted results; an MPI run and a one-process
+// run never write one database at once; an invalid study exits 2 on every rank and writes nothing.
 #ifdef SHEARSTUDY_WITH_MPI
 
 #include "engine/run/mpi_transport.h"
@@ -35,6 +35,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/study.h"
 #include "study_fixtures.h"
 
 #ifndef SHEARSTUDY_BINARY
@@ -103,6 +104,48 @@ TEST(MpiWire, FinishedRunCrossesTheWireBitwiseWithNanInfinityAndSignedZero) {
     EXPECT_EQ(bits(back.samples[s].strain), bits(run.samples[s].strain));
     for (std::size_t q = 0; q < kQuantityCount; ++q)
       EXPECT_EQ(bits(back.samples[s].values[q]), bits(run.samples[s].values[q])) << s << " " << q;
+  }
+}
+
+TEST(MpiWire, EveryRunEventCrossesTheWireAsItself) {
+  FinishedRun run;
+  run.run_id = 7;
+  run.status = "done";
+  run.total_strain = 1.0 / 3.0;
+  const std::string state("checkpoint\0bytes\xff", 17);
+  const std::vector<RunEvent> events{RunStarted{1, std::nullopt},
+                                     RunStarted{2, 0.1},
+                                     RunCheckpointed{3, 1.0 / 7.0, 12345, state},
+                                     RunNote{4, "its checkpoint cannot be read"},
+                                     RunFinished{5, run, 2.5},
+                                     RunFailed{6, "unstable: NaN", 99, 0.25, -0.0},
+                                     RunInterrupted{7, 2.75, 1e-300},
+                                     RunNotStarted{8}};
+  for (const RunEvent& event : events) {
+    const RunEvent back = event_from_wire(json::from_msgpack(json::to_msgpack(event_to_wire(event))));
+    EXPECT_EQ(back.index(), event.index());
+    EXPECT_EQ(run_index(back), run_index(event));
+    // Equal MessagePack: every field the same, doubles to the bit.
+    EXPECT_EQ(json::to_msgpack(event_to_wire(back)), json::to_msgpack(event_to_wire(event))) << event_to_wire(event);
+  }
+  EXPECT_EQ(std::get<RunCheckpointed>(event_from_wire(event_to_wire(events[2]))).state, state);
+  EXPECT_THROW(event_from_wire(json{{"k", "finishd"}, {"index", 1}}), std::invalid_argument);
+}
+
+TEST(MpiWire, JobCrossesTheWireWithItsSpecAndCheckpoint) {
+  RunJob job;
+  job.index = 3;
+  job.run_id = 42;
+  job.spec.scene.volume_fraction = 0.57;
+  job.spec.scene.kstar = 3e4;
+  job.checkpoint = std::string("\0\1state", 7);
+  for (const std::optional<std::string>& checkpoint : {job.checkpoint, std::optional<std::string>()}) {
+    job.checkpoint = checkpoint;
+    const RunJob back = job_from_wire(json::from_msgpack(json::to_msgpack(job_to_wire(job))));
+    EXPECT_EQ(back.index, job.index);
+    EXPECT_EQ(back.run_id, job.run_id);
+    EXPECT_EQ(run_spec_to_json(back.spec), run_spec_to_json(job.spec));
+    EXPECT_EQ(back.checkpoint, job.checkpoint);
   }
 }
 
@@ -182,7 +225,7 @@ class Child {
     if (!status_) {
       int status = 0;
       ::waitpid(pid_, &status, 0);
-      status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      status_ = exit_status_of(status);
     }
     return *status_;
   }
@@ -190,7 +233,7 @@ class Child {
     if (status_) return true;
     int status = 0;
     if (::waitpid(pid_, &status, WNOHANG) != pid_) return false;
-    status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    status_ = exit_status_of(status);
     return true;
   }
   void signal(int number) { ::kill(pid_, number); }

@@ -18,7 +18,9 @@ namespace {
 
 using json = nlohmann::json;
 
-json binary(const std::string& bytes) { return json::binary(json::binary_t::container_type(bytes.begin(), bytes.end())); }
+json binary(const std::string& bytes) {
+  return json::binary(json::binary_t::container_type(bytes.begin(), bytes.end()));
+}
 
 std::string bytes_of(const json& binary) {
   const json::binary_t& bytes = binary.get_binary();
@@ -56,7 +58,8 @@ json event_to_wire(const RunEvent& event) {
           },
           [](const RunNote& e) { return json{{"k", "note"}, {"index", e.index}, {"text", e.text}}; },
           [](const RunFinished& e) {
-            return json{{"k", "finished"}, {"index", e.index}, {"run", finished_run_to_wire(e.run)}, {"wall_s", e.wall_s}};
+            return json{{"k", "finished"}, {"index", e.index}, {"run", finished_run_to_wire(e.run)},
+                        {"wall_s", e.wall_s}};
           },
           [](const RunFailed& e) {
             return json{{"k", "failed"}, {"index", e.index}, {"reason", e.reason}, {"steps", e.steps},
@@ -87,7 +90,8 @@ RunEvent event_from_wire(const json& wire) {
   if (k == "failed")
     return RunFailed{index, wire.at("reason").get<std::string>(), wire.at("steps").get<std::int64_t>(),
                      wire.at("strain").get<double>(), wire.at("wall_s").get<double>()};
-  if (k == "interrupted") return RunInterrupted{index, wire.at("strain").get<double>(), wire.at("wall_s").get<double>()};
+  if (k == "interrupted")
+    return RunInterrupted{index, wire.at("strain").get<double>(), wire.at("wall_s").get<double>()};
   if (k == "not_started") return RunNotStarted{index};
   throw std::invalid_argument(fmt::format("a message of unknown kind '{}'", k));
 }
