@@ -27,6 +27,8 @@
 
 #include <fmt/format.h>
 
+#include "study_fixtures.h"
+
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
 #endif
@@ -105,7 +107,7 @@ class Process {
     if (status_) return false;
     int status = 0;
     if (::waitpid(pid_, &status, WNOHANG) != pid_) return true;
-    status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    status_ = testing_support::exit_status_of(status);
     return false;
   }
   // The exit status, or 128 + the signal that ended it; -1 if it was still running after `timeout` (it is
@@ -366,7 +368,7 @@ TEST(Faults, SecondSigintExitsAtOnceAndLosesNoFinishedRun) {
 // Concurrent processes
 
 // Two `run`s on one database would each take the other's running runs for what a killed process left and run
-// them twice; the writer lock (flock on <db>.lock, engine/study_runner.cpp) refuses the second one instead.
+// them twice; the writer lock (flock on <db>.lock, engine/writer_lock.h) refuses the second one instead.
 TEST(Faults, SecondRunOnADatabaseBeingWrittenIsRefusedAndCorruptsNothing) {
   ASSERT_REFERENCE();
   const fs::path dir = test_directory("second_run");

@@ -22,7 +22,7 @@
 #include "engine/refine.h"
 #include "engine/store.h"
 #include "engine/study.h"
-#include "engine/study_runner.h"
+#include "engine/run/commands.h"
 #include "engine/writer_lock.h"
 #include "tests/cli_process.h"
 

@@ -1,16 +1,15 @@
-// Tests of the MPI study driver (engine/mpi_driver.h), in a build with -DSHEARSTUDY_MPI=ON only: a finished run
-// crosses the wire bitwise; `mpiexec -n 3 shearstudy run` stores bitwise what one process stores, with every rank
-// running runs; a study stopped or killed under MPI resumes with or without MPI (and one stopped without MPI
-// resumes with it) to the uninterrupted results; an MPI run and a one-process run never write one database at
-// once; an invalid study exits 2 on every rank and writes nothing.
+// Tests of the MPI transport (engine/run/mpi_transport.h), in a build with -DSHEARSTUDY_MPI=ON only: a job,
+// every run event and a finished run cross the wire bitwise; `mpiexec -n 3 shearstudy run` stores bitwise what
+// one process stores, with every rank running runs; a study stopped or killed under MPI resumes with or without
+// MPI (and one stopped without MPI resumes with it) to the uninterrupted results; an MPI run and a one-process
+// run never write one database at once; an invalid study exits 2 on every rank and writes nothing.
 #ifdef SHEARSTUDY_WITH_MPI
 
-#include "engine/mpi_driver.h"
+#include "engine/run/mpi_transport.h"
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <spawn.h>
-#include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -36,6 +35,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/study.h"
+#include "study_fixtures.h"
+
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable built with MPI (CMake defines it)"
 #endif
@@ -50,6 +52,7 @@ namespace {
 
 using json = nlohmann::json;
 namespace fs = std::filesystem;
+using namespace testing_support;  // study_fixtures.h
 
 // ---------------------------------------------------------------------------------------------------------
 // The wire.
@@ -104,6 +107,48 @@ TEST(MpiWire, FinishedRunCrossesTheWireBitwiseWithNanInfinityAndSignedZero) {
   }
 }
 
+TEST(MpiWire, EveryRunEventCrossesTheWireAsItself) {
+  FinishedRun run;
+  run.run_id = 7;
+  run.status = "done";
+  run.total_strain = 1.0 / 3.0;
+  const std::string state("checkpoint\0bytes\xff", 17);
+  const std::vector<RunEvent> events{RunStarted{1, std::nullopt},
+                                     RunStarted{2, 0.1},
+                                     RunCheckpointed{3, 1.0 / 7.0, 12345, state},
+                                     RunNote{4, "its checkpoint cannot be read"},
+                                     RunFinished{5, run, 2.5},
+                                     RunFailed{6, "unstable: NaN", 99, 0.25, -0.0},
+                                     RunInterrupted{7, 2.75, 1e-300},
+                                     RunNotStarted{8}};
+  for (const RunEvent& event : events) {
+    const RunEvent back = event_from_wire(json::from_msgpack(json::to_msgpack(event_to_wire(event))));
+    EXPECT_EQ(back.index(), event.index());
+    EXPECT_EQ(run_index(back), run_index(event));
+    // Equal MessagePack: every field the same, doubles to the bit.
+    EXPECT_EQ(json::to_msgpack(event_to_wire(back)), json::to_msgpack(event_to_wire(event))) << event_to_wire(event);
+  }
+  EXPECT_EQ(std::get<RunCheckpointed>(event_from_wire(event_to_wire(events[2]))).state, state);
+  EXPECT_THROW(event_from_wire(json{{"k", "finishd"}, {"index", 1}}), std::invalid_argument);
+}
+
+TEST(MpiWire, JobCrossesTheWireWithItsSpecAndCheckpoint) {
+  RunJob job;
+  job.index = 3;
+  job.run_id = 42;
+  job.spec.scene.volume_fraction = 0.57;
+  job.spec.scene.kstar = 3e4;
+  job.checkpoint = std::string("\0\1state", 7);
+  for (const std::optional<std::string>& checkpoint : {job.checkpoint, std::optional<std::string>()}) {
+    job.checkpoint = checkpoint;
+    const RunJob back = job_from_wire(json::from_msgpack(json::to_msgpack(job_to_wire(job))));
+    EXPECT_EQ(back.index, job.index);
+    EXPECT_EQ(back.run_id, job.run_id);
+    EXPECT_EQ(run_spec_to_json(back.spec), run_spec_to_json(job.spec));
+    EXPECT_EQ(back.checkpoint, job.checkpoint);
+  }
+}
+
 TEST(MpiWire, SampleOfAnotherQuantityCountIsRefused) {
   json wire = finished_run_to_wire(FinishedRun{});
   wire["samples"] = json::array({json::array({0.1, 1.0})});
@@ -113,17 +158,6 @@ TEST(MpiWire, SampleOfAnotherQuantityCountIsRefused) {
 // ---------------------------------------------------------------------------------------------------------
 // Whole studies through the binary, with and without mpiexec.
 
-// ~60 particles, two units of strain, soft contacts: a run takes well under a second.
-json tiny_study(const std::string& name, const json& C_values, const json& kstar_values) {
-  return {{"name", name},
-          {"base",
-           {{"box", 4}, {"max_strain", 2}, {"min_strain", 0.5}, {"sample_interval", 0.05}, {"check_interval", 0.25},
-            {"min_samples", 5}, {"target_error", 0.05}}},
-          {"grids", json::array({{{"C", C_values}, {"kstar", kstar_values}}})}};
-}
-
-// Runs of about a second that cannot converge before strain 7 and checkpoint every 50 ms, so that a stop sent
-// once the first checkpoint is stored lands mid-run.
 // Runs of about a second each (strain 30): long enough that a signal sent after the first checkpoint, and
 // mpiexec's SIGKILL a second after its SIGTERM, land while runs are still going, even on an idle machine (at
 // strain 8 a fast machine finished all three before the kill).
@@ -136,63 +170,6 @@ json interruptible_study() {
   return study;
 }
 
-// One text per row with every value exact: reals by their bits.
-std::vector<std::string> dump(const std::string& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-    sqlite3_close(db);
-    throw std::runtime_error("cannot open " + db_path);
-  }
-  sqlite3_busy_timeout(db, 10000);
-  sqlite3_stmt* statement = nullptr;
-  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
-    const std::string message = sqlite3_errmsg(db);
-    sqlite3_close(db);
-    throw std::runtime_error(message + " in " + sql);
-  }
-  std::vector<std::string> rows;
-  while (sqlite3_step(statement) == SQLITE_ROW) {
-    std::string row;
-    for (int i = 0; i < sqlite3_column_count(statement); ++i) {
-      switch (sqlite3_column_type(statement, i)) {
-        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, i)); break;
-        case SQLITE_FLOAT: {
-          const double value = sqlite3_column_double(statement, i);
-          row += fmt::format("{}#{:016x}", value, bits(value));
-          break;
-        }
-        case SQLITE_NULL: row += "NULL"; break;
-        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, i)); break;
-      }
-      row += " | ";
-    }
-    rows.push_back(std::move(row));
-  }
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
-}
-
-std::int64_t count(const std::string& db_path, const std::string& sql) { return std::stoll(dump(db_path, sql).at(0)); }
-
-// Everything a finished run stores that depends neither on wall time nor on where and when it ran.
-std::vector<std::string> stored_results(const std::string& db_path) {
-  std::vector<std::string> rows = dump(db_path,
-                                       "select r.spec, r.status, r.N, r.steps, r.total_strain, "
-                                       "r.steady_state_start_strain, r.energy_balance, r.energy_balance_err, r.error "
-                                       "from runs r order by r.spec");
-  for (std::string& row : dump(db_path,
-                               "select r.spec, q.quantity, q.mean, q.stderr, q.n_eff, q.stddev from results q join "
-                               "runs r on r.id = q.run_id order by r.spec, q.quantity"))
-    rows.push_back(std::move(row));
-  std::string columns = "r.spec, s.sample_index, s.strain";
-  for (const QuantityInfo& q : kQuantities) columns += fmt::format(", s.{}", q.name);
-  for (std::string& row : dump(db_path, fmt::format("select {} from samples s join runs r on r.id = s.run_id order "
-                                                    "by r.spec, s.sample_index",
-                                                    columns)))
-    rows.push_back(std::move(row));
-  return rows;
-}
 
 // Equal row lists, or a message with the first row that differs (whole dumps would drown the output).
 testing::AssertionResult same_rows(const std::vector<std::string>& actual, const std::vector<std::string>& expected) {
@@ -248,7 +225,7 @@ class Child {
     if (!status_) {
       int status = 0;
       ::waitpid(pid_, &status, 0);
-      status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      status_ = exit_status_of(status);
     }
     return *status_;
   }
@@ -256,7 +233,7 @@ class Child {
     if (status_) return true;
     int status = 0;
     if (::waitpid(pid_, &status, WNOHANG) != pid_) return false;
-    status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    status_ = exit_status_of(status);
     return true;
   }
   void signal(int number) { ::kill(pid_, number); }

@@ -578,7 +578,8 @@ TEST(EstimatedCost, GrowsWithMaxStrainSqrtKstarAndVolume) {
   bigger.scene.box = {20, 20, 20};
   EXPECT_NEAR(estimated_cost(longer) / estimated_cost(base), 2.0, 1e-12);
   EXPECT_NEAR(estimated_cost(stiffer) / estimated_cost(base), 10.0, 1e-9);
-  EXPECT_NEAR(estimated_cost(bigger) / estimated_cost(base), 8.0, 1e-12);
+  // N is the packer's integer count, so eight times the volume holds eight times N to within rounding.
+  EXPECT_NEAR(estimated_cost(bigger) / estimated_cost(base), 8.0, 8.0 * 0.5 / estimated_particle_count(base.scene));
 }
 
 TEST(DescribeRun, DefaultRunReadsAsThePapersPoint) {
