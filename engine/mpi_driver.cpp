@@ -294,7 +294,7 @@ class RankEngine {
     json started{{"k", kind::started}, {"index", index}};
     if (!job.checkpoint.empty()) {
       try {
-        control.resume_from = RunCheckpoint::deserialize(job.checkpoint);
+        control.resume_from = open_checkpoint(job.checkpoint, run_spec_from_json(json::parse(job.spec_json)));
         const std::vector<Sample>& samples = control.resume_from->samples;
         started["resumed_at"] = samples.empty() ? 0.0 : samples.back().strain;
       } catch (const std::exception& error) {

@@ -9,6 +9,7 @@
 
 #include <fmt/format.h>
 
+#include "engine/checkpoint.h"
 #include "sim/packing.h"
 
 namespace shearstudy {
@@ -26,9 +27,10 @@ void append(std::string& out, const T& value) {
   out.append(reinterpret_cast<const char*>(&value), sizeof(T));
 }
 
+// The next value of `in` at `at`, for a payload whose checksum held: a short one is a writer's bug.
 template <class T>
-T take(const std::string& in, std::size_t& at) {
-  if (at + sizeof(T) > in.size()) throw std::runtime_error("run checkpoint is truncated");
+T take(std::string_view in, std::size_t& at) {
+  if (sizeof(T) > in.size() - at) throw std::runtime_error("run checkpoint is truncated");
   T value;
   std::memcpy(&value, in.data() + at, sizeof(T));
   at += sizeof(T);
@@ -54,20 +56,23 @@ std::string RunCheckpoint::serialize() const {
   out.append(reinterpret_cast<const char*>(samples.data()), samples.size() * sizeof(Sample));
   append(out, packing_seconds);
   append(out, shearing_seconds);
-  return out;
+  return seal_checkpoint(out, run_identity);
 }
 
-RunCheckpoint RunCheckpoint::deserialize(const std::string& bytes) {
+RunCheckpoint RunCheckpoint::deserialize(std::string_view sealed) {
+  const UnsealedCheckpoint unsealed = unseal_checkpoint(sealed);
+  const std::string_view bytes = unsealed.payload;
   RunCheckpoint c;
+  c.run_identity = unsealed.identity;
   std::size_t at = 0;
   const auto state_size = take<std::uint64_t>(bytes, at);
-  if (at + state_size > bytes.size()) throw std::runtime_error("run checkpoint is truncated");
+  if (state_size > bytes.size() - at) throw std::runtime_error("run checkpoint is truncated");
   c.simulation_state = bytes.substr(at, state_size);
   at += state_size;
   const auto sample_count = take<std::uint64_t>(bytes, at);
-  if (at + sample_count * sizeof(Sample) > bytes.size()) throw std::runtime_error("run checkpoint is truncated");
+  if (sample_count > (bytes.size() - at) / sizeof(Sample)) throw std::runtime_error("run checkpoint is truncated");
   c.samples.resize(sample_count);
-  std::memcpy(c.samples.data(), bytes.data() + at, sample_count * sizeof(Sample));
+  if (sample_count > 0) std::memcpy(c.samples.data(), bytes.data() + at, sample_count * sizeof(Sample));
   at += sample_count * sizeof(Sample);
   c.packing_seconds = take<double>(bytes, at);
   c.shearing_seconds = take<double>(bytes, at);
@@ -91,8 +96,12 @@ RunOutcome run_simulation(const RunSpec& spec, const RunControl& control) {
   RunOutcome out;
   try {
     std::optional<Simulation> sim;
+    const std::uint64_t identity = control.resume_from || control.on_checkpoint ? run_identity(spec) : 0;
     if (control.resume_from) {
+      if (control.resume_from->run_identity != identity)
+        throw CheckpointError("the checkpoint to resume from belongs to another run");
       sim.emplace(Simulation::restore_state(control.resume_from->simulation_state));
+      check_checkpoint_matches(*control.resume_from, *sim, spec);
       out.samples = control.resume_from->samples;
       out.packing_seconds = control.resume_from->packing_seconds;
       out.shearing_seconds = control.resume_from->shearing_seconds;
@@ -124,6 +133,7 @@ RunOutcome run_simulation(const RunSpec& spec, const RunControl& control) {
       c.samples = out.samples;
       c.packing_seconds = out.packing_seconds;
       c.shearing_seconds = out.shearing_seconds;
+      c.run_identity = identity;
       return c;
     };
 

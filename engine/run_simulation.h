@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/checkpoint.h"
 #include "engine/run_spec.h"
 #include "engine/statistics.h"
 #include "sim/quantities.h"
@@ -58,18 +59,9 @@ struct RunOutcome {
   EnergyLedger ledger;
 };
 
-// The state of a run in progress, enough to continue it bitwise: the simulation and its samples.
-struct RunCheckpoint {
-  std::string simulation_state;  // Simulation::save_state()
-  std::vector<Sample> samples;
-  double packing_seconds = 0.0;
-  double shearing_seconds = 0.0;
-  std::string serialize() const;
-  static RunCheckpoint deserialize(const std::string& bytes);
-};
-
 struct RunControl {
   std::optional<double> fixed_strain;  // run exactly to this strain and assess, ignoring the stopping rule
+  // A checkpoint of this run (open_checkpoint() verifies a stored one); one of another run fails the run.
   std::optional<RunCheckpoint> resume_from;
   // Called with a checkpoint every spec.checkpoint_interval_s of wall time (and when interrupted).
   std::function<void(const RunCheckpoint&)> on_checkpoint;

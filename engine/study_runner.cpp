@@ -468,8 +468,8 @@ class StudyRun {
       if (job.resume) {
         if (const std::optional<Checkpoint> checkpoint = store_->load_checkpoint(job.run_id)) {
           try {
-            control.resume_from = RunCheckpoint::deserialize(
-                std::string(reinterpret_cast<const char*>(checkpoint->state.data()), checkpoint->state.size()));
+            control.resume_from = open_checkpoint(
+                std::string(reinterpret_cast<const char*>(checkpoint->state.data()), checkpoint->state.size()), spec);
             start_strain = checkpoint->strain;
           } catch (const std::exception& error) {
             // The run starts again from its packing: slower, and the same results.

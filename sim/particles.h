@@ -71,7 +71,10 @@ struct Particles {
     id.swap(ids);
   }
 
-  // Every array, in a fixed order: for checkpoints and reordering.
+  // Every array, in a fixed order: for checkpoints and reordering; array_names in the same order.
+  static constexpr std::array<const char*, 25> array_names{
+      "x", "y", "z", "ux", "uy", "uz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz", "radius", "mass",
+      "inv_mass", "inv_inertia", "predicted_ux", "predicted_uy", "predicted_uz", "drift_x", "drift_y", "drift_z"};
   std::array<ParticleArray*, 25> arrays() {
     return std::array<ParticleArray*, 25>{&x, &y, &z, &ux, &uy, &uz, &wx, &wy, &wz, &fx, &fy, &fz, &tx, &ty, &tz,
                                           &radius, &mass, &inv_mass, &inv_inertia, &predicted_ux, &predicted_uy,

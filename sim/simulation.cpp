@@ -3,10 +3,14 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 #include <limits>
 #include <numbers>
 #include <stdexcept>
+#include <string_view>
+
+#include <fmt/format.h>
 
 #include "sim/packing.h"
 
@@ -397,25 +401,33 @@ class Reader {
   explicit Reader(const std::string& bytes) : bytes_(bytes) {}
   template <class T>
   T get() {
-    T value;
-    need(sizeof(T));
-    std::memcpy(&value, bytes_.data() + at_, sizeof(T));
-    at_ += sizeof(T);
-    return value;
+    // A bool is one byte that must be 0 or 1: any other byte would make a bool with no valid value.
+    if constexpr (std::is_same_v<T, bool>) {
+      const auto byte = get<std::uint8_t>();
+      if (byte > 1) throw std::runtime_error(fmt::format("checkpoint holds {} where a flag (0 or 1) belongs", byte));
+      return byte == 1;
+    } else {
+      T value;
+      need(1, sizeof(T));
+      std::memcpy(&value, bytes_.data() + at_, sizeof(T));
+      at_ += sizeof(T);
+      return value;
+    }
   }
   template <class T, class Allocator>
   void get_vector(std::vector<T, Allocator>& v) {
     const auto n = get<std::uint64_t>();
-    need(n * sizeof(T));
+    need(n, sizeof(T));
     v.resize(n);
-    std::memcpy(v.data(), bytes_.data() + at_, n * sizeof(T));
+    if (n > 0) std::memcpy(v.data(), bytes_.data() + at_, n * sizeof(T));
     at_ += n * sizeof(T);
   }
   bool done() const { return at_ == bytes_.size(); }
 
  private:
-  void need(std::size_t n) const {
-    if (at_ + n > bytes_.size()) throw std::runtime_error("checkpoint is truncated");
+  // Room for `count` values of `size` bytes, without overflow for any count a damaged checkpoint may hold.
+  void need(std::uint64_t count, std::size_t size) const {
+    if (count > (bytes_.size() - at_) / size) throw std::runtime_error("checkpoint is truncated");
   }
   const std::string& bytes_;
   std::size_t at_ = 0;
@@ -495,7 +507,13 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   s.effects_ = Effects::of(s.scene_);
   s.box_ = r.get<LeesEdwardsBox>();
   s.ledger_ = r.get<EnergyLedger>();
-  s.packing_ = r.get<PackingReport>();
+  {
+    // Its `jammed` byte is checked before the report is used as a PackingReport (see get<bool>).
+    const auto report = r.get<std::array<std::byte, sizeof(PackingReport)>>();
+    if (std::to_integer<unsigned>(report[offsetof(PackingReport, jammed)]) > 1)
+      throw std::runtime_error("checkpoint holds a packing report whose jammed flag is neither 0 nor 1");
+    std::memcpy(static_cast<void*>(&s.packing_), report.data(), sizeof(PackingReport));
+  }
   s.steps_ = r.get<std::int64_t>();
   s.last_power_ = r.get<double>();
   s.last_collision_rate_ = r.get<double>();
@@ -517,9 +535,124 @@ Simulation Simulation::restore_state(const std::string& bytes) {
   r.get_vector(s.neighbors_.damping);
   for (ParticleArray* v : s.particles_.arrays()) r.get_vector(*v);
   r.get_vector(s.particles_.id);
-  s.neighbors_.size_scratch(s.particles_.size());
   if (!r.done()) throw std::runtime_error("checkpoint has trailing bytes");
+  s.check_restored_state();
+  s.neighbors_.size_scratch(s.particles_.size());
   return s;
+}
+
+// What a restored state must satisfy before the kernel sees it: every value finite, the scene within the ranges
+// the kernel's arithmetic needs (wider than a study file's), each particle inside the box, the derived masses
+// those of its radius, pair indices in range and sorted, and every array of the length the list and the scene's
+// effects give it. A damaged or foreign state fails one of these long before it could crash the kernel.
+void Simulation::check_restored_state() const {
+  auto fail = [](const std::string& what) { throw std::runtime_error("checkpoint state is inconsistent: " + what); };
+  auto finite_in = [&](double value, double low, double high, std::string_view name) {
+    if (!(std::isfinite(value) && value >= low && value <= high))
+      fail(fmt::format("{} = {} is outside [{}, {}]", name, value, low, high));
+  };
+  constexpr double kHuge = std::numeric_limits<double>::max();
+  const SceneParams& sc = scene_;
+  finite_in(sc.volume_fraction, std::numeric_limits<double>::min(), 1.0, "the volume fraction");
+  finite_in(sc.kstar, std::numeric_limits<double>::min(), kHuge, "K*");
+  finite_in(sc.restitution, std::numeric_limits<double>::min(), 1.0, "the restitution");
+  finite_in(sc.friction, 0.0, kHuge, "the friction");
+  finite_in(sc.stiffness_ratio, std::numeric_limits<double>::min(), kHuge, "the stiffness ratio");
+  finite_in(sc.polydispersity, 0.0, std::nextafter(2.0, 0.0), "the polydispersity");
+  if (sc.steps_per_contact < 1) fail(fmt::format("n_dt = {} is below 1", sc.steps_per_contact));
+  finite_in(constants_.contact.dt, std::numeric_limits<double>::min(), kHuge, "the time step");
+  const char* side_names[3] = {"a", "b", "c"};
+  const double sides[3] = {box_.a, box_.b, box_.c};
+  for (int k = 0; k < 3; ++k) {
+    finite_in(sc.box[k], std::numeric_limits<double>::min(), kHuge, fmt::format("the box side {}", side_names[k]));
+    if (sides[k] != sc.box[k])
+      fail(fmt::format("the box side {} is {}, its scene's is {}", side_names[k], sides[k], sc.box[k]));
+  }
+  finite_in(box_.shear_rate, std::numeric_limits<double>::min(), kHuge, "the shear rate");
+  if (!(std::isfinite(box_.offset) && box_.offset >= 0.0 && box_.offset < box_.a))
+    fail(fmt::format("the Lees-Edwards offset {} is outside [0, {})", box_.offset, box_.a));
+
+  for (double v : {ledger_.initial_energy, ledger_.work_input, ledger_.dissipated_collision,
+                   ledger_.dissipated_friction, last_power_, last_collision_rate_, ended_contact_time_})
+    if (!std::isfinite(v)) fail("an energy-ledger value is not finite");
+  for (double v : {packing_.volume_fraction, packing_.max_overlap, packing_.mean_overlap, packing_.coordination})
+    if (!std::isfinite(v)) fail("a packing-report value is not finite");
+  if (steps_ < 0 || neighbors_.builds < 0 || ended_contacts_ < 0 || packing_.iterations < 0)
+    fail("a step, build or contact count is negative");
+  finite_in(largest_drift_, 0.0, kHuge, "the largest drift");
+  finite_in(second_drift_, 0.0, largest_drift_, "the second largest drift");
+  finite_in(neighbors_.time_since_build, 0.0, kHuge, "the time since the list was built");
+
+  // Particles: every array of one length, finite, centres inside the box, masses those of the radii.
+  const std::size_t n = particles_.size();
+  if (packing_.particles != n) fail(fmt::format("{} particles, but the packing report counts {}", n, packing_.particles));
+  auto& particles = const_cast<Particles&>(particles_);
+  const auto arrays = particles.arrays();
+  for (std::size_t k = 0; k < arrays.size(); ++k) {
+    if (arrays[k]->size() != n)
+      fail(fmt::format("{} has {} values for {} particles", Particles::array_names[k], arrays[k]->size(), n));
+    for (std::size_t i = 0; i < n; ++i)
+      if (!std::isfinite((*arrays[k])[i]))
+        fail(fmt::format("{} of particle {} is {}", Particles::array_names[k], i, (*arrays[k])[i]));
+  }
+  if (particles_.id.size() != n) fail(fmt::format("{} particle ids for {} particles", particles_.id.size(), n));
+  std::vector<bool> seen(n, false);
+  for (std::uint32_t id : particles_.id) {
+    if (id >= n || seen[id]) fail(fmt::format("the particle ids are not a permutation of 0 .. {}", n - 1));
+    seen[id] = true;
+  }
+  // The wrap keeps x and z below a and c; y can round up to b itself when it wraps from just below 0.
+  const Particles& p = particles_;
+  const auto near = [](double a, double b) { return std::abs(a - b) <= 1e-12 * std::abs(b); };
+  double largest_radius = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(p.x[i] >= 0.0 && p.x[i] <= box_.a && p.y[i] >= 0.0 && p.y[i] <= box_.b && p.z[i] >= 0.0 &&
+          p.z[i] <= box_.c))
+      fail(fmt::format("particle {} at ({}, {}, {}) is outside the box", i, p.x[i], p.y[i], p.z[i]));
+    const double d = 2.0 * p.radius[i];
+    const double mass = std::numbers::pi * d * d * d / 6.0;
+    if (!(p.radius[i] > 0.0) || !near(p.mass[i], mass) || !near(p.inv_mass[i], 1.0 / mass) ||
+        !near(p.inv_inertia[i], 1.0 / (mass * d * d / 10.0)))
+      fail(fmt::format("particle {}: its mass or inertia is not that of a sphere of radius {}", i, p.radius[i]));
+    largest_radius = std::max(largest_radius, p.radius[i]);
+  }
+
+  // The neighbour list: its range bounds the cell grid (at most 2000 cells along a side); pairs in range and
+  // strictly sorted; the per-pair arrays this scene's effects use as long as the list.
+  finite_in(neighbors_.skin, std::numeric_limits<double>::min(), kHuge, "the neighbour skin");
+  if (neighbors_.max_contact_distance != 2.0 * largest_radius)
+    fail(fmt::format("the largest contact distance {} is not twice the largest radius {}",
+                     neighbors_.max_contact_distance, largest_radius));
+  if (std::max({box_.a, box_.b, box_.c}) > 1000.0 * (neighbors_.max_contact_distance + neighbors_.skin))
+    fail("the box is more than 1000 interaction ranges long");
+  const std::size_t pairs = neighbors_.first.size();
+  if (neighbors_.second.size() != pairs)
+    fail(fmt::format("{} first and {} second pair indices", pairs, neighbors_.second.size()));
+  for (std::size_t k = 0; k < pairs; ++k) {
+    const std::uint32_t i = neighbors_.first[k], j = neighbors_.second[k];
+    if (!(i < j && j < n)) fail(fmt::format("pair {} joins particles {} and {} of {}", k, i, j, n));
+    if (k > 0 && std::pair(neighbors_.first[k - 1], neighbors_.second[k - 1]) >= std::pair(i, j))
+      fail(fmt::format("pair {} is out of order", k));
+  }
+  auto check_pair_array = [&](const auto& values, bool used, std::string_view name) {
+    if (values.size() != pairs && (used || !values.empty()))
+      fail(fmt::format("{} has {} values for {} pairs", name, values.size(), pairs));
+    for (std::size_t k = 0; k < values.size(); ++k) {
+      const double v = static_cast<double>(values[k]);
+      if (!std::isfinite(v)) fail(fmt::format("{} of pair {} is {}", name, k, v));
+    }
+  };
+  const bool keeps_contacts = effects_.friction || effects_.contact_time;
+  check_pair_array(neighbors_.tangential_spring_x, effects_.friction, "tangential_spring_x");
+  check_pair_array(neighbors_.tangential_spring_y, effects_.friction, "tangential_spring_y");
+  check_pair_array(neighbors_.tangential_spring_z, effects_.friction, "tangential_spring_z");
+  check_pair_array(neighbors_.in_contact, keeps_contacts, "in_contact");
+  check_pair_array(neighbors_.contact_start, effects_.contact_time, "contact_start");
+  check_pair_array(neighbors_.damping, effects_.dashpot, "damping");
+  for (std::uint8_t flag : neighbors_.in_contact)
+    if (flag > 1) fail(fmt::format("an in_contact flag is {}", flag));
+  for (double c : neighbors_.damping)
+    if (c < 0.0) fail(fmt::format("a dashpot coefficient is negative ({})", c));
 }
 
 }  // namespace shearstudy

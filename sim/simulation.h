@@ -107,6 +107,9 @@ class Simulation {
 
   // The full state, bitwise: restoring it and advancing gives the same results as never stopping.
   std::string save_state() const;
+  // Throws std::runtime_error, naming the first problem, for bytes that are not a whole state or hold one the
+  // kernel must not see (a value not finite, a particle outside the box, a pair index out of range, arrays of
+  // the wrong size).
   static Simulation restore_state(const std::string& bytes);
 
   void set_neighbor_skin(double skin) { neighbors_.skin = skin; rebuild_neighbors(); }
@@ -117,6 +120,7 @@ class Simulation {
  private:
   Simulation() = default;
   void initialise_forces();
+  void check_restored_state() const;
   void rebuild_neighbors();
   template <class Model, bool SampleNow, bool FinishPrevious>
   void step(ContactSums& sums);
