@@ -9,6 +9,7 @@
 
 #include <fmt/format.h>
 
+#include "engine/checkpoint.h"
 #include "engine/run/clock.h"
 #include "engine/run/progress.h"
 #include "sim/simulation.h"
@@ -25,7 +26,7 @@ RunEvent execute_run(const RunJob& job, const SimulateRun& simulate, const std::
   RunStarted started{index, std::nullopt};
   if (job.checkpoint) {
     try {
-      control.resume_from = RunCheckpoint::deserialize(*job.checkpoint);
+      control.resume_from = open_checkpoint(*job.checkpoint, job.spec);
       const std::vector<Sample>& samples = control.resume_from->samples;
       started.resumed_at = samples.empty() ? 0.0 : samples.back().strain;
     } catch (const std::exception& error) {
