@@ -114,3 +114,52 @@ if(SHEARSTUDY_MPI)
   target_link_libraries(shearstudy_engine PUBLIC MPI::MPI_CXX)
   target_compile_definitions(shearstudy_tests PRIVATE SHEARSTUDY_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 endif()
+
+# ---------------------------------------------------------------------------------------------------------
+# Reliability builds, each in a build directory of its own (docs/reliability.md has the commands and what they
+# found). Neither changes a result: they add checks around the same arithmetic.
+#
+# -DSHEARSTUDY_SANITIZE=ON: AddressSanitizer and UndefinedBehaviorSanitizer on every target, any finding fatal.
+# The tests that launch the binary launch the sanitized one (SHEARSTUDY_BINARY names this build's).
+# float-cast-overflow (a double too large for its int) is part of clang's "undefined" but not of GCC's.
+option(SHEARSTUDY_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(SHEARSTUDY_FUZZ "Build the libFuzzer targets in tests/fuzz (clang only)" OFF)
+set(SHEARSTUDY_SANITIZER_FLAGS -fsanitize=address,undefined,float-cast-overflow -fno-omit-frame-pointer
+                               -fno-sanitize-recover=undefined,float-cast-overflow)
+# oneTBB's flow graph (2021.8, its _flow_graph_impl.h) casts each finished task to its type after destroying it,
+# which the vptr check reports; the two files that build flow graphs go without that one check.
+if(SHEARSTUDY_SANITIZE OR SHEARSTUDY_FUZZ)
+  set_source_files_properties(engine/study_runner.cpp engine/mpi_driver.cpp PROPERTIES COMPILE_OPTIONS -fno-sanitize=vptr)
+endif()
+if(SHEARSTUDY_SANITIZE)
+  # On the kernel library, PUBLIC: every other target links it, so every object and executable gets the flags.
+  target_compile_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS})
+  target_link_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS})
+endif()
+
+# -DSHEARSTUDY_FUZZ=ON (clang only): libFuzzer targets in tests/fuzz, with AddressSanitizer and
+# UndefinedBehaviorSanitizer, on a library of the engine files they reach built with coverage for them (the
+# rest of the engine need not compile with clang). Build only those targets:
+#   CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSHEARSTUDY_FUZZ=ON
+#   cmake --build build-fuzz -j2 --target fuzz_study fuzz_checkpoint fuzz_checkpoint_seeds
+if(SHEARSTUDY_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SHEARSTUDY_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
+  endif()
+  target_compile_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS} -fsanitize=fuzzer-no-link)
+  target_link_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS})
+  add_library(shearstudy_fuzz_engine STATIC engine/study.cpp engine/study_text.cpp engine/checkpoint.cpp
+                                            engine/run_simulation.cpp engine/statistics.cpp)
+  target_link_libraries(shearstudy_fuzz_engine PUBLIC shearstudy_sim Eigen3::Eigen nlohmann_json::nlohmann_json
+                                                      fmt::fmt)
+  target_compile_options(shearstudy_fuzz_engine PRIVATE ${SHEARSTUDY_WARNINGS})
+  foreach(target fuzz_study fuzz_checkpoint)
+    add_executable(${target} tests/fuzz/${target}.cpp)
+    target_link_libraries(${target} PRIVATE shearstudy_fuzz_engine)
+    target_compile_options(${target} PRIVATE ${SHEARSTUDY_WARNINGS} -fsanitize=fuzzer)
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  endforeach()
+  # Writes the checkpoint target's seed corpus: a real checkpoint of tests/fuzz/fuzz_spec.h's run.
+  add_executable(fuzz_checkpoint_seeds tests/fuzz/fuzz_checkpoint_seeds.cpp)
+  target_link_libraries(fuzz_checkpoint_seeds PRIVATE shearstudy_fuzz_engine)
+endif()

@@ -18,9 +18,16 @@ struct CellGrid {
   std::vector<std::uint32_t> start;      // start[c] .. start[c+1] index into members
   std::vector<std::uint32_t> members;    // particle indices grouped by cell
 
-  int cell_x(double x) const { return std::clamp(static_cast<int>(x / size_x), 0, nx - 1); }
-  int cell_y(double y) const { return std::clamp(static_cast<int>(y / size_y), 0, ny - 1); }
-  int cell_z(double z) const { return std::clamp(static_cast<int>(z / size_z), 0, nz - 1); }
+  int cell_x(double x) const { return cell(x, size_x, nx); }
+  int cell_y(double y) const { return cell(y, size_y, ny); }
+  int cell_z(double z) const { return cell(z, size_z, nz); }
+  // Clamped before the conversion to int, so that a coordinate far outside the box or NaN (a run blowing up
+  // between two samples, which the next sample reports) gives an edge cell rather than an undefined conversion.
+  // Inside the box the cell is the same as clamping after it.
+  static int cell(double v, double size, int n) {
+    const double c = v / size;
+    return c >= 1.0 ? static_cast<int>(std::min(c, static_cast<double>(n - 1))) : 0;
+  }
   int index(int ix, int iy, int iz) const { return (iy * nz + iz) * nx + ix; }
 };
 
@@ -122,7 +129,9 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
       if (row >= grid.ny) shift = box.offset;
       if (row < 0) shift = -box.offset;
       const int jy = wrap_index(row, grid.ny);
-      const double xs = p.x[i] - shift;
+      // Within (-a, 2a) for a particle inside the box; the bounds only keep a blown-up coordinate (or NaN)
+      // from overflowing the cell arithmetic below.
+      const double xs = std::max(-box.a, std::min(p.x[i] - shift, 2.0 * box.a));
       const int x_lo = static_cast<int>(std::floor((xs - range) / grid.size_x));
       const int x_hi = static_cast<int>(std::floor((xs + range) / grid.size_x));
       const int x_count = std::min(x_hi - x_lo + 1, grid.nx);

@@ -617,14 +617,16 @@ void Simulation::check_restored_state() const {
     largest_radius = std::max(largest_radius, p.radius[i]);
   }
 
-  // The neighbour list: its range bounds the cell grid (at most 2000 cells along a side); pairs in range and
+  // The neighbour list: its range (largest diameter plus skin) within the shortest side and at least a
+  // thousandth of the longest, which keeps the cell grid at most 2000 cells along a side; pairs in range and
   // strictly sorted; the per-pair arrays this scene's effects use as long as the list.
   finite_in(neighbors_.skin, std::numeric_limits<double>::min(), kHuge, "the neighbour skin");
   if (neighbors_.max_contact_distance != 2.0 * largest_radius)
     fail(fmt::format("the largest contact distance {} is not twice the largest radius {}",
                      neighbors_.max_contact_distance, largest_radius));
-  if (std::max({box_.a, box_.b, box_.c}) > 1000.0 * (neighbors_.max_contact_distance + neighbors_.skin))
-    fail("the box is more than 1000 interaction ranges long");
+  const double range = neighbors_.max_contact_distance + neighbors_.skin;
+  if (range > std::min({box_.a, box_.b, box_.c}) || std::max({box_.a, box_.b, box_.c}) > 1000.0 * range)
+    fail(fmt::format("the interaction range {} does not fit the box {} x {} x {}", range, box_.a, box_.b, box_.c));
   const std::size_t pairs = neighbors_.first.size();
   if (neighbors_.second.size() != pairs)
     fail(fmt::format("{} first and {} second pair indices", pairs, neighbors_.second.size()));

@@ -20,6 +20,7 @@
 #include <fstream>
 #include <functional>
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <sstream>
 #include <stdexcept>
@@ -227,6 +228,29 @@ TEST(CheckpointState, MassNotThatOfItsRadiusIsRefused) {
   EXPECT_CONTAINS(restore_refusal(sim.save_state()), "particle 5: its mass");
 }
 
+// One particle grown, consistently, past the box: its contact range would span the box and beyond the cell
+// arithmetic's bounds.
+TEST(CheckpointState, InteractionRangeBeyondTheBoxIsRefused) {
+  Simulation sim = Simulation::restore_state(checkpoint().simulation_state);
+  const NeighborList& list = sim.neighbors();
+  // skin, time since build, largest contact distance and builds are written one after the other.
+  const double fields[3] = {list.skin, list.time_since_build, list.max_contact_distance};
+  const std::string before(reinterpret_cast<const char*>(fields), sizeof fields);
+  Particles& p = sim.particles();
+  const double d = 5.0;
+  p.radius[0] = d / 2;
+  p.mass[0] = std::numbers::pi * d * d * d / 6.0;
+  p.inv_mass[0] = 1.0 / p.mass[0];
+  p.inv_inertia[0] = 1.0 / (p.mass[0] * d * d / 10.0);
+  std::string state = sim.save_state();
+  const double grown[3] = {list.skin, list.time_since_build, d};
+  const std::size_t at = state.find(before);
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(state.find(before, at + 1), std::string::npos);
+  state.replace(at, sizeof grown, std::string(reinterpret_cast<const char*>(grown), sizeof grown));
+  EXPECT_CONTAINS(restore_refusal(state), "does not fit the box");
+}
+
 TEST(CheckpointState, ArrayOfTheWrongLengthIsRefused) {
   Simulation sim = Simulation::restore_state(checkpoint().simulation_state);
   sim.particles().uz.pop_back();
@@ -271,6 +295,25 @@ TEST(CheckpointState, SamplesThatDoNotMatchTheStateAreRefused) {
   c = checkpoint();
   c.samples[2].strain += 1e-9;
   EXPECT_CONTAINS(refusal(c.serialize()), "sample 2 is at strain");
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Findings of the fuzz targets (tests/fuzz, docs/reliability.md): each shows its undefined behaviour only in
+// the sanitized build (-DSHEARSTUDY_SANITIZE=ON), where it would end the test process.
+
+// A finite but enormous velocity passes validation; the first step throws the particle far beyond the box,
+// where the wrap cannot bring it back, and the neighbour list's cell index of that coordinate overflowed int.
+TEST(CheckpointFuzzFindings, HugeFiniteVelocityFailsTheResumedRunAsUnstable) {
+  const std::string stored = resealed(checkpoint(), [](const Simulation& sim) {
+    Simulation changed = sim;
+    changed.particles().uz[0] = 1e300;
+    return changed.save_state();
+  });
+  RunControl control;
+  control.resume_from = open_checkpoint(stored, study_run(0));
+  const RunOutcome outcome = run_simulation(study_run(0), control);
+  EXPECT_EQ(outcome.end, RunEnd::failed);
+  EXPECT_CONTAINS(outcome.error, "unstable");
 }
 
 // ---------------------------------------------------------------------------------------------------------

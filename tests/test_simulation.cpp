@@ -429,7 +429,8 @@ TYPED_TEST(ContactModel, PrefetchingLeavesEveryForceBitwiseTheSame) {
   };
   const Result plain = evaluate(false), prefetched = evaluate(true);
   auto same = [](const auto& a, const auto& b) {
-    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])) == 0;
+    // An empty array's data() may be null, which memcmp must not be given even for no bytes.
+    return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])) == 0);
   };
   for (auto member : {&Particles::fx, &Particles::fy, &Particles::fz, &Particles::tx, &Particles::ty, &Particles::tz})
     EXPECT_TRUE(same(plain.particles.*member, prefetched.particles.*member));
