@@ -139,7 +139,8 @@ set(SHEARSTUDY_SANITIZER_FLAGS -fsanitize=address,undefined,float-cast-overflow 
 # oneTBB's flow graph (2021.8, its _flow_graph_impl.h) casts each finished task to its type after destroying it,
 # which the vptr check reports; the two files that build flow graphs go without that one check.
 if(SHEARSTUDY_SANITIZE OR SHEARSTUDY_FUZZ)
-  set_source_files_properties(engine/study_runner.cpp engine/mpi_driver.cpp PROPERTIES COMPILE_OPTIONS -fno-sanitize=vptr)
+  set_source_files_properties(engine/run/flow_graph.cpp engine/run/mpi_transport.cpp PROPERTIES COMPILE_OPTIONS
+                              -fno-sanitize=vptr)
 endif()
 if(SHEARSTUDY_SANITIZE)
   # On the kernel library, PUBLIC: every other target links it, so every object and executable gets the flags.
@@ -158,7 +159,7 @@ if(SHEARSTUDY_FUZZ)
   endif()
   target_compile_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS} -fsanitize=fuzzer-no-link)
   target_link_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS})
-  add_library(shearstudy_fuzz_engine STATIC engine/study.cpp engine/study_text.cpp engine/checkpoint.cpp
+  add_library(shearstudy_fuzz_engine STATIC engine/study.cpp engine/parameters.cpp engine/study_text.cpp engine/checkpoint.cpp
                                             engine/run_simulation.cpp engine/statistics.cpp)
   target_link_libraries(shearstudy_fuzz_engine PUBLIC shearstudy_sim Eigen3::Eigen nlohmann_json::nlohmann_json
                                                       fmt::fmt)
