@@ -34,6 +34,7 @@
 #include "engine/run_simulation.h"
 #include "engine/study.h"
 #include "engine/run/commands.h"
+#include "tests/cli_process.h"
 
 #ifndef SHEARSTUDY_BINARY
 #error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
@@ -319,45 +320,12 @@ TEST(CheckpointFuzzFindings, HugeFiniteVelocityFailsTheResumedRunAsUnstable) {
 // ---------------------------------------------------------------------------------------------------------
 // Through the real binary: an interrupted study, damaged and rerun.
 
-std::string read_file(const fs::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::ostringstream text;
-  text << file.rdbuf();
-  return text.str();
-}
-
-struct ProcessResult {
-  int status = -1;  // the exit status, or 128 + the signal that ended the process
-  std::string out, err;
-};
+using testing_cli::ProcessResult;
+using testing_cli::read_file;
 
 // The binary with `args` in `cwd`; stdout and stderr in files beside `cwd`. Ended by SIGALRM after 5 minutes.
 ProcessResult run_binary(const std::vector<std::string>& args, const fs::path& cwd) {
-  const fs::path out_path = cwd.string() + ".stdout", err_path = cwd.string() + ".stderr";
-  std::vector<std::string> argv_text{SHEARSTUDY_BINARY};
-  argv_text.insert(argv_text.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& arg : argv_text) argv.push_back(arg.data());
-  argv.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    // Only async-signal-safe calls between fork and exec.
-    const int in = ::open("/dev/null", O_RDONLY);
-    const int out = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (in < 0 || out < 0 || err < 0 || ::chdir(cwd.c_str()) != 0) ::_exit(126);
-    ::dup2(in, STDIN_FILENO);
-    ::dup2(out, STDOUT_FILENO);
-    ::dup2(err, STDERR_FILENO);
-    ::alarm(300);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  int wait_status = 0;
-  ::waitpid(pid, &wait_status, 0);
-  return {WIFEXITED(wait_status) ? WEXITSTATUS(wait_status) : 128 + WTERMSIG(wait_status), read_file(out_path),
-          read_file(err_path)};
+  return testing_cli::run_binary(args, cwd, {.alarm_s = 300});
 }
 
 // One connection to a results database, for reading rows exactly and rewriting checkpoints.
