@@ -68,8 +68,8 @@ target_compile_options(shearstudy_sim PRIVATE ${SHEARSTUDY_WARNINGS} -fno-math-e
 target_link_libraries(shearstudy_sim PUBLIC fmt::fmt)
 
 # The study engine: study files, statistics, results store, scheduling, analysis.
-file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp ${CMAKE_SOURCE_DIR}/engine/run/*.cpp)
-list(REMOVE_ITEM ENGINE_SOURCES ${CMAKE_SOURCE_DIR}/engine/main.cpp)
+file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*/*.cpp)
+list(REMOVE_ITEM ENGINE_SOURCES ${CMAKE_SOURCE_DIR}/engine/cli/main.cpp)
 add_library(shearstudy_engine STATIC ${ENGINE_SOURCES})
 target_include_directories(shearstudy_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(shearstudy_engine PUBLIC
@@ -78,7 +78,7 @@ target_compile_definitions(shearstudy_engine PUBLIC
 target_link_libraries(shearstudy_engine PUBLIC shearstudy_sim TBB::tbb Eigen3::Eigen SQLite::SQLite3
   nlohmann_json::nlohmann_json fmt::fmt CLI11::CLI11)
 target_compile_options(shearstudy_engine PRIVATE ${SHEARSTUDY_WARNINGS})
-# The results schema is compiled in (engine/store.cpp includes it as a raw string), so that the binary works
+# The results schema is compiled in (engine/store/store.cpp includes it as a raw string), so that the binary works
 # without the source tree; editing schemas/results.sql reconfigures and rebuilds.
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/schemas/results.sql)
 file(READ ${CMAKE_SOURCE_DIR}/schemas/results.sql SHEARSTUDY_RESULTS_SCHEMA)
@@ -86,7 +86,7 @@ file(CONFIGURE OUTPUT ${CMAKE_BINARY_DIR}/generated/results_schema.inc
   CONTENT "R\"schema_sql(@SHEARSTUDY_RESULTS_SCHEMA@)schema_sql\"\n" @ONLY)
 target_include_directories(shearstudy_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
 
-add_executable(shearstudy engine/main.cpp)
+add_executable(shearstudy engine/cli/main.cpp)
 target_link_libraries(shearstudy PRIVATE shearstudy_engine)
 target_compile_options(shearstudy PRIVATE ${SHEARSTUDY_WARNINGS})
 set_target_properties(shearstudy PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
@@ -159,8 +159,8 @@ if(SHEARSTUDY_FUZZ)
   endif()
   target_compile_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS} -fsanitize=fuzzer-no-link)
   target_link_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS})
-  add_library(shearstudy_fuzz_engine STATIC engine/study.cpp engine/parameters.cpp engine/study_text.cpp engine/checkpoint.cpp
-                                            engine/run_simulation.cpp engine/statistics.cpp)
+  add_library(shearstudy_fuzz_engine STATIC engine/study/study.cpp engine/study/parameters.cpp engine/study/study_text.cpp engine/run/checkpoint.cpp
+                                            engine/run/run_simulation.cpp engine/run/statistics.cpp)
   target_link_libraries(shearstudy_fuzz_engine PUBLIC shearstudy_sim Eigen3::Eigen nlohmann_json::nlohmann_json
                                                       fmt::fmt)
   target_compile_options(shearstudy_fuzz_engine PRIVATE ${SHEARSTUDY_WARNINGS})

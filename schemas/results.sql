@@ -1,5 +1,5 @@
 -- The results database of shearstudy: the ONE definition of its tables and views.
--- CMake compiles this file into the binary (engine/store.cpp), which applies it in one transaction at every
+-- CMake compiles this file into the binary (engine/store/store.cpp), which applies it in one transaction at every
 -- open that finds the database out of date; it also works
 -- by hand: `sqlite3 new.sqlite < schemas/results.sql` makes an empty store. It must stay idempotent (if not
 -- exists, views dropped and recreated) and must not contain begin/commit: the caller owns the transaction.
@@ -9,12 +9,12 @@
 -- density, diameter and shear_rate (SI, kept for reference) and the wall times (seconds).
 -- Timestamps are UTC ISO 8601 text, e.g. 2024-05-01T12:00:00.000Z.
 --
--- Every run parameter's column is named by its key in the parameter table (engine/parameters.h), with one
+-- Every run parameter's column is named by its key in the parameter table (engine/study/parameters.h), with one
 -- exception: column names are case-insensitive in SQL, so the restitution coefficient e is the column
 -- `restitution`, since `e` would be the quantity column E (total energy) of the summary views.
 --
 -- Schema version: the `pragma user_version` at the end. Bump it for any change to a table, and teach
--- engine/store.cpp to migrate the older version (the code refuses databases newer than this file).
+-- engine/store/store.cpp to migrate the older version (the code refuses databases newer than this file).
 -- Adding a measured quantity (append it to sim/quantities.h) adds a column to `samples` and two to each
 -- summary view: rerun the generator below, bump the version and migrate with
 -- `alter table samples add column <q> real`.
@@ -39,7 +39,7 @@ create table if not exists quantities (
   description text not null
 );
 
--- The run parameters, filled by the code from run_parameters() (engine/parameters.h) at every open: one row per
+-- The run parameters, filled by the code from run_parameters() (engine/study/parameters.h) at every open: one row per
 -- column of `runs` that holds a parameter, so that scripts read the parameter columns from here, not from a copy.
 create table if not exists parameters (
   name          text primary key,  -- the column (a box has three: box_a, box_b, box_c)
@@ -102,7 +102,7 @@ create table if not exists runs (
 );
 create index if not exists runs_by_status on runs(study_id, status);
 
--- Steady-state statistics of one quantity of one finished run (engine/statistics.h). NaN is stored as NULL.
+-- Steady-state statistics of one quantity of one finished run (engine/run/statistics.h). NaN is stored as NULL.
 create table if not exists results (
   run_id   integer not null references runs(id) on delete cascade,
   quantity text not null references quantities(name),

@@ -4,7 +4,7 @@
 Usage: check_study_schema.py [--schema FILE] [--verbose] DIR_OR_FILE...
 Prints "RELATIVE/PATH: valid" or "RELATIVE/PATH: invalid" for every .json file under each directory (sorted),
 paths relative to that directory. tests/test_study.cpp runs it over tests/study_corpus/ and checks that it
-agrees with engine/study.cpp file by file. Exit status: 0 when every file was checked (whatever the verdicts),
+agrees with engine/study/study.cpp file by file. Exit status: 0 when every file was checked (whatever the verdicts),
 2 on bad usage, 3 if the jsonschema module is missing.
 
 Besides the schema it applies the rules a JSON Schema cannot state (see the schema's description): at every
@@ -70,7 +70,7 @@ def strain_range_problems(study, schema):
     return problems
 
 
-MAX_RUN_STEPS = 2.0 ** 53   # step counts stay exact in a double (engine/parameters.h)
+MAX_RUN_STEPS = 2.0 ** 53   # step counts stay exact in a double (engine/study/parameters.h)
 MAX_RUN_SAMPLES = 1.0e7     # samples a run keeps in memory
 
 

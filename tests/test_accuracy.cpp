@@ -2,7 +2,7 @@
 // setting whose bound and every finer setting's bound lie within the tolerance), the study-wide recommendation, on
 // a synthetic database written through ResultsStore with known deviations and wall times; and the shipped
 // studies/accuracy.json, which must vary each numerical setting alone around its most accurate point.
-#include "engine/accuracy.h"
+#include "engine/analysis/accuracy.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -19,7 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "engine/study.h"
+#include "engine/study/study.h"
 
 namespace shearstudy {
 namespace {

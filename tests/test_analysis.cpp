@@ -1,7 +1,7 @@
 // Tests of the analysis: the crossing finder and its resampled errors against analytic propagation and against
 // repeated synthetic experiments, the power-law fits, regime labels and trends on data with known answers, and
 // the three analyze commands (and tools/figures.py) on a small synthetic database written through ResultsStore.
-#include "engine/analysis.h"
+#include "engine/analysis/analysis.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -19,7 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "engine/study.h"
+#include "engine/study/study.h"
 
 namespace shearstudy {
 namespace {

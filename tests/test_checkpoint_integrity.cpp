@@ -30,10 +30,10 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/checkpoint.h"
-#include "engine/run_simulation.h"
-#include "engine/study.h"
-#include "engine/run/commands.h"
+#include "engine/run/checkpoint.h"
+#include "engine/run/run_simulation.h"
+#include "engine/study/study.h"
+#include "engine/cli/commands.h"
 #include "tests/cli_process.h"
 
 #ifndef SHEARSTUDY_BINARY

@@ -368,7 +368,7 @@ TEST(Faults, SecondSigintExitsAtOnceAndLosesNoFinishedRun) {
 // Concurrent processes
 
 // Two `run`s on one database would each take the other's running runs for what a killed process left and run
-// them twice; the writer lock (flock on <db>.lock, engine/writer_lock.h) refuses the second one instead.
+// them twice; the writer lock (flock on <db>.lock, engine/store/writer_lock.h) refuses the second one instead.
 TEST(Faults, SecondRunOnADatabaseBeingWrittenIsRefusedAndCorruptsNothing) {
   ASSERT_REFERENCE();
   const fs::path dir = test_directory("second_run");

@@ -17,8 +17,8 @@
 #include <nlohmann/json.hpp>
 
 #include "brute_force.h"
-#include "engine/run_simulation.h"
-#include "engine/study.h"
+#include "engine/run/run_simulation.h"
+#include "engine/study/study.h"
 #include "sim/packing.h"
 #include "sim/random.h"
 #include "sim/simulation.h"

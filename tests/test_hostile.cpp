@@ -19,11 +19,11 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/refine.h"
-#include "engine/store.h"
-#include "engine/study.h"
-#include "engine/run/commands.h"
-#include "engine/writer_lock.h"
+#include "engine/analysis/refine.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
+#include "engine/cli/commands.h"
+#include "engine/store/writer_lock.h"
 #include "tests/cli_process.h"
 
 #ifndef SHEARSTUDY_TEST_DATA

@@ -35,7 +35,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/study.h"
+#include "engine/study/study.h"
 #include "study_fixtures.h"
 
 #ifndef SHEARSTUDY_BINARY

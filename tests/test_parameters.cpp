@@ -1,6 +1,6 @@
-// The run-parameter table (engine/parameters.h): it covers every RunSpec field once, its columns are the runs
+// The run-parameter table (engine/study/parameters.h): it covers every RunSpec field once, its columns are the runs
 // table's, and what it derives (equality, the flags' rules, the limits a run implies) holds.
-#include "engine/parameters.h"
+#include "engine/study/parameters.h"
 
 #include <gtest/gtest.h>
 
@@ -12,7 +12,7 @@
 #include <tuple>
 #include <vector>
 
-#include "engine/study.h"
+#include "engine/study/study.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
@@ -50,8 +50,10 @@ TEST(RunParameters, KeysAndColumnsAreUniqueAndNoColumnIsAQuantity) {
   std::set<std::string> keys, folded;
   for (const RunParameter& p : run_parameters()) {
     EXPECT_TRUE(keys.insert(std::string(p.key)).second) << p.key;
-    for (std::string_view alias : p.aliases)
-      if (!alias.empty()) EXPECT_EQ(find_parameter(alias), nullptr) << alias << " is a key and an alias";
+    for (std::string_view alias : p.aliases) {
+      if (alias.empty()) continue;
+      EXPECT_EQ(find_parameter(alias), nullptr) << alias << " is a key and an alias";
+    }
   }
   for (std::string column : run_columns()) {
     for (char& c : column) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));

@@ -1,6 +1,6 @@
-// Tests of `shearstudy refine` (engine/refine.h): where it proposes new C values, and whole refinements on a
+// Tests of `shearstudy refine` (engine/analysis/refine.h): where it proposes new C values, and whole refinements on a
 // stand-in simulation whose curves cross at a known C_t, through the real study runner and results store.
-#include "engine/refine.h"
+#include "engine/analysis/refine.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -13,8 +13,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "engine/store.h"
-#include "engine/study.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
 
 namespace shearstudy {
 namespace {

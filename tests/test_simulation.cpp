@@ -11,7 +11,7 @@
 #include <utility>
 
 #include "brute_force.h"
-#include "engine/statistics.h"
+#include "engine/run/statistics.h"
 #include "sim/packing.h"
 #include "sim/random.h"
 #include "sim/simulation.h"

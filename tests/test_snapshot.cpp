@@ -17,7 +17,7 @@
 #include <utility>
 #include <vector>
 
-#include "engine/snapshot.h"
+#include "engine/cli/snapshot.h"
 
 namespace shearstudy {
 namespace {

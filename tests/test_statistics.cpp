@@ -1,7 +1,7 @@
-// Tests of the steady-state statistics (engine/statistics.h) against series whose answers are known from theory:
+// Tests of the steady-state statistics (engine/run/statistics.h) against series whose answers are known from theory:
 // AR(1) processes (g = (1 + phi) / (1 - phi)), transients of known shape, closed forms of the incomplete beta
 // function and published Student-t table values. All series are seeded, so every test is deterministic.
-#include "engine/statistics.h"
+#include "engine/run/statistics.h"
 
 #include <gtest/gtest.h>
 

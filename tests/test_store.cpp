@@ -1,8 +1,8 @@
 // Tests of the SQLite results store: schema application, round trips through the summary views, the
 // atomicity of a finished run, checkpoints, refusals with useful messages, and readers beside a writer (WAL).
 // Every test works in its own temporary directory and takes milliseconds.
-#include "engine/store.h"
-#include "engine/parameters.h"
+#include "engine/store/store.h"
+#include "engine/study/parameters.h"
 
 #include <gtest/gtest.h>
 #include <fmt/format.h>

@@ -1,8 +1,8 @@
-// Tests of study files (engine/study.h): grid expansion, seeds, defaults, validation and its error paths, the
+// Tests of study files (engine/study/study.h): grid expansion, seeds, defaults, validation and its error paths, the
 // corpus in tests/study_corpus/ judged alike by the C++ parser and by the JSON Schema, the RunSpec <-> JSON
 // round trip, and the cost estimate against the numbers in physics.md.
-#include "engine/study.h"
-#include "engine/parameters.h"
+#include "engine/study/study.h"
+#include "engine/study/parameters.h"
 
 #include <gtest/gtest.h>
 

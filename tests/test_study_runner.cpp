@@ -1,8 +1,8 @@
-// Tests of the study commands (engine/run/commands.h) on tiny studies with the real kernel: nothing is written
+// Tests of the study commands (engine/cli/commands.h) on tiny studies with the real kernel: nothing is written
 // for an invalid study, every run is stored once, reruns skip finished runs and run only new points, a changed
 // base is refused, results do not depend on the thread count nor on an interruption and resume (bitwise), and
 // a failing run is stored failed while the others finish. Also the shipped studies in studies/.
-#include "engine/run/commands.h"
+#include "engine/cli/commands.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -29,8 +29,8 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/run/progress.h"
-#include "engine/store.h"
-#include "engine/study.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
 #include "study_fixtures.h"
 
 #ifndef SHEARSTUDY_SOURCE_DIR

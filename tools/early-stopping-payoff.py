@@ -35,7 +35,7 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEY_QUANTITIES = ["W", "Gamma", "P", "E", "sigma_xy", "sigma_yy"]  # kKeyQuantities of sim/quantities.h
-DEFAULT_MAX_STRAIN = 200.0  # SteadyStateSettings::max_strain (engine/run_spec.h)
+DEFAULT_MAX_STRAIN = 200.0  # SteadyStateSettings::max_strain (engine/study/run_spec.h)
 SEED_OFFSET = 1000
 # The columns that identify a physical point within the two variants (they differ in min_strain and seed),
 # read from the database's parameters table by load(): the point parameters and the replica.
@@ -306,7 +306,7 @@ def main():
         print("  the scatter exceeds the error bars beyond chance (Bonferroni over the quantities): the error bars "
               "are too small, most likely those of the short early-stopped runs; tools/error-bar-coverage.py "
               "measures the stopping rule's coverage on long DEM series (an ungated transient cut made them "
-              "1.3 times too small before the fix of engine/statistics.cpp)")
+              "1.3 times too small before the fix of engine/run/statistics.cpp)")
     print("the results agree within error bars (no difference beyond the family-wise threshold)" if agree
           else "the results DISAGREE beyond their error bars")
     print(f"databases and study files in {work}")

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Error-bar coverage of early-stopped runs on real DEM series: replays the stopping rule (assess_steady_state,
 a check every check_interval_strain) on many independent stretches of one long fixed-strain run per state and
-compares each stopped run's means with the long run's, before and after the fix of engine/statistics.cpp.
+compares each stopped run's means with the long run's, before and after the fix of engine/run/statistics.cpp.
 
     tools/error-bar-coverage.py [--build build] [--dir DIR] [--strain 1000] [--stride 10]
         [--states 0.6:1e4,0.4:1e4,0.65:1e4] [--fresh 8 [--fresh-strain 60]] [--before bec0bdf]
@@ -12,7 +12,7 @@ DIR already holds the series). Stretches start every --stride strain units after
 transient) and each is treated as a run of its own: the rule sees it sample by sample and stops it, as
 run_simulation would. Per key quantity it prints z = (stopped mean - long mean) / sqrt(se^2 + se_long^2)
 summarised as sqrt(mean z^2) (the scatter over the error bar; 1 if honest) and the fraction with |z| <= 1 (68%
-if honest), and the mean strain at which the rule stopped (the cost). "before" compiles engine/statistics.cpp of
+if honest), and the mean strain at which the rule stopped (the cost). "before" compiles engine/run/statistics.cpp of
 commit --before, "after" the working tree's. Stretches overlap when the rule runs longer than --stride, so
 neighbouring z are correlated; the sampling uncertainty of sqrt(mean z^2) is about 1/sqrt(2 m) for m
 independent stretches (~0.1 at m = 50), and the six quantities of one stretch move together.
@@ -39,7 +39,7 @@ KEY_QUANTITIES = ["W", "Gamma", "P", "E", "sigma_xy", "sigma_yy"]  # kKeyQuantit
 GENERATE_CPP = r"""
 #include <cstdio>
 #include <cstdlib>
-#include "engine/run_simulation.h"
+#include "engine/run/run_simulation.h"
 using namespace shearstudy;
 int main(int argc, char** argv) {
   if (argc != 6) { std::fprintf(stderr, "usage: generate C kstar strain seed out\n"); return 2; }
@@ -73,7 +73,7 @@ REPLAY_CPP = r"""
 #include <cstdio>
 #include <cstdlib>
 #include <vector>
-#include "engine/statistics.h"
+#include "engine/run/statistics.h"
 using namespace shearstudy;
 std::vector<Sample> load(const char* path) {
   FILE* f = std::fopen(path, "rb");

@@ -14,7 +14,7 @@ For every study (or the one named), writes into --out:
   <study>_fig5_elastic_energy.png   paper Fig. 5: P*, P_n*, P_s* against K* for each C and against C for each K*,
                                     the crossings of the P*(C) curves marked, and C_t +- its error from the latest
                                     `shearstudy analyze transition` row of the analyses table when there is one
-Error bars are standard errors; replicas of a grid point are combined as engine/analysis.h does (mean of the
+Error bars are standard errors; replicas of a grid point are combined as engine/analysis/analysis.h does (mean of the
 replica means; error the larger of s / sqrt(n) and sqrt(sum stderr^2) / n). Reads the database only.
 Needs matplotlib (Debian: python3-matplotlib). A figure without data is skipped with a note on stderr.
 """
@@ -31,7 +31,7 @@ import urllib.parse
 from needs import need
 
 # The parameter columns, read from the database's parameters table by load_parameters() (the one list is the
-# parameter table of engine/parameters.h): the point columns in order, the study-file key of each number-valued
+# parameter table of engine/study/parameters.h): the point columns in order, the study-file key of each number-valued
 # one, the parameters a sensitivity scan can vary (box_a, box_b and box_c together are "box") and the defaults.
 POINT_COLUMNS = []
 BASE_KEYS = {}
@@ -74,7 +74,7 @@ def same_except(p, q, skip):
 
 
 class GridPoint:
-    """The finished runs of one point combined, as load_grid_points() in engine/analysis.cpp."""
+    """The finished runs of one point combined, as load_grid_points() in engine/analysis/analysis.cpp."""
 
     def __init__(self, params):
         self.params = params

@@ -3,7 +3,7 @@
 
     tools/force_network.py --contacts S_0_contacts.vtp [--particles S_0_particles.vtp] --out S_0.png
 
-Reads the VTK XML PolyData files that `shearstudy snapshot` writes (engine/snapshot.cpp). Contacts whose normal
+Reads the VTK XML PolyData files that `shearstudy snapshot` writes (engine/cli/snapshot.cpp). Contacts whose normal
 force exceeds the mean normal force of all contacts are drawn as lines of width proportional to the force and
 coloured by it; particles as faint circles. A contact drawn across the Lees-Edwards or a periodic boundary is
 drawn twice, from each of its particles to the image of the other, so both halves show inside the box.

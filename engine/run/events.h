@@ -10,8 +10,8 @@
 #include <string>
 #include <variant>
 
-#include "engine/run_spec.h"
-#include "engine/store.h"
+#include "engine/study/run_spec.h"
+#include "engine/store/store.h"
 
 namespace shearstudy {
 
@@ -78,5 +78,7 @@ template <class... F>
 struct Overloaded : F... {
   using F::operator()...;
 };
+template <class... F>
+Overloaded(F...) -> Overloaded<F...>;  // clang 14 does not deduce aggregate bases (C++20 P1816) by itself
 
 }  // namespace shearstudy

@@ -9,7 +9,7 @@
 
 #include <fmt/format.h>
 
-#include "engine/checkpoint.h"
+#include "engine/run/checkpoint.h"
 #include "engine/run/clock.h"
 #include "engine/run/progress.h"
 #include "sim/simulation.h"

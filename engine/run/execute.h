@@ -9,8 +9,8 @@
 #include <optional>
 
 #include "engine/run/events.h"
-#include "engine/run_simulation.h"
-#include "engine/store.h"
+#include "engine/run/run_simulation.h"
+#include "engine/store/store.h"
 
 namespace shearstudy {
 

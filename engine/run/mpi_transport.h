@@ -7,9 +7,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "engine/run/commands.h"
+#include "engine/cli/commands.h"
 #include "engine/run/events.h"
-#include "engine/store.h"
+#include "engine/store/store.h"
 
 namespace shearstudy {
 

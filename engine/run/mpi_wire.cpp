@@ -10,7 +10,7 @@
 #include <fmt/format.h>
 
 #include "engine/run/mpi_transport.h"
-#include "engine/study.h"
+#include "engine/study/study.h"
 
 namespace shearstudy {
 

@@ -12,8 +12,8 @@
 #include <fmt/format.h>
 
 #include "engine/run/clock.h"
-#include "engine/study.h"
-#include "engine/study_text.h"
+#include "engine/study/study.h"
+#include "engine/study/study_text.h"
 
 namespace shearstudy {
 

@@ -11,8 +11,8 @@
 #include <thread>
 #include <vector>
 
-#include "engine/run_spec.h"
-#include "engine/statistics.h"
+#include "engine/study/run_spec.h"
+#include "engine/run/statistics.h"
 
 namespace shearstudy {
 

@@ -9,7 +9,7 @@
 #include <fmt/format.h>
 #include <oneapi/tbb/info.h>
 
-#include "engine/study_text.h"
+#include "engine/study/study_text.h"
 
 namespace shearstudy {
 

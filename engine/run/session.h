@@ -15,12 +15,12 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/run/commands.h"
+#include "engine/cli/commands.h"
 #include "engine/run/events.h"
 #include "engine/run/progress.h"
-#include "engine/store.h"
-#include "engine/study.h"
-#include "engine/writer_lock.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
+#include "engine/store/writer_lock.h"
 
 namespace shearstudy {
 

@@ -4,7 +4,7 @@
 
 #include <unistd.h>
 
-#include "engine/run/commands.h"
+#include "engine/cli/commands.h"
 
 namespace shearstudy {
 

@@ -9,8 +9,8 @@
 #include <string>
 #include <string_view>
 
-#include "engine/checkpoint.h"
-#include "engine/run_simulation.h"
+#include "engine/run/checkpoint.h"
+#include "engine/run/run_simulation.h"
 #include "tests/fuzz/fuzz_spec.h"
 
 using namespace shearstudy;

@@ -8,8 +8,8 @@
 #include <optional>
 #include <string>
 
-#include "engine/checkpoint.h"
-#include "engine/run_simulation.h"
+#include "engine/run/checkpoint.h"
+#include "engine/run/run_simulation.h"
 #include "tests/fuzz/fuzz_spec.h"
 
 using namespace shearstudy;

@@ -2,7 +2,7 @@
 // at C = 0.15, eight particles, so that a whole checkpoint is a few kilobytes and one input costs microseconds.
 #pragma once
 
-#include "engine/run_spec.h"
+#include "engine/study/run_spec.h"
 
 namespace shearstudy {
 

@@ -13,8 +13,8 @@
 
 #include <fmt/format.h>
 
-#include "engine/study.h"
-#include "engine/study_text.h"
+#include "engine/study/study.h"
+#include "engine/study/study_text.h"
 
 using namespace shearstudy;
 

@@ -1,6 +1,6 @@
 // The SQLite results store: the RAII layer over the C API, and the rows the engine writes and reads.
 // The tables and views are defined in schemas/results.sql alone; this file reads that file at every open.
-#include "engine/store.h"
+#include "engine/store/store.h"
 
 #include <sqlite3.h>
 #include <sys/resource.h>
@@ -23,8 +23,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/parameters.h"
-#include "engine/study.h"
+#include "engine/study/parameters.h"
+#include "engine/study/study.h"
 
 #ifndef SHEARSTUDY_SOURCE_DIR
 #error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it; by hand: -DSHEARSTUDY_SOURCE_DIR=\"/work/main\")"

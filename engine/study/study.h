@@ -11,8 +11,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "engine/parameters.h"
-#include "engine/run_spec.h"
+#include "engine/study/parameters.h"
+#include "engine/study/run_spec.h"
 
 namespace shearstudy {
 

@@ -1,15 +1,15 @@
 // Sealing and opening stored run checkpoints; see checkpoint.h. The checks run in the order that names the
 // likeliest cause first: a blob too short or of another kind, then damage (the checksum), then a blob of another
 // format or another run, and last a state that is whole but must not reach the kernel.
-#include "engine/checkpoint.h"
+#include "engine/run/checkpoint.h"
 
 #include <cmath>
 #include <cstring>
 
 #include <fmt/format.h>
 
-#include "engine/run_simulation.h"
-#include "engine/study.h"
+#include "engine/run/run_simulation.h"
+#include "engine/study/study.h"
 
 namespace shearstudy {
 

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "engine/analysis.h"
-#include "engine/run/commands.h"
+#include "engine/analysis/analysis.h"
+#include "engine/cli/commands.h"
 
 namespace shearstudy {
 

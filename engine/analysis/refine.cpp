@@ -2,7 +2,7 @@
 // them, run it with the ordinary study runner). The study grows as a study file does when a user adds a grid:
 // same name and base settings, so the new points are ordinary runs of it and `shearstudy run` of the grown
 // study file (written before each round) reproduces the whole study.
-#include "engine/refine.h"
+#include "engine/analysis/refine.h"
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -21,9 +21,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/store.h"
-#include "engine/study.h"
-#include "engine/writer_lock.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
+#include "engine/store/writer_lock.h"
 
 namespace shearstudy {
 

@@ -15,16 +15,16 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/accuracy.h"
-#include "engine/analysis.h"
-#include "engine/refine.h"
-#include "engine/run_simulation.h"
-#include "engine/snapshot.h"
-#include "engine/run/commands.h"
+#include "engine/analysis/accuracy.h"
+#include "engine/analysis/analysis.h"
+#include "engine/analysis/refine.h"
+#include "engine/run/run_simulation.h"
+#include "engine/cli/snapshot.h"
+#include "engine/cli/commands.h"
 #ifdef SHEARSTUDY_WITH_MPI
 #include "engine/run/mpi_transport.h"
 #endif
-#include "engine/study.h"
+#include "engine/study/study.h"
 #include "sim/packing.h"
 
 namespace shearstudy {
@@ -114,18 +114,6 @@ CLI::Validator integer_in(long long lowest, long long highest) {
         return {};
       },
       expected);
-}
-
-CLI::Validator unsigned_64() {
-  return CLI::Validator(
-      [](std::string& text) -> std::string {
-        std::uint64_t value = 0;
-        const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-        if (error != std::errc() || end != text.data() + text.size())
-          return fmt::format("expected a whole number in [0, 2^64), got {}", text);
-        return {};
-      },
-      "an integer in [0, 2^64)");
 }
 
 // A study name given on the command line: "" would otherwise read as "no --study" (every study).

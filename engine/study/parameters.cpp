@@ -1,6 +1,6 @@
 // The run-parameter table and what is derived from it directly: field access, equality and hashing, the
 // SQL column names, the limits that parameters imply together, and the number format of every message.
-#include "engine/parameters.h"
+#include "engine/study/parameters.h"
 
 #include <charconv>
 #include <cmath>

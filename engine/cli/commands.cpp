@@ -1,5 +1,5 @@
 // The study commands behind `shearstudy run`, `validate` and `status`; see commands.h.
-#include "engine/run/commands.h"
+#include "engine/cli/commands.h"
 
 #include <chrono>
 #include <cstdio>
@@ -16,9 +16,9 @@
 #include "engine/run/flow_graph.h"
 #include "engine/run/session.h"
 #include "engine/run/signals.h"
-#include "engine/store.h"
-#include "engine/study.h"
-#include "engine/study_text.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
+#include "engine/study/study_text.h"
 
 namespace shearstudy {
 

@@ -1,5 +1,5 @@
 // One run of a study: a scene plus the run-level settings that decide how long it runs and what it samples.
-// A study file expands into a list of these (engine/study.h); the results store keys runs by them.
+// A study file expands into a list of these (engine/study/study.h); the results store keys runs by them.
 #pragma once
 
 #include <cstdint>
@@ -9,7 +9,7 @@
 
 namespace shearstudy {
 
-// When a run may stop: see engine/statistics.h for the rule.
+// When a run may stop: see engine/run/statistics.h for the rule.
 struct SteadyStateSettings {
   double target_relative_error = 0.02;   // stderr / |mean| required of every key quantity
   double min_independent_samples = 30;   // n_eff after the transient cut, for every key quantity

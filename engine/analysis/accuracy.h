@@ -14,8 +14,8 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/analysis.h"
-#include "engine/store.h"
+#include "engine/analysis/analysis.h"
+#include "engine/store/store.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {

@@ -1,6 +1,6 @@
 // One run to steady state; see run_simulation.h. The sampling and checking schedule depends only on the sample
 // count, never on wall time, so a resumed run takes exactly the samples an uninterrupted one would.
-#include "engine/run_simulation.h"
+#include "engine/run/run_simulation.h"
 
 #include <chrono>
 #include <cmath>
@@ -9,7 +9,7 @@
 
 #include <fmt/format.h>
 
-#include "engine/checkpoint.h"
+#include "engine/run/checkpoint.h"
 #include "engine/run/clock.h"
 #include "sim/packing.h"
 

@@ -14,7 +14,7 @@
 #include <variant>
 #include <vector>
 
-#include "engine/run_spec.h"
+#include "engine/study/run_spec.h"
 
 namespace shearstudy {
 
@@ -67,8 +67,8 @@ struct RunParameter {
   bool in_study_file = true;     // replica is derived from "replicas", not written
   bool gridded = true;
   std::string_view not_gridded_reason{};  // when !gridded
-  std::string_view units;                 // "1" for dimensionless in the paper's units (D = rho = gammadot = 1)
-  std::string_view meaning;               // one line
+  std::string_view units = {};            // "1" for dimensionless in the paper's units (D = rho = gammadot = 1)
+  std::string_view meaning = {};          // one line
   // Where the SQL column's name must differ from the key: `e` would be the quantity column E of the summary
   // views (SQL names are case-insensitive), so the restitution's column is `restitution`.
   std::string_view column_override{};

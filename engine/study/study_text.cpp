@@ -1,5 +1,5 @@
 // The text of the study commands; see study_text.h.
-#include "engine/study_text.h"
+#include "engine/study/study_text.h"
 
 #include <cmath>
 #include <cstdio>

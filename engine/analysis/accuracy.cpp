@@ -2,7 +2,7 @@
 // one-at-a-time series of every numerical setting around it with deviations, bounds and wall times, the
 // recommendations they support, and the `analyze accuracy` command that prints and records them. The rule behind
 // every number is documented in accuracy.h.
-#include "engine/accuracy.h"
+#include "engine/analysis/accuracy.h"
 
 #include <algorithm>
 #include <cmath>
@@ -17,8 +17,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/run_spec.h"
-#include "engine/study_text.h"
+#include "engine/study/run_spec.h"
+#include "engine/study/study_text.h"
 
 
 namespace shearstudy {

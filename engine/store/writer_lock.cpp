@@ -1,5 +1,5 @@
 // The lock file protocol of writer_lock.h.
-#include "engine/writer_lock.h"
+#include "engine/store/writer_lock.h"
 
 #include <fcntl.h>
 #include <sys/file.h>
@@ -14,7 +14,7 @@
 
 #include <fmt/format.h>
 
-#include "engine/store.h"
+#include "engine/store/store.h"
 
 namespace shearstudy {
 

@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
-#include "engine/checkpoint.h"
-#include "engine/run_spec.h"
-#include "engine/statistics.h"
+#include "engine/run/checkpoint.h"
+#include "engine/study/run_spec.h"
+#include "engine/run/statistics.h"
 #include "sim/quantities.h"
 #include "sim/simulation.h"
 

@@ -1,7 +1,7 @@
 // Study files: validation (every rule of schemas/study.schema.json, plus the cross-key rules the schema cannot
 // state), grid expansion into RunSpecs, and the RunSpec <-> JSON mapping, all driven by the run-parameter
-// table (engine/parameters.h).
-#include "engine/study.h"
+// table (engine/study/parameters.h).
+#include "engine/study/study.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>

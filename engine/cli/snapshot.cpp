@@ -1,7 +1,7 @@
 // Snapshots of a sheared scene: the contact network recomputed from the particle state, VTK XML PolyData
 // writers (ASCII, every double in its shortest round-trip form), and the call of tools/force_network.py for the
 // PNG. See snapshot.h.
-#include "engine/snapshot.h"
+#include "engine/cli/snapshot.h"
 
 #include <fcntl.h>
 #include <spawn.h>

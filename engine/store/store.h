@@ -20,7 +20,7 @@
 
 #include <sys/types.h>
 
-#include "engine/run_spec.h"
+#include "engine/study/run_spec.h"
 #include "sim/quantities.h"
 
 struct sqlite3;

@@ -1,6 +1,6 @@
 // Steady-state statistics: statistical inefficiency, transient cut, stopping rule, energy balance and the
 // Student-t interval across replicas. The formulas and the choices behind them are in statistics.h.
-#include "engine/statistics.h"
+#include "engine/run/statistics.h"
 
 #include <algorithm>
 #include <array>

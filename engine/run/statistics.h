@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "engine/run_spec.h"
+#include "engine/study/run_spec.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {

@@ -7,8 +7,8 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/store.h"
-#include "engine/study.h"
+#include "engine/store/store.h"
+#include "engine/study/study.h"
 
 namespace shearstudy {
 

@@ -10,7 +10,7 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/run_spec.h"
+#include "engine/study/run_spec.h"
 #include "sim/quantities.h"
 #include "sim/simulation.h"
 

@@ -15,9 +15,9 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/parameters.h"
+#include "engine/study/parameters.h"
 
-#include "engine/store.h"
+#include "engine/store/store.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
@@ -236,7 +236,7 @@ BalanceCheck check_balance(double balance, double err);
 // Reading the database
 
 // The point columns of the runs table: every column of a grid point (the summary_replicas key), that is every
-// parameter of role Point in engine/parameters.h. box_a, box_b and box_c are one parameter, "box".
+// parameter of role Point in engine/study/parameters.h. box_a, box_b and box_c are one parameter, "box".
 struct PointParameter {
   std::string_view name;  // the parameter's SQL column: "C", "kstar", "restitution", "mu", ..., "box", ...
   std::vector<std::string_view> columns;

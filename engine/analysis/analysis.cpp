@@ -2,7 +2,7 @@
 // regime exponents, trends of the sensitivity scans, and the energy balance of every run; then the three
 // `shearstudy analyze` commands that read the summary view, print and record the results. The choices behind
 // each number are documented in analysis.h.
-#include "engine/analysis.h"
+#include "engine/analysis/analysis.h"
 
 #include <algorithm>
 #include <cmath>
@@ -18,9 +18,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/run_spec.h"
-#include "engine/study.h"
-#include "engine/study_text.h"
+#include "engine/study/run_spec.h"
+#include "engine/study/study.h"
+#include "engine/study/study_text.h"
 #include "sim/random.h"
 
 #ifndef SHEARSTUDY_VERSION

@@ -1,5 +1,5 @@
 // The study commands: `run` (a study file into the results store, resumable), `validate` (a study file's size
-// and cost) and `status` (what a results store holds). engine/main.cpp parses the command line and calls these;
+// and cost) and `status` (what a results store holds). engine/cli/main.cpp parses the command line and calls these;
 // each returns the process exit status. A `run` is one study session (session.h) carried out by the oneTBB flow
 // graph (flow_graph.h) or, under an MPI launcher, across MPI ranks (mpi_transport.h).
 #pragma once
@@ -8,8 +8,8 @@
 #include <functional>
 #include <string>
 
-#include "engine/run_simulation.h"
-#include "engine/run_spec.h"
+#include "engine/run/run_simulation.h"
+#include "engine/study/run_spec.h"
 
 namespace shearstudy {
 
