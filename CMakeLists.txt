@@ -159,7 +159,9 @@ if(SHEARSTUDY_FUZZ)
   endif()
   target_compile_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS} -fsanitize=fuzzer-no-link)
   target_link_options(shearstudy_sim PUBLIC ${SHEARSTUDY_SANITIZER_FLAGS})
-  add_library(shearstudy_fuzz_engine STATIC engine/study/study.cpp engine/study/parameters.cpp engine/study/study_text.cpp engine/run/checkpoint.cpp
+  add_library(shearstudy_fuzz_engine STATIC engine/study/study.cpp engine/study/study_file.cpp engine/study/value_rules.cpp
+                                            engine/study/run_spec_json.cpp engine/study/parameters.cpp
+                                            engine/study/study_text.cpp engine/run/checkpoint.cpp
                                             engine/run/run_simulation.cpp engine/run/statistics.cpp)
   target_link_libraries(shearstudy_fuzz_engine PUBLIC shearstudy_sim Eigen3::Eigen nlohmann_json::nlohmann_json
                                                       fmt::fmt)

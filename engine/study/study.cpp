@@ -1,61 +1,25 @@
 // Study files: validation (every rule of schemas/study.schema.json, plus the cross-key rules the schema cannot
-// state), grid expansion into RunSpecs, and the RunSpec <-> JSON mapping, all driven by the run-parameter
-// table (engine/study/parameters.h).
+// state) and grid expansion into RunSpecs, driven by the run-parameter table (engine/study/parameters.h).
+// Reading the file is study_file.cpp; one value's check is value_rules.h; one run's JSON is run_spec_json.cpp.
 #include "engine/study/study.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
-#include <cstring>
-#include <array>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
-#include <filesystem>
-#include <fstream>
-#include <functional>
-#include <iterator>
 #include <limits>
-#include <numbers>
-#include <stdexcept>
 #include <string_view>
-#include <tuple>
-#include <type_traits>
 #include <unordered_set>
 #include <utility>
 
-#include <set>
-#include <stdexcept>
-
 #include <fmt/format.h>
 
-#include "sim/packing.h"
+#include "engine/study/value_rules.h"
 
 namespace shearstudy {
 namespace {
 
-using json = nlohmann::json;
-
-std::string shown(const json& value) {
-  constexpr std::size_t kMaxShown = 60;
-  std::string text = value.is_number_float() ? compact_number(value.get<double>()) : value.dump();
-  if (text.size() > kMaxShown) text = text.substr(0, kMaxShown - 3) + "...";
-  return text;
-}
-
-std::string pointer(const std::string& parent, std::string_view key) {
-  std::string escaped;
-  for (char c : key) {
-    if (c == '~') escaped += "~0";
-    else if (c == '/') escaped += "~1";
-    else escaped += c;
-  }
-  return parent + "/" + escaped;
-}
-std::string pointer(const std::string& parent, std::size_t index) { return parent + "/" + std::to_string(index); }
+using namespace study_values;
 
 // ---------------------------------------------------------------------------------------------------------
 // The keys: the rows of run_parameters() that a study file may write.
@@ -65,7 +29,6 @@ const RunParameter* find_rule(std::string_view key) {
   return p && p->in_study_file ? p : nullptr;
 }
 
-constexpr double kIntMax = static_cast<double>(std::numeric_limits<int>::max());
 
 const std::vector<std::string_view> kTopLevelKeys = {"$schema", "name", "description", "base", "grids", "replicas"};
 
@@ -126,131 +89,6 @@ std::string join(const std::vector<std::string_view>& keys) {
   return out;
 }
 
-// ---------------------------------------------------------------------------------------------------------
-// Value checks. Each appends its errors and returns whether the value was valid.
-
-class Checker {
- public:
-  void error(std::string path, std::string message) { errors_.push_back({std::move(path), std::move(message)}); }
-  std::vector<StudyError>& errors() { return errors_; }
-
-  static std::string describe_range(const RunParameter& rule) {
-    // kPositiveNormal reads as "> 0": its subnormal gap gets a hint of its own.
-    auto lo = rule.lower;
-    if (lo && lo->value == kPositiveNormal.value) lo = Bound{0, false};
-    const auto& hi = rule.upper;
-    // Bounds in full ("in [1, 1000]"), not compacted as values are.
-    if (lo && hi)
-      return fmt::format("in {}{}, {}{}", lo->inclusive ? "[" : "(", lo->value, hi->value, hi->inclusive ? "]" : ")");
-    if (lo) return fmt::format("{} {}", lo->inclusive ? ">=" : ">", lo->value);
-    if (hi) return fmt::format("{} {}", hi->inclusive ? "<=" : "<", hi->value);
-    return "";
-  }
-
-  static bool in_range(const RunParameter& rule, double v) {
-    if (rule.lower && (rule.lower->inclusive ? v < rule.lower->value : v <= rule.lower->value)) return false;
-    if (rule.upper && (rule.upper->inclusive ? v > rule.upper->value : v >= rule.upper->value)) return false;
-    return true;
-  }
-
-  static std::string expected(const RunParameter& rule) {
-    switch (rule.kind) {
-      case ParameterKind::Number: return "a number " + describe_range(rule);
-      case ParameterKind::Integer: return "an integer " + describe_range(rule);
-      case ParameterKind::Seed: return "a non-negative integer below 2^64";
-      case ParameterKind::Box:
-        return fmt::format("a number {0} (a cube, in mean diameters) or an array [a, b, c] of numbers {0}",
-                           describe_range(rule));
-      case ParameterKind::Boolean: return "true or false";
-    }
-    return "";
-  }
-
-  // JSON Schema's "integer": any number with a zero fractional part, so 50.0 and 5e1 are integers too.
-  static bool is_integral(const json& v) {
-    if (v.is_number_integer()) return true;
-    if (!v.is_number_float()) return false;
-    const double d = v.get<double>();
-    return std::isfinite(d) && d == std::floor(d);
-  }
-
-  bool check_number(const RunParameter& rule, const json& v, const std::string& path, std::string_view what) {
-    const bool type_ok = rule.kind == ParameterKind::Integer ? is_integral(v) : v.is_number();
-    if (!type_ok || !std::isfinite(v.get<double>()) || !in_range(rule, v.get<double>())) {
-      std::string message = fmt::format("expected {}, got {}", what, shown(v));
-      const double d = type_ok ? v.get<double>() : 0.0;
-      const bool too_low = rule.lower && (rule.lower->inclusive ? d < rule.lower->value : d <= rule.lower->value);
-      const bool subnormal = type_ok && d > 0 && d < kPositiveNormal.value;
-      const std::string_view hint = !type_ok    ? ""
-                                    : subnormal ? "a subnormal number: positive values must be at least "
-                                                  "2.2250738585072014e-308, the smallest normal double"
-                                    : too_low   ? rule.low_hint
-                                                : rule.high_hint;
-      if (!hint.empty()) message += fmt::format(" ({})", hint);
-      error(path, std::move(message));
-      return false;
-    }
-    return true;
-  }
-
-  bool check_value(const RunParameter& rule, const json& v, const std::string& path) {
-    switch (rule.kind) {
-      case ParameterKind::Number:
-      case ParameterKind::Integer: return check_number(rule, v, path, expected(rule));
-      case ParameterKind::Seed: {
-        bool ok = v.is_number_unsigned() || (v.is_number_integer() && v.get<std::int64_t>() >= 0);
-        if (!ok && is_integral(v)) {
-          const double d = v.get<double>();
-          ok = d >= 0 && d < 18446744073709551616.0;  // 2^64
-        }
-        if (!ok) error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
-        return ok;
-      }
-      case ParameterKind::Box: {
-        if (v.is_number()) return check_number(rule, v, path, expected(rule));
-        if (v.is_array() && v.size() == 3) {
-          bool ok = true;
-          for (std::size_t i = 0; i < 3; ++i)
-            ok = check_number(rule, v[i], pointer(path, i), "a box side: a number " + describe_range(rule)) && ok;
-          return ok;
-        }
-        error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
-        return false;
-      }
-      case ParameterKind::Boolean:
-        if (v.is_boolean()) return true;
-        error(path, fmt::format("expected {}, got {}", expected(rule), shown(v)));
-        return false;
-    }
-    return false;
-  }
-
- private:
-  std::vector<StudyError> errors_;
-};
-
-double as_double(const json& v) { return v.get<double>() + 0.0; }  // + 0.0 turns -0.0 into 0.0
-
-// Sets the field of a RunSpec that a (validated) study value names.
-void apply_value(RunSpec& run, const RunParameter& rule, const json& v) {
-  std::visit(
-      [&](auto* field) {
-        using T = std::remove_pointer_t<decltype(field)>;
-        if constexpr (std::is_same_v<T, double>) *field = as_double(v);
-        else if constexpr (std::is_same_v<T, int>) *field = static_cast<int>(v.get<double>());
-        else if constexpr (std::is_same_v<T, std::uint64_t>)
-          *field = v.is_number_float() ? static_cast<std::uint64_t>(v.get<double>()) : v.get<std::uint64_t>();
-        else if constexpr (std::is_same_v<T, bool>) *field = v.get<bool>();
-        else if (v.is_number()) *field = {as_double(v), as_double(v), as_double(v)};
-        else *field = {as_double(v[0]), as_double(v[1]), as_double(v[2])};
-      },
-      rule.field(run));
-}
-
-json value_of(const RunSpec& run, const RunParameter& rule) {
-  RunSpec copy = run;
-  return std::visit([](auto* field) { return json(*field); }, rule.field(copy));
-}
 
 // ---------------------------------------------------------------------------------------------------------
 // The document.
@@ -599,221 +437,6 @@ StudyParseResult parse_study(const json& document) {
   study.spec["replicas"] = study.replicas;
   result.study = std::move(study);
   return result;
-}
-
-namespace {
-
-// The largest study file read: a study is a few kilobytes; this bounds what a mistaken path (a log, a device,
-// /dev/zero) can make the parser hold.
-constexpr std::size_t kMaxStudyFileBytes = std::size_t{16} << 20;
-
-// The text of a study file, or why it cannot be read. The file is opened with O_NONBLOCK, so that a FIFO is
-// refused rather than waited on, and must be a regular file of at most kMaxStudyFileBytes.
-std::optional<std::string> read_study_text(const std::string& path, std::string& text) {
-  const auto cannot = [&](const std::string& why) { return fmt::format("cannot read study file \"{}\": {}", path, why); };
-  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC | O_NOCTTY);
-  if (fd < 0) {
-    switch (errno) {
-      case ENOENT: {
-        struct stat link {};
-        if (::lstat(path.c_str(), &link) == 0 && S_ISLNK(link.st_mode))
-          return cannot("it is a symbolic link to a file that does not exist");
-        return cannot("no such file");
-      }
-      case ELOOP: return cannot("its symbolic links form a loop (or are nested too deep)");
-      case EACCES: return cannot("permission denied");
-      case ENOTDIR: return cannot("a component of the path is not a directory");
-      case EISDIR: return cannot("it is a directory");
-      default: return cannot(std::strerror(errno));
-    }
-  }
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  struct stat info {};
-  if (::fstat(fd, &info) != 0) return cannot(std::strerror(errno));
-  if (S_ISDIR(info.st_mode)) return cannot("it is a directory");
-  if (!S_ISREG(info.st_mode))
-    return cannot(S_ISFIFO(info.st_mode)  ? "it is a FIFO, not a regular file"
-                  : S_ISCHR(info.st_mode) ? "it is a character device, not a regular file"
-                  : S_ISBLK(info.st_mode) ? "it is a block device, not a regular file"
-                  : S_ISSOCK(info.st_mode) ? "it is a socket, not a regular file"
-                                           : "it is not a regular file");
-  const auto too_large = [&] {
-    return cannot(fmt::format("it is larger than {} MiB, the most a study file may hold", kMaxStudyFileBytes >> 20));
-  };
-  if (static_cast<std::uintmax_t>(info.st_size) > kMaxStudyFileBytes) return too_large();
-  // Read to the end, not to st_size: the file may grow while it is read, and /proc files report size 0.
-  text.clear();
-  char buffer[65536];
-  for (;;) {
-    const ssize_t n = ::read(fd, buffer, sizeof buffer);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) return cannot(std::strerror(errno));
-    if (n == 0) break;
-    text.append(buffer, static_cast<std::size_t>(n));
-    if (text.size() > kMaxStudyFileBytes) return too_large();
-  }
-  return std::nullopt;
-}
-
-}  // namespace
-
-StudyParseResult load_study_file(const std::string& path) {
-  StudyParseResult result;
-  std::string text;
-  if (const auto problem = read_study_text(path, text)) {
-    result.errors.push_back({"", *problem});
-    return result;
-  }
-  json document;
-  // While parsing: refuse a key that appears twice in one object (nlohmann would keep the last silently) and
-  // nesting deeper than any study needs (a pathological file would otherwise exhaust the stack later).
-  constexpr std::size_t kMaxDepth = 64;
-  struct Frame {
-    bool object;
-    std::string path;
-    std::set<std::string> keys;
-    std::string last_key;
-    std::size_t elements = 0;
-  };
-  std::vector<Frame> frames;
-  std::optional<StudyError> structure_error;
-  const json::parser_callback_t check_structure = [&](int, json::parse_event_t event, json& parsed) {
-    using E = json::parse_event_t;
-    if (structure_error) return false;
-    switch (event) {
-      case E::object_start:
-      case E::array_start: {
-        std::string path;
-        if (!frames.empty())
-          path = frames.back().object ? pointer(frames.back().path, frames.back().last_key)
-                                      : pointer(frames.back().path, frames.back().elements);
-        if (frames.size() >= kMaxDepth) {
-          structure_error = StudyError{"", fmt::format("nested deeper than {} levels", kMaxDepth)};
-          throw std::length_error("too deep");
-        }
-        frames.push_back({event == E::object_start, path, {}, {}, 0});
-        return true;
-      }
-      case E::key: {
-        Frame& frame = frames.back();
-        const std::string key = parsed.get<std::string>();
-        if (!frame.keys.insert(key).second) {
-          structure_error = StudyError{pointer(frame.path, key), "the key appears twice in this object"};
-          throw std::length_error("duplicate key");
-        }
-        frame.last_key = key;
-        return true;
-      }
-      case E::object_end:
-      case E::array_end:
-        frames.pop_back();
-        if (!frames.empty() && !frames.back().object) ++frames.back().elements;
-        return true;
-      case E::value:
-        if (!frames.empty() && !frames.back().object) ++frames.back().elements;
-        return true;
-    }
-    return true;
-  };
-  try {
-    document = json::parse(text, check_structure);
-  } catch (const std::length_error&) {
-    if (structure_error && structure_error->message.starts_with("nested"))
-      structure_error->message = fmt::format("invalid JSON in \"{}\": {}", path, structure_error->message);
-    result.errors.push_back(*structure_error);
-    return result;
-  } catch (const json::exception& e) {
-    // Drop nlohmann's "[json.exception.parse_error.101] " tag; keep "parse error at line L, column C: ...".
-    std::string what = e.what();
-    if (const auto tag_end = what.find("] "); what.starts_with("[json.exception.") && tag_end != std::string::npos)
-      what = what.substr(tag_end + 2);
-    result.errors.push_back({"", fmt::format("invalid JSON in \"{}\": {}", path, what)});
-    return result;
-  }
-  return parse_study(document);
-}
-
-double estimated_particle_count(const SceneParams& scene) { return static_cast<double>(particle_count(scene)); }
-
-double estimated_cost(const RunSpec& run) {
-  return estimated_particle_count(run.scene) * steps_per_unit_strain(run.scene) * run.steady.max_strain;
-}
-
-std::string describe_run(const RunSpec& run) {
-  const SceneParams& s = run.scene;
-  const std::string box = s.box[0] == s.box[1] && s.box[1] == s.box[2]
-                              ? compact_number(s.box[0])
-                              : fmt::format("{}x{}x{}", compact_number(s.box[0]), compact_number(s.box[1]),
-                                            compact_number(s.box[2]));
-  std::string line = fmt::format("C={} K*={} e={} mu={} n_dt={} box={} seed={}", compact_number(s.volume_fraction),
-                                 compact_number(s.kstar), compact_number(s.restitution), compact_number(s.friction),
-                                 s.steps_per_contact, box, s.seed);
-  const RunSpec defaults;
-  for (const RunParameter& rule : run_parameters()) {
-    if (rule.kind != ParameterKind::Number || rule.key == "C" || rule.key == "kstar" || rule.key == "e" || rule.key == "mu")
-      continue;
-    const json value = value_of(run, rule);
-    if (value != value_of(defaults, rule)) line += fmt::format(" {}={}", rule.key, compact_number(value.get<double>()));
-  }
-  if (run.replica != 0) line += fmt::format(" replica={}", run.replica);
-  return line;
-}
-
-std::optional<std::string> set_parameter_from_json(RunSpec& run, const RunParameter& parameter, const json& value) {
-  Checker checker;
-  if (checker.check_value(parameter, value, "")) {
-    apply_value(run, parameter, value);
-    return std::nullopt;
-  }
-  return checker.errors().front().message;
-}
-
-std::optional<std::string> run_spec_problem(const RunSpec& run, std::optional<double> strain) {
-  if (!strain && run.steady.max_strain < run.steady.min_strain)
-    return fmt::format("max_strain {} is below min_strain {}", compact_number(run.steady.max_strain),
-                       compact_number(run.steady.min_strain));
-  return run_limits_problem(run, strain);
-}
-
-json run_spec_to_json(const RunSpec& run) {
-  json out = json::object();
-  for (const RunParameter& rule : run_parameters()) {
-    // contact_time appears only when set, so that runs stored before it existed keep their canonical JSON.
-    if (rule.kind == ParameterKind::Boolean && !run.scene.measure_contact_time) continue;
-    out[std::string(rule.key)] = value_of(run, rule);
-  }
-  return out;
-}
-
-RunSpec run_spec_from_json(const json& in) {
-  if (!in.is_object()) throw std::invalid_argument("run spec: expected a JSON object, got " + shown(in));
-  RunSpec run;
-  std::vector<std::string> problems;
-  for (const auto& [key, value] : in.items()) {
-    const RunParameter* rule = find_parameter(key);
-    if (!rule) {
-      problems.push_back(pointer("", key) + ": unknown key");
-      continue;
-    }
-    // Types only: a RunSpec built in code may lie outside the ranges a study file allows.
-    RunParameter unbounded = *rule;
-    unbounded.lower.reset();
-    unbounded.upper.reset();
-    if (rule->kind == ParameterKind::Integer) unbounded.lower = Bound{-kIntMax, true}, unbounded.upper = Bound{kIntMax, true};
-    Checker checker;
-    if (checker.check_value(unbounded, value, pointer("", key))) apply_value(run, *rule, value);
-    for (const StudyError& e : checker.errors()) problems.push_back(e.to_string());
-  }
-  if (!problems.empty()) {
-    std::string message = "run spec:";
-    for (const std::string& p : problems) message += " " + p + ";";
-    message.pop_back();
-    throw std::invalid_argument(message);
-  }
-  return run;
 }
 
 }  // namespace shearstudy
