@@ -28,11 +28,11 @@ inline constexpr double kUnjammedOverlapTolerance = 0.002;
 // Largest overlap any relaxed packing may keep; beyond it the volume fraction is out of reach.
 inline constexpr double kMaxRelaxedOverlap = 0.05;
 
-// Deterministic for a scene's seed, C, box and polydispersity; independent of K*, e and mu (for linear
+// Deterministic for a scene's seed, C, box and diameter distribution; independent of K*, e and mu (for linear
 // springs the relaxed positions do not depend on the stiffness). Throws PackingError for an unreachable C.
 PackingResult build_packing(const SceneParams& scene);
 
-// Number of particles at volume fraction C for a box and polydispersity.
+// Number of particles at volume fraction C for a box and diameter distribution.
 std::size_t particle_count(const SceneParams& scene);
 
 }  // namespace shearstudy

@@ -526,7 +526,8 @@ Simulation Simulation::restore_state(const std::string& bytes) {
 }
 
 // What a restored state must satisfy before the kernel sees it: every value finite, the scene within the ranges
-// the kernel's arithmetic needs (wider than a study file's), each particle inside the box, the derived masses
+// the kernel's arithmetic needs (wider than a study file's; the diameters' width is not among them, as only the
+// packing reads it and the radii are checked one by one), each particle inside the box, the derived masses
 // those of its radius, pair indices in range and sorted, and every array of the length the list and the scene's
 // effects give it. A damaged or foreign state fails one of these long before it could crash the kernel.
 void Simulation::check_restored_state() const {
@@ -542,7 +543,6 @@ void Simulation::check_restored_state() const {
   finite_in(sc.restitution, std::numeric_limits<double>::min(), 1.0, "the restitution");
   finite_in(sc.friction, 0.0, kHuge, "the friction");
   finite_in(sc.stiffness_ratio, std::numeric_limits<double>::min(), kHuge, "the stiffness ratio");
-  finite_in(sc.polydispersity, 0.0, std::nextafter(2.0, 0.0), "the polydispersity");
   if (sc.steps_per_contact < 1) fail(fmt::format("n_dt = {} is below 1", sc.steps_per_contact));
   finite_in(constants_.contact.dt, std::numeric_limits<double>::min(), kHuge, "the time step");
   const char* side_names[3] = {"a", "b", "c"};
