@@ -8,27 +8,9 @@
 #include <functional>
 #include <string>
 
-#include "engine/run/run_simulation.h"
-#include "engine/study/run_spec.h"
+#include "engine/run/run_options.h"
 
 namespace shearstudy {
-
-// The exit statuses of the study commands.
-namespace exit_status {
-inline constexpr int ok = 0;            // every run finished (done or not_converged)
-inline constexpr int failures = 1;      // some run failed, or the store failed mid-study
-inline constexpr int usage = 2;         // nothing was run: invalid study, too large without --yes, changed base,
-                                        // unusable store
-inline constexpr int interrupted = 130; // stopped by a signal; the same command continues the study
-}  // namespace exit_status
-
-struct RunCommandOptions {
-  std::string study_path;
-  std::string db_path = "results.sqlite";
-  int threads = 0;     // simulations at once, each serial on one thread; 0: every core (tbb::info)
-  bool yes = false;    // run studies of more than kLargeStudyRuns runs
-  bool quiet = false;  // print only the final summary
-};
 
 // Runs a study: validates it (nothing is written when it is invalid), registers it and its runs in the store,
 // marks runs a killed process left `running` as interrupted, and runs every pending and interrupted run
@@ -37,12 +19,6 @@ struct RunCommandOptions {
 // starts, and the command returns 130; a second signal exits the process at once with _exit(130).
 int run_study_command(const RunCommandOptions& options);
 
-// What the tests replace. With a stop flag given, no signal handlers are installed: setting the flag has the
-// effect of the first SIGINT. `simulate` stands in for run_simulation (it may wrap it, or throw).
-struct StudyRunHooks {
-  std::atomic<bool>* stop_flag = nullptr;
-  std::function<RunOutcome(const RunSpec&, const RunControl&)> simulate;
-};
 int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hooks);
 
 // Prints "NAME: R runs (P points x K replicas), estimated cost C particle-steps (...)" and returns 0, or prints

@@ -7,7 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "engine/cli/commands.h"
+#include "engine/run/run_options.h"
 #include "engine/run/events.h"
 #include "engine/store/store.h"
 

@@ -15,7 +15,7 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/cli/commands.h"
+#include "engine/run/run_options.h"
 #include "engine/run/events.h"
 #include "engine/run/progress.h"
 #include "engine/store/store.h"

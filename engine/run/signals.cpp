@@ -4,7 +4,7 @@
 
 #include <unistd.h>
 
-#include "engine/cli/commands.h"
+#include "engine/run/run_options.h"
 
 namespace shearstudy {
 

@@ -1,0 +1,38 @@
+// What a study run is given: the options of `shearstudy run`, the hooks tests replace, and the exit statuses
+// every command returns (docs/exit-status.md). The session (session.h), both transports and the CLI share them.
+#pragma once
+
+#include <atomic>
+#include <functional>
+#include <string>
+
+#include "engine/run/run_simulation.h"
+#include "engine/study/run_spec.h"
+
+namespace shearstudy {
+
+// The exit statuses of the study commands.
+namespace exit_status {
+inline constexpr int ok = 0;            // every run finished (done or not_converged)
+inline constexpr int failures = 1;      // some run failed, or the store failed mid-study
+inline constexpr int usage = 2;         // nothing was run: invalid study, too large without --yes, changed base,
+                                        // unusable store
+inline constexpr int interrupted = 130; // stopped by a signal; the same command continues the study
+}  // namespace exit_status
+
+struct RunCommandOptions {
+  std::string study_path;
+  std::string db_path = "results.sqlite";
+  int threads = 0;     // simulations at once, each serial on one thread; 0: every core (tbb::info)
+  bool yes = false;    // run studies of more than kLargeStudyRuns runs
+  bool quiet = false;  // print only the final summary
+};
+
+// What the tests replace. With a stop flag given, no signal handlers are installed: setting the flag has the
+// effect of the first SIGINT. `simulate` stands in for run_simulation (it may wrap it, or throw).
+struct StudyRunHooks {
+  std::atomic<bool>* stop_flag = nullptr;
+  std::function<RunOutcome(const RunSpec&, const RunControl&)> simulate;
+};
+
+}  // namespace shearstudy
