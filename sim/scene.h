@@ -31,9 +31,8 @@ struct SceneParams {
   auto fields() const { return const_cast<SceneParams&>(*this).fields(); }
 };
 
-// The smallest n_dt that the kernel accepts. The dashpot's predicted velocity carries an unstable mode once a
-// particle's summed damping rate times dt passes about 1: a dense e = 0.1 flow books ~100x too much collision
-// dissipation at n_dt = 10 and 18x at 12, but closes its ledger to 3% at 20 (tests/test_hard_cases.cpp).
+// The smallest n_dt that the kernel accepts: below it the dashpot's predicted velocity carries an unstable mode
+// in dense, strongly damped flows (docs/model.md, "The stability thresholds").
 inline constexpr int kMinStepsPerContact = 20;
 
 }  // namespace shearstudy

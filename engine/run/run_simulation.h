@@ -29,11 +29,8 @@ enum class RunEnd {
 
 // The energy-ledger check run after every sample: a run whose |E(t) - E(0) - integral (W - Gamma) dt| exceeds
 // kUnstableLedgerFraction of the largest energy it has handled (work input, dissipation, E(t), E(0)) has gone
-// numerically unstable and is stopped as failed, with the step. Healthy runs stay below kHealthyLedgerFraction:
-// measured at every sample, at most 0.032 over the 16 corner scenes of tests/test_hard_cases.cpp (early in a
-// dilute soft gas of 48 particles, when little energy has been handled; 1e-4 to 5e-3 by strain 2), 0.03 for the
-// dense strongly damped flow at the minimum n_dt. Unstable runs open it to 1 and beyond within a few samples
-// (1.2 at n_dt = 3; 130 for that damped flow at n_dt = 10), so the threshold keeps a factor 10 from both.
+// numerically unstable and is stopped as failed, with the step. The threshold keeps a factor 10 from what
+// healthy and unstable runs reach (docs/model.md, "The stability thresholds").
 inline constexpr double kHealthyLedgerFraction = 0.05;
 inline constexpr double kUnstableLedgerFraction = 0.5;
 
