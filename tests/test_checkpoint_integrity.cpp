@@ -34,11 +34,8 @@
 #include "engine/run/run_simulation.h"
 #include "engine/study/study.h"
 #include "engine/cli/commands.h"
-#include "tests/cli_process.h"
+#include "tests/test_support.h"
 
-#ifndef SHEARSTUDY_BINARY
-#error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
-#endif
 
 namespace shearstudy {
 namespace {
@@ -320,15 +317,17 @@ TEST(CheckpointFuzzFindings, HugeFiniteVelocityFailsTheResumedRunAsUnstable) {
 // ---------------------------------------------------------------------------------------------------------
 // Through the real binary: an interrupted study, damaged and rerun.
 
-using testing_cli::ProcessResult;
-using testing_cli::read_file;
+using testing_support::dump;
+using testing_support::ProcessResult;
+using testing_support::same_rows;
+using testing_support::stored_results;
 
 // The binary with `args` in `cwd`; stdout and stderr in files beside `cwd`. Ended by SIGALRM after 5 minutes.
 ProcessResult run_binary(const std::vector<std::string>& args, const fs::path& cwd) {
-  return testing_cli::run_binary(args, cwd, {.alarm_s = 300});
+  return testing_support::run_binary(args, cwd, {.alarm_s = 300});
 }
 
-// One connection to a results database, for reading rows exactly and rewriting checkpoints.
+// One connection to a results database, for reading and rewriting checkpoints.
 class Database {
  public:
   explicit Database(const fs::path& path) {
@@ -338,36 +337,6 @@ class Database {
   ~Database() { sqlite3_close(db_); }
   Database(const Database&) = delete;
   Database& operator=(const Database&) = delete;
-
-  // Rows of `sql`, one text each, reals by their bits so that equal texts mean bitwise equal rows.
-  std::vector<std::string> rows(const std::string& sql) {
-    sqlite3_stmt* statement = prepare(sql);
-    std::vector<std::string> out;
-    while (sqlite3_step(statement) == SQLITE_ROW) {
-      std::string row;
-      for (int i = 0; i < sqlite3_column_count(statement); ++i) {
-        switch (sqlite3_column_type(statement, i)) {
-          case SQLITE_FLOAT: {
-            const double value = sqlite3_column_double(statement, i);
-            std::uint64_t bits = 0;
-            std::memcpy(&bits, &value, sizeof bits);
-            row += fmt::format("{:016x}", bits);
-            break;
-          }
-          case SQLITE_NULL: row += "NULL"; break;
-          case SQLITE_BLOB:
-            row.append(static_cast<const char*>(sqlite3_column_blob(statement, i)),
-                       static_cast<std::size_t>(sqlite3_column_bytes(statement, i)));
-            break;
-          default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, i)); break;
-        }
-        row += '|';
-      }
-      out.push_back(std::move(row));
-    }
-    sqlite3_finalize(statement);
-    return out;
-  }
 
   std::string checkpoint_of(std::int64_t run_id) {
     sqlite3_stmt* statement = prepare(fmt::format("select state from checkpoints where run_id = {}", run_id));
@@ -399,63 +368,28 @@ class Database {
   sqlite3* db_ = nullptr;
 };
 
-// Everything the runs store that does not depend on wall time, exactly.
-std::vector<std::string> exact_rows(const fs::path& path) {
-  Database db(path);
-  std::vector<std::string> rows = db.rows(
-      "select id, spec, status, N, steps, total_strain, steady_state_start_strain, energy_balance, "
-      "energy_balance_err, error from runs order by id");
-  for (std::string& row : db.rows("select run_id, quantity, mean, stderr, n_eff, stddev from results order by "
-                                  "run_id, quantity"))
-    rows.push_back(std::move(row));
-  for (std::string& row : db.rows("select * from samples order by run_id, sample_index")) rows.push_back(std::move(row));
-  return rows;
-}
-
-// "" if the rows are equal, else the first row that differs (both versions).
-std::string first_difference(const std::vector<std::string>& rows, const std::vector<std::string>& expected) {
-  for (std::size_t k = 0; k < std::max(rows.size(), expected.size()); ++k) {
-    const std::string row = k < rows.size() ? rows[k] : "(none)", want = k < expected.size() ? expected[k] : "(none)";
-    if (row != want) return fmt::format("row {} of {}: {}\nexpected: {}", k, rows.size(), row, want);
-  }
-  return "";
-}
-
 // The study, its uninterrupted results (by the binary), and the same study stopped with both runs at strain 1
 // or beyond, each with its checkpoint: made once per test process.
 struct Interrupted {
-  fs::path root, study, reference_db, interrupted_db;
+  testing_support::TemporaryDirectory root{"integrity"};
+  fs::path study = root / "integrity.json", reference_db = root / "reference" / "results.sqlite";
+  fs::path interrupted_db = root / "interrupted.sqlite";
   std::vector<std::string> reference;
   std::string error;
 
   Interrupted() {
-    root = fs::temp_directory_path() / fmt::format("shearstudy_integrity_{}", ::getpid());
-    fs::remove_all(root);
-    fs::create_directories(root / "reference");
-    study = root / "integrity.json";
     std::ofstream(study) << kStudy.dump(2);
-    reference_db = root / "reference" / "results.sqlite";
     const ProcessResult made = run_binary({"run", study.string(), "--db", "results.sqlite", "--threads", "2"},
-                                          root / "reference");
+                                          root.fresh("reference"));
     if (made.status != 0) {
       error = fmt::format("the uninterrupted study exited with {}: {}", made.status, made.err);
       return;
     }
-    reference = exact_rows(reference_db);
+    reference = stored_results(reference_db);
 
     // Stopped in-process as a signal would stop it: the flag set by the first run past strain 1.
-    interrupted_db = root / "interrupted.sqlite";
     std::atomic<bool> stop{false};
-    StudyRunHooks hooks;
-    hooks.stop_flag = &stop;
-    hooks.simulate = [&stop](const RunSpec& spec, const RunControl& control) {
-      RunControl wrapped = control;
-      wrapped.on_progress = [&stop, inner = control.on_progress](double strain, const SteadyStateAssessment& a) {
-        if (inner) inner(strain, a);
-        if (strain >= 1.0) stop.store(true);
-      };
-      return run_simulation(spec, wrapped);
-    };
+    const StudyRunHooks hooks = testing_support::stop_past_strain(stop, 1.0);
     RunCommandOptions options;
     options.study_path = study.string();
     options.db_path = interrupted_db.string();
@@ -464,13 +398,12 @@ struct Interrupted {
     testing::internal::CaptureStdout();
     const int status = run_study_command(options, hooks);
     testing::internal::GetCapturedStdout();
-    Database db(interrupted_db);
-    if (status != 130 || db.rows("select run_id from checkpoints c join runs r on r.id = c.run_id where "
-                                 "r.status = 'interrupted' and c.strain > 0")
-                                 .size() != 2)
+    const std::size_t checkpointed = dump(interrupted_db, "select run_id from checkpoints c join runs r on r.id = "
+                                                          "c.run_id where r.status = 'interrupted' and c.strain > 0")
+                                         .size();
+    if (status != 130 || checkpointed != 2)
       error = "the study did not stop with both runs interrupted and checkpointed";
   }
-  ~Interrupted() { fs::remove_all(root); }
 };
 
 const Interrupted& interrupted() {
@@ -480,9 +413,9 @@ const Interrupted& interrupted() {
 
 // The label a run's lines carry: the study varies C alone.
 std::string label_of(std::int64_t run_id) {
-  Database db(interrupted().interrupted_db);
-  const std::vector<std::string> spec = db.rows(fmt::format("select spec from runs where id = {}", run_id));
-  return "C=" + json::parse(spec.at(0).substr(0, spec.at(0).size() - 1)).at("C").dump();
+  const std::vector<std::string> spec =
+      dump(interrupted().interrupted_db, fmt::format("select spec from runs where id = {}", run_id));
+  return "C=" + json::parse(spec.at(0)).at("C").dump();
 }
 
 // Copies the interrupted study, lets `damage` rewrite its checkpoints, reruns it with the binary, and checks
@@ -502,9 +435,9 @@ void expect_rerun_recovers(const std::string& name, const std::function<void(Dat
   const ProcessResult rerun =
       run_binary({"run", interrupted().study.string(), "--db", "results.sqlite", "--threads", "2"}, dir);
   EXPECT_EQ(rerun.status, 0) << rerun.out << rerun.err;
-  EXPECT_EQ(first_difference(exact_rows(db_path), interrupted().reference), "")
+  EXPECT_TRUE(same_rows(stored_results(db_path), interrupted().reference))
       << "the results differ from the uninterrupted study's";
-  EXPECT_TRUE(Database(db_path).rows("select run_id from checkpoints").empty());
+  EXPECT_TRUE(dump(db_path, "select run_id from checkpoints").empty());
   std::size_t warnings = 0;
   for (std::size_t at = rerun.err.find("cannot be read"); at != std::string::npos;
        at = rerun.err.find("cannot be read", at + 1))

@@ -2,133 +2,26 @@
 // tests/cli_corpus/cases.json, and every file of tests/study_corpus/bad. Each must fail with a non-zero exit
 // status and short error lines on stderr that name the field, file or flag at fault, and leave its working
 // directory exactly as it was: no database created, an existing one unchanged byte for byte.
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <sqlite3.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
-#include <fstream>
-#include <map>
-#include <sstream>
-#include <stdexcept>
+#include <optional>
 #include <string>
 #include <vector>
 
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "study_fixtures.h"
-
-#ifndef SHEARSTUDY_BINARY
-#error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
-#endif
-#ifndef SHEARSTUDY_TEST_DATA
-#error "SHEARSTUDY_TEST_DATA must name the tests/ directory (CMake defines it)"
-#endif
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
+using namespace testing_support;
 
 const fs::path kCorpus = fs::path(SHEARSTUDY_TEST_DATA) / "cli_corpus";
-
-std::string read_file(const fs::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::ostringstream text;
-  text << file.rdbuf();
-  return text.str();
-}
-
-void write_file(const fs::path& path, const std::string& text) {
-  std::ofstream file(path, std::ios::binary);
-  file << text;
-  if (!file) throw std::runtime_error("cannot write " + path.string());
-}
-
-std::vector<std::string> lines_of(const std::string& text) {
-  std::vector<std::string> lines;
-  std::istringstream stream(text);
-  for (std::string line; std::getline(stream, line);) lines.push_back(line);
-  return lines;
-}
-
-struct ProcessResult {
-  int status = -1;  // the exit status, or 128 + the signal that ended the process
-  std::string out, err;
-};
-
-// Runs the binary with `args` in `cwd`, stdin from /dev/null. stdout and stderr go to files beside `cwd`, not
-// in it, so that they do not change what the test compares. A case that would start a long job by mistake
-// is ended by SIGALRM after a minute.
-ProcessResult run_binary(const std::vector<std::string>& args, const fs::path& cwd) {
-  const fs::path out_path = cwd.string() + ".stdout", err_path = cwd.string() + ".stderr";
-  std::vector<std::string> argv_text{SHEARSTUDY_BINARY};
-  argv_text.insert(argv_text.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& arg : argv_text) argv.push_back(arg.data());
-  argv.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    // Only async-signal-safe calls between fork and exec.
-    const int in = ::open("/dev/null", O_RDONLY);
-    const int out = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (in < 0 || out < 0 || err < 0 || ::chdir(cwd.c_str()) != 0) ::_exit(126);
-    ::dup2(in, STDIN_FILENO);
-    ::dup2(out, STDOUT_FILENO);
-    ::dup2(err, STDERR_FILENO);
-    ::alarm(60);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  int wait_status = 0;
-  ::waitpid(pid, &wait_status, 0);
-  ProcessResult result;
-  result.status = testing_support::exit_status_of(wait_status);
-  result.out = read_file(out_path);
-  result.err = read_file(err_path);
-  return result;
-}
-
-// Every file and directory under `root`, by relative path, with the file's bytes.
-std::map<std::string, std::string> directory_state(const fs::path& root) {
-  std::map<std::string, std::string> state;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    const std::string name = fs::relative(entry.path(), root).string();
-    state[name] = entry.is_directory() ? std::string("<directory>") : "file: " + read_file(entry.path());
-  }
-  return state;
-}
-
-std::vector<std::string> changes(const std::map<std::string, std::string>& before,
-                                 const std::map<std::string, std::string>& after) {
-  std::vector<std::string> changed;
-  for (const auto& [name, content] : after) {
-    const auto old = before.find(name);
-    if (old == before.end()) changed.push_back(name + " was created");
-    else if (old->second != content) changed.push_back(name + " changed");
-  }
-  for (const auto& [name, content] : before)
-    if (!after.contains(name)) changed.push_back(name + " was removed");
-  return changed;
-}
-
-void sqlite_exec(const fs::path& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  const bool ok = sqlite3_open(db_path.c_str(), &db) == SQLITE_OK &&
-                  sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr) == SQLITE_OK;
-  const std::string message = db ? sqlite3_errmsg(db) : "out of memory";
-  sqlite3_close(db);
-  if (!ok) throw std::runtime_error(fmt::format("{}: {}: {}", db_path.string(), sql, message));
-}
 
 // What a case asserts about a failed command.
 struct Expectation {
@@ -164,21 +57,15 @@ class CliBadInput : public ::testing::Test {
  protected:
   // One results store that has run studies/tiny_ok.json, copied into the cases that need an existing store.
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / fmt::format("shearstudy_cli_{}", ::getpid());
-    fs::remove_all(root_);
-    fs::create_directories(root_ / "store");
-    const ProcessResult made = run_binary(
-        {"run", (kCorpus / "studies" / "tiny_ok.json").string(), "--db", "results.sqlite", "--quiet"}, root_ / "store");
+    root_.emplace("cli");
+    const ProcessResult made =
+        run_binary({"run", (kCorpus / "studies" / "tiny_ok.json").string(), "--db", "results.sqlite", "--quiet"},
+                   root_->fresh("store"));
     store_error_ = made.status == 0 ? "" : "making the store of tiny_ok.json failed: " + made.err;
   }
-  static void TearDownTestSuite() { fs::remove_all(root_); }
+  static void TearDownTestSuite() { root_.reset(); }
 
-  fs::path case_directory(const std::string& name) {
-    const fs::path dir = root_ / name;
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    return dir;
-  }
+  fs::path case_directory(const std::string& name) { return root_->fresh(name); }
 
   void set_up(const std::string& setup, const fs::path& dir) {
     const fs::path db = dir / "results.sqlite";
@@ -189,12 +76,18 @@ class CliBadInput : public ::testing::Test {
       return;
     }
     if (setup == "text_db") return write_file(db, "these are my notes, not a database\n");
-    if (setup == "foreign_sqlite") return sqlite_exec(db, "create table notes (x); insert into notes values (1);");
+    if (setup == "foreign_sqlite") {
+      execute(db, "create table notes (x); insert into notes values (1);");
+      return;
+    }
     ASSERT_EQ(store_error_, "");
-    ASSERT_FALSE(fs::exists(root_ / "store" / "results.sqlite-wal")) << "the store was left with a WAL to copy";
-    fs::copy_file(root_ / "store" / "results.sqlite", db);
+    ASSERT_FALSE(fs::exists(*root_ / "store" / "results.sqlite-wal")) << "the store was left with a WAL to copy";
+    fs::copy_file(*root_ / "store" / "results.sqlite", db);
     if (setup == "store_of_tiny") return;
-    if (setup == "newer_schema") return sqlite_exec(db, "pragma user_version = 99");
+    if (setup == "newer_schema") {
+      execute(db, "pragma user_version = 99");
+      return;
+    }
     if (setup == "corrupt_header") {
       std::string bytes = read_file(db);
       bytes.replace(0, 16, "not a database!!");
@@ -257,7 +150,7 @@ class CliBadInput : public ::testing::Test {
     return cases;
   }
 
-  static inline fs::path root_;
+  static inline std::optional<TemporaryDirectory> root_;
   static inline std::string store_error_;
 };
 

@@ -3,12 +3,9 @@
 // during the study, and a database that becomes unwritable mid-study (immutable, or a file size limit standing
 // in for a full disk). Each must lose no finished run, and the rerun must end with the uninterrupted results,
 // bit for bit.
-#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <sqlite3.h>
 #include <sys/resource.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -19,22 +16,13 @@
 #include <fstream>
 #include <functional>
 #include <optional>
-#include <sstream>
-#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include <fmt/format.h>
 
-#include "study_fixtures.h"
-
-#ifndef SHEARSTUDY_BINARY
-#error "SHEARSTUDY_BINARY must name the shearstudy executable (CMake defines it)"
-#endif
-#ifndef SHEARSTUDY_TEST_DATA
-#error "SHEARSTUDY_TEST_DATA must name the tests/ directory (CMake defines it)"
-#endif
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
@@ -42,6 +30,10 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
+using testing_support::ChildProcess;
+using testing_support::query;
+using testing_support::read_file;
+using testing_support::stored_results;
 
 // Four runs of about half a second each on one thread, checkpointed every 0.05 s so that a stop or a kill
 // finds checkpoints to resume from.
@@ -55,77 +47,22 @@ constexpr double kMaxStrain = 6;
 constexpr int kStudyRuns = 4;
 constexpr const char* kFinished = "('done', 'not_converged')";
 
-std::string read_file(const fs::path& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::ostringstream text;
-  text << file.rdbuf();
-  return text.str();
-}
-
 // ---------------------------------------------------------------------------------------------------------
 // Processes
 
-// The binary started with `args` in `cwd`, stdout and stderr in NAME.stdout and NAME.stderr there. Killed
+// The binary started with `args` in `cwd`, stdout and stderr in NAME.stdout and NAME.stderr there; killed
 // when the test is done with it, so that a failed assertion leaves no study running.
-class Process {
- public:
-  Process(const std::vector<std::string>& args, const fs::path& cwd, const std::string& name)
-      : out_(cwd / (name + ".stdout")), err_(cwd / (name + ".stderr")) {
-    std::vector<std::string> argv_text{SHEARSTUDY_BINARY};
-    argv_text.insert(argv_text.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (std::string& arg : argv_text) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    pid_ = ::fork();
-    if (pid_ < 0) throw std::runtime_error("fork failed");
-    if (pid_ == 0) {
-      // Only async-signal-safe calls between fork and exec.
-      const int in = ::open("/dev/null", O_RDONLY);
-      const int out = ::open(out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      const int err = ::open(err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (in < 0 || out < 0 || err < 0 || ::chdir(cwd.c_str()) != 0) ::_exit(126);
-      ::dup2(in, STDIN_FILENO);
-      ::dup2(out, STDOUT_FILENO);
-      ::dup2(err, STDERR_FILENO);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-  }
-  ~Process() {
-    if (status_) return;
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-  }
-  Process(const Process&) = delete;
-  Process& operator=(const Process&) = delete;
-
-  pid_t pid() const { return pid_; }
-  std::string out() const { return read_file(out_); }
-  std::string err() const { return read_file(err_); }
-
-  bool running() {
-    if (status_) return false;
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) != pid_) return true;
-    status_ = testing_support::exit_status_of(status);
-    return false;
-  }
-  // The exit status, or 128 + the signal that ended it; -1 if it was still running after `timeout` (it is
-  // then killed).
-  int wait(std::chrono::seconds timeout = 60s) {
-    const auto deadline = Clock::now() + timeout;
-    while (running() && Clock::now() < deadline) std::this_thread::sleep_for(5ms);
-    return status_.value_or(-1);
-  }
-
- private:
-  fs::path out_, err_;
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
+ChildProcess start(const std::vector<std::string>& args, const fs::path& cwd, const std::string& name) {
+  std::vector<std::string> argv{SHEARSTUDY_BINARY};
+  argv.insert(argv.end(), args.begin(), args.end());
+  return ChildProcess(argv, {.cwd = cwd,
+                             .out = cwd / (name + ".stdout"),
+                             .err = cwd / (name + ".stderr"),
+                             .limits = {.alarm_s = 0}});
+}
 
 // Polls `condition` every few milliseconds while `process` runs; false if it ends first or time runs out.
-bool wait_until(Process& process, const std::function<bool()>& condition, std::chrono::seconds timeout = 30s) {
+bool wait_until(ChildProcess& process, const std::function<bool()>& condition, std::chrono::seconds timeout = 30s) {
   const auto deadline = Clock::now() + timeout;
   while (Clock::now() < deadline && process.running()) {
     if (condition()) return true;
@@ -140,70 +77,18 @@ struct Finished {
 };
 
 Finished run_to_end(const std::vector<std::string>& args, const fs::path& cwd, const std::string& name) {
-  Process process(args, cwd, name);
-  const int status = process.wait();
+  ChildProcess process = start(args, cwd, name);
+  const int status = process.wait(60s);
   return {status, process.out(), process.err()};
 }
 
 // ---------------------------------------------------------------------------------------------------------
 // The database, read as any reader would: a read-only connection of its own per query.
 
-// Rows of `sql`, each row's columns joined by '|'; nothing if the database or a table is not there yet.
-std::optional<std::vector<std::string>> query(const fs::path& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-    sqlite3_close(db);
-    return std::nullopt;
-  }
-  sqlite3_busy_timeout(db, 5000);
-  sqlite3_stmt* statement = nullptr;
-  std::optional<std::vector<std::string>> rows;
-  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) == SQLITE_OK) {
-    rows.emplace();
-    int rc = 0;
-    while ((rc = sqlite3_step(statement)) == SQLITE_ROW) {
-      std::string row;
-      for (int i = 0; i < sqlite3_column_count(statement); ++i) {
-        const auto* text = reinterpret_cast<const char*>(sqlite3_column_text(statement, i));
-        if (i > 0) row += '|';
-        row += text ? text : "NULL";
-      }
-      rows->push_back(std::move(row));
-    }
-    if (rc != SQLITE_DONE) rows.reset();
-  }
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
-}
-
+// The number `sql` counts; -1 while the database or its tables are not there.
 long long scalar(const fs::path& db, const std::string& sql) {
   const auto rows = query(db, sql);
   return rows && !rows->empty() ? std::stoll(rows->front()) : -1;
-}
-
-// Everything a run stores that does not depend on wall time, exactly (quote() prints reals to the last bit),
-// for the runs that `where` selects.
-std::vector<std::string> exact_rows(const fs::path& db, const std::string& where = "1") {
-  std::vector<std::string> rows;
-  auto add = [&](const std::string& sql) {
-    const auto part = query(db, sql);
-    if (!part) throw std::runtime_error("cannot read " + db.string() + ": " + sql);
-    rows.insert(rows.end(), part->begin(), part->end());
-  };
-  add(fmt::format("select id, spec, status, N, steps, quote(total_strain), quote(steady_state_start_strain), "
-                  "quote(energy_balance), quote(energy_balance_err), error from runs r where {} order by id",
-                  where));
-  add(fmt::format("select q.run_id, q.quantity, quote(q.mean), quote(q.stderr), quote(q.n_eff), quote(q.stddev) "
-                  "from results q join runs r on r.id = q.run_id where {} order by q.run_id, q.quantity",
-                  where));
-  const auto columns =
-      query(db, "select group_concat('quote(s.' || name || ')', ', ') from pragma_table_info('samples')");
-  if (!columns || columns->empty()) throw std::runtime_error("no samples table in " + db.string());
-  add(fmt::format("select {} from samples s join runs r on r.id = s.run_id where {} order by s.run_id, "
-                  "s.sample_index",
-                  columns->front(), where));
-  return rows;
 }
 
 std::string finished_runs_where() { return fmt::format("r.status in {}", kFinished); }
@@ -216,27 +101,22 @@ long long finished_count(const fs::path& db) {
 // The study and its uninterrupted results, made once per test process.
 
 struct Reference {
-  fs::path root;
-  fs::path study;
+  testing_support::TemporaryDirectory root{"faults"};
+  fs::path study = root / "faults.json";
   std::vector<std::string> rows;
   std::string error;
 
   Reference() {
-    root = fs::temp_directory_path() / fmt::format("shearstudy_faults_{}", ::getpid());
-    fs::remove_all(root);
-    fs::create_directories(root / "reference");
-    study = root / "faults.json";
     std::ofstream(study) << kStudy;
     const Finished made =
-        run_to_end({"run", study.string(), "--db", "results.sqlite", "--threads", "1"}, root / "reference", "run");
+        run_to_end({"run", study.string(), "--db", "results.sqlite", "--threads", "1"}, root.fresh("reference"), "run");
     if (made.status != 0) {
       error = fmt::format("the uninterrupted study exited with {}: {}", made.status, made.err);
       return;
     }
-    rows = exact_rows(root / "reference" / "results.sqlite");
+    rows = stored_results(root / "reference" / "results.sqlite");
     if (finished_count(root / "reference" / "results.sqlite") != kStudyRuns) error = "the reference is incomplete";
   }
-  ~Reference() { fs::remove_all(root); }
 };
 
 const Reference& reference() {
@@ -245,12 +125,7 @@ const Reference& reference() {
 }
 
 // A fresh working directory for one test, after the reference exists.
-fs::path test_directory(const std::string& name) {
-  const fs::path dir = reference().root / name;
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+fs::path test_directory(const std::string& name) { return reference().root.fresh(name); }
 
 std::vector<std::string> run_args(const std::string& db = "results.sqlite") {
   return {"run", reference().study.string(), "--db", db, "--threads", "1"};
@@ -275,7 +150,17 @@ void expect_rerun_completes_bitwise(const fs::path& dir) {
   EXPECT_EQ(scalar(db, "select count(*) from runs"), kStudyRuns) << "each run is stored exactly once";
   EXPECT_EQ(finished_count(db), kStudyRuns);
   EXPECT_EQ(scalar(db, "select count(*) from checkpoints"), 0);
-  EXPECT_EQ(exact_rows(db), reference().rows) << "the results differ from the uninterrupted study's";
+  EXPECT_EQ(stored_results(db), reference().rows) << "the results differ from the uninterrupted study's";
+}
+
+// Every run that had finished before a fault is still stored, bitwise, and the rerun completes the study.
+void expect_finished_runs_kept(const fs::path& dir, const std::vector<std::string>& finished_before) {
+  const fs::path db = dir / "results.sqlite";
+  EXPECT_EQ(query(db, "pragma integrity_check"), std::vector<std::string>{"ok"});
+  const std::vector<std::string> after = stored_results(db, finished_runs_where());
+  for (const std::string& row : finished_before)
+    EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << "lost: " << row;
+  expect_rerun_completes_bitwise(dir);
 }
 
 #define ASSERT_REFERENCE() ASSERT_EQ(reference().error, "")
@@ -308,7 +193,7 @@ TEST_P(FaultsSignal, StopsGracefullyWithCheckpointsAndTheRerunIsBitwiseIdentical
   const int signal = GetParam();
   const fs::path dir = test_directory(fmt::format("signal_{}", signal));
   const fs::path db = dir / "results.sqlite";
-  Process study(run_args(), dir, "run");
+  ChildProcess study = start(run_args(), dir, "run");
   // Mid-run: a running run with a checkpoint in the first half of its strain.
   ASSERT_TRUE(wait_until(study, [&] {
     return scalar(db, fmt::format("select count(*) from checkpoints c join runs r on r.id = c.run_id where "
@@ -349,19 +234,15 @@ TEST(Faults, SecondSigintExitsAtOnceAndLosesNoFinishedRun) {
   ASSERT_REFERENCE();
   const fs::path dir = test_directory("double_sigint");
   const fs::path db = dir / "results.sqlite";
-  Process study(run_args(), dir, "run");
+  ChildProcess study = start(run_args(), dir, "run");
   ASSERT_TRUE(wait_until(study, [&] { return finished_count(db) >= 1; })) << "no run seen finished";
-  const std::vector<std::string> finished_before = exact_rows(db, finished_runs_where());
+  const std::vector<std::string> finished_before = stored_results(db, finished_runs_where());
   ASSERT_EQ(::kill(study.pid(), SIGINT), 0);
   ASSERT_EQ(::kill(study.pid(), SIGINT), 0);
   const auto signalled = Clock::now();
   EXPECT_EQ(study.wait(30s), 130);
   EXPECT_LT(std::chrono::duration<double>(Clock::now() - signalled).count(), 2.0);
-  EXPECT_EQ(query(db, "pragma integrity_check"), std::vector<std::string>{"ok"});
-  const std::vector<std::string> after = exact_rows(db, finished_runs_where());
-  for (const std::string& row : finished_before)
-    EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << "lost: " << row;
-  expect_rerun_completes_bitwise(dir);
+  expect_finished_runs_kept(dir, finished_before);
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -374,7 +255,7 @@ TEST(Faults, SecondRunOnADatabaseBeingWrittenIsRefusedAndCorruptsNothing) {
   const fs::path dir = test_directory("second_run");
   const fs::path db = dir / "results.sqlite";
   std::ofstream(dir / "other.json") << R"({"name": "other", "base": {"box": 4, "min_strain": 1, "max_strain": 2}})";
-  Process study(run_args(), dir, "run");
+  ChildProcess study = start(run_args(), dir, "run");
   ASSERT_TRUE(wait_until(study, [&] { return scalar(db, "select count(*) from runs where status = 'running'") > 0; }))
       << "no run seen running";
 
@@ -394,11 +275,11 @@ TEST(Faults, SecondRunOnADatabaseBeingWrittenIsRefusedAndCorruptsNothing) {
   EXPECT_EQ(status.status, 0) << "a reader is not locked out: " << status.err;
   EXPECT_NE(status.out.find("faults: 4 runs"), std::string::npos) << status.out;
 
-  EXPECT_EQ(study.wait(), 0) << study.err();
+  EXPECT_EQ(study.wait(60s), 0) << study.err();
   EXPECT_FALSE(fs::exists(dir / "results.sqlite.lock")) << "the lock file goes with its holder";
   EXPECT_EQ(scalar(db, "select count(*) from studies"), 1) << "the refused study was not registered";
   EXPECT_EQ(query(db, "pragma integrity_check"), std::vector<std::string>{"ok"});
-  EXPECT_EQ(exact_rows(db), reference().rows);
+  EXPECT_EQ(stored_results(db), reference().rows);
 }
 
 // Through the sqlite3 shell, as a user would look: a run that is done has all its results and samples, in
@@ -415,7 +296,7 @@ TEST(Faults, ReaderDuringAStudySeesOnlyCompleteRuns) {
       "(select count(*) from summary where status in {0} and (P is null or P_err is null))",
       kFinished);
   const std::string command = fmt::format("sqlite3 '{}' \"{}\" 2>&1", db.string(), sql);
-  Process study(run_args(), dir, "run");
+  ChildProcess study = start(run_args(), dir, "run");
   int polls = 0, polls_mid_study = 0;
   std::vector<std::string> bad;
   while (study.running()) {
@@ -433,11 +314,11 @@ TEST(Faults, ReaderDuringAStudySeesOnlyCompleteRuns) {
     if (finished > 0 && finished < kStudyRuns) ++polls_mid_study;
     if (incomplete != 0 || incomplete_in_summary != 0) bad.push_back(line);
   }
-  EXPECT_EQ(study.wait(), 0) << study.err();
+  EXPECT_EQ(study.wait(60s), 0) << study.err();
   EXPECT_EQ(bad, std::vector<std::string>{}) << "a reader saw a finished run without all its rows";
   EXPECT_GT(polls_mid_study, 0) << "no query fell between the first and the last finished run (" << polls
                                 << " queries)";
-  EXPECT_EQ(exact_rows(db), reference().rows);
+  EXPECT_EQ(stored_results(db), reference().rows);
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -446,16 +327,16 @@ TEST(Faults, ReaderDuringAStudySeesOnlyCompleteRuns) {
 // Runs the study until a first run has finished, applies `fault`, and expects a clear error naming the database
 // and `reason`, exit status 1, every run finished before the fault intact, and, once `lift` has run, a rerun
 // that completes the study bitwise.
-void expect_fault_mid_study(const std::string& name, const std::function<bool(Process&, const fs::path&)>& fault,
+void expect_fault_mid_study(const std::string& name, const std::function<bool(ChildProcess&, const fs::path&)>& fault,
                             const std::function<void(const fs::path&)>& lift, const std::string& reason) {
   const fs::path dir = test_directory(name);
   const fs::path db = dir / "results.sqlite";
-  Process study(run_args(), dir, "run");
+  ChildProcess study = start(run_args(), dir, "run");
   ASSERT_TRUE(wait_until(study, [&] { return finished_count(db) >= 1; })) << "no run seen finished";
-  const std::vector<std::string> finished_before = exact_rows(db, finished_runs_where());
+  const std::vector<std::string> finished_before = stored_results(db, finished_runs_where());
   const long long finished_before_count = finished_count(db);
   const bool applied = fault(study, db);
-  const int status = study.wait();
+  const int status = study.wait(60s);
   lift(db);
   ASSERT_TRUE(applied) << "the fault could not be applied";
 
@@ -468,11 +349,7 @@ void expect_fault_mid_study(const std::string& name, const std::function<bool(Pr
   EXPECT_EQ(count_of(err, "stopping the study"), 1) << "the error is told once: " << err;
   EXPECT_LE(static_cast<std::size_t>(std::count(out.begin(), out.end(), '\n')), 5u) << "a short summary: " << out;
 
-  EXPECT_EQ(query(db, "pragma integrity_check"), std::vector<std::string>{"ok"});
-  const std::vector<std::string> after = exact_rows(db, finished_runs_where());
-  for (const std::string& row : finished_before)
-    EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << "lost: " << row;
-  expect_rerun_completes_bitwise(dir);
+  expect_finished_runs_kept(dir, finished_before);
 }
 
 // chmod does not stop root, nor a process that has the file open already; the immutable attribute stops
@@ -490,7 +367,7 @@ TEST(Faults, DatabaseMadeReadOnlyMidStudyStopsWithAClearErrorAndLosesNoFinishedR
   auto files = [](const fs::path& db) { return fmt::format("'{0}' '{0}-wal'", db.string()); };
   expect_fault_mid_study(
       "immutable",
-      [&](Process&, const fs::path& db) {
+      [&](ChildProcess&, const fs::path& db) {
         return std::system(fmt::format("chattr +i {}", files(db)).c_str()) == 0;
       },
       [&](const fs::path& db) { std::system(fmt::format("chattr -i {} 2>/dev/null", files(db)).c_str()); },
@@ -503,7 +380,7 @@ TEST(Faults, FullDiskMidStudyStopsWithAClearErrorAndLosesNoFinishedRun) {
   ASSERT_REFERENCE();
   expect_fault_mid_study(
       "file_size_limit",
-      [](Process& study, const fs::path&) {
+      [](ChildProcess& study, const fs::path&) {
         struct rlimit limit {};
         if (::prlimit(study.pid(), RLIMIT_FSIZE, nullptr, &limit) != 0) return false;
         limit.rlim_cur = 4096;  // less than one WAL frame: the next transaction cannot be written

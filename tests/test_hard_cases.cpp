@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "brute_force.h"
+#include "tests/test_support.h"
 #include "engine/run/run_simulation.h"
 #include "engine/study/study.h"
 #include "sim/packing.h"
@@ -60,19 +61,6 @@ bool ids_are_a_permutation(const Particles& p) {
   return ids.size() == p.size();
 }
 
-// |sum m u'| / sum m |u'|: zero up to round-off, since pair forces cancel and m du'_x/dt = -m gammadot u'_y
-// only turns the (zero) y momentum into x momentum.
-double relative_peculiar_momentum(const Particles& p) {
-  double px = 0.0, py = 0.0, pz = 0.0, scale = 0.0;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    px += p.mass[i] * p.ux[i];
-    py += p.mass[i] * p.uy[i];
-    pz += p.mass[i] * p.uz[i];
-    scale += p.mass[i] * std::sqrt(p.ux[i] * p.ux[i] + p.uy[i] * p.uy[i] + p.uz[i] * p.uz[i]);
-  }
-  return scale > 0.0 ? std::sqrt(px * px + py * py + pz * pz) / scale : 0.0;
-}
-
 // Squared distance between i and the nearest image of j: each of the three y images (which carry the
 // Lees-Edwards x shift), with the nearest x and z images of that y image. No use of the box's minimum image.
 double nearest_image_distance2(const Particles& p, const LeesEdwardsBox& box, std::size_t i, std::size_t j) {
@@ -99,6 +87,7 @@ double largest_overlap(const Particles& p, const LeesEdwardsBox& box) {
 
 using testing_support::brute_force_contacts;
 using testing_support::IdPairs;
+using testing_support::relative_peculiar_momentum;
 
 // Every pair the Verlet list holds, by ids, whether touching or not.
 IdPairs listed_pairs(const Particles& p, const NeighborList& list) {
@@ -417,20 +406,10 @@ double sheared_ledger_error(SceneParams scene, double strain) {
 double dense_elastic_energy_drift(int n_dt) {
   SceneParams scene;
   scene.volume_fraction = 0.6;
-  scene.restitution = 1.0;
-  scene.friction = 0.0;
   scene.box = {5.0, 5.0, 5.0};
   scene.steps_per_contact = n_dt;
   scene.seed = 3;
-  PackingResult packed = build_packing(scene);
-  Random random(5);
-  Particles& p = packed.particles;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    p.ux[i] = random.uniform(-1.0, 1.0);
-    p.uy[i] = random.uniform(-1.0, 1.0);
-    p.uz[i] = random.uniform(-1.0, 1.0);
-  }
-  Simulation sim(scene, std::move(p), 0.0);
+  Simulation sim = testing_support::elastic_gas(scene, 5);
   const double initial = sim.ledger().initial_energy;
   double worst = 0.0;
   for (int check = 0; check < 20; ++check) {

@@ -3,7 +3,6 @@
 // trusted, and every refusal leaves its directory exactly as it was, byte for byte. Also the one exit-status
 // convention (docs/exit-status.md) across run, status, analyze and refine.
 #include <gtest/gtest.h>
-#include <sqlite3.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -13,6 +12,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,42 +24,18 @@
 #include "engine/study/study.h"
 #include "engine/cli/commands.h"
 #include "engine/store/writer_lock.h"
-#include "tests/cli_process.h"
-
-#ifndef SHEARSTUDY_TEST_DATA
-#error "SHEARSTUDY_TEST_DATA must name the tests/ directory (CMake defines it)"
-#endif
-#ifndef SHEARSTUDY_SOURCE_DIR
-#error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it)"
-#endif
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-using namespace testing_cli;
+using namespace testing_support;
 using Args = std::vector<std::string>;
 
 const fs::path kTiny = fs::path(SHEARSTUDY_TEST_DATA) / "cli_corpus" / "studies" / "tiny_ok.json";
 constexpr uid_t kNobody = 65534;
-
-// One statement through the C API on a read-write connection, its first column as text ("" for none).
-std::string sql(const fs::path& db_path, const std::string& statement) {
-  sqlite3* db = nullptr;
-  std::string value;
-  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr) != SQLITE_OK)
-    throw std::runtime_error("cannot open " + db_path.string());
-  sqlite3_stmt* stmt = nullptr;
-  int rc = sqlite3_prepare_v2(db, statement.c_str(), -1, &stmt, nullptr);
-  while (rc == SQLITE_OK && (rc = sqlite3_step(stmt)) == SQLITE_ROW)
-    if (value.empty() && sqlite3_column_text(stmt, 0)) value = reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0));
-  const std::string message = sqlite3_errmsg(db);
-  sqlite3_finalize(stmt);
-  sqlite3_close(db);
-  if (rc != SQLITE_DONE && rc != SQLITE_ROW) throw std::runtime_error(db_path.string() + ": " + statement + ": " + message);
-  return value;
-}
 
 // The tiny study of the CLI corpus, changed by `change` (merged into the document).
 json tiny_study(const json& change = json::object()) {
@@ -100,27 +76,24 @@ class Hostile : public ::testing::Test {
   // A results store that has run the corpus's tiny study (four runs of well under a second), copied into the
   // tests that need one.
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / fmt::format("shearstudy_hostile_{}", ::getpid());
-    fs::remove_all(root_);
-    fs::create_directories(root_ / "template");
-    fs::permissions(root_, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
-                               fs::perms::others_read | fs::perms::others_exec);
-    const ProcessResult made = run_binary({"run", kTiny.string(), "--db", "results.sqlite", "--quiet"}, root_ / "template");
+    root_.emplace("hostile");
+    fs::permissions(root_->path(), fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
+                                       fs::perms::others_read | fs::perms::others_exec);
+    const ProcessResult made =
+        run_binary({"run", kTiny.string(), "--db", "results.sqlite", "--quiet"}, root_->fresh("template"));
     template_error_ = made.status == 0 ? "" : "making the store of tiny_ok.json failed: " + made.err;
   }
-  static void TearDownTestSuite() { fs::remove_all(root_); }
+  static void TearDownTestSuite() { root_.reset(); }
 
   void SetUp() override {
     ASSERT_EQ(template_error_, "");
-    dir_ = root_ / ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = root_->fresh(::testing::UnitTest::GetInstance()->current_test_info()->name());
   }
 
   fs::path at(const std::string& name) const { return dir_ / name; }
   // A copy of the tiny store at `name` in the test's directory.
   fs::path store(const std::string& name = "results.sqlite") const {
-    fs::copy_file(root_ / "template" / "results.sqlite", at(name));
+    fs::copy_file(*root_ / "template" / "results.sqlite", at(name));
     return at(name);
   }
   fs::path study_file(const std::string& name, const json& study) const {
@@ -158,7 +131,7 @@ class Hostile : public ::testing::Test {
     return running_as_root() && run_binary({"--help"}, dir_, {.user = kNobody}).status == 0;
   }
 
-  static inline fs::path root_;
+  static inline std::optional<TemporaryDirectory> root_;
   static inline std::string template_error_;
   fs::path dir_;
 };
@@ -369,9 +342,9 @@ TEST_F(Hostile, StudyFileLargerThanSixteenMebibytesIsRefused) {
 
 TEST_F(Hostile, ForeignSqliteFileIsRefusedEvenWhenItsUserVersionMatches) {
   const fs::path db = at("results.sqlite");
-  sql(db, "create table photos (id integer primary key, jpeg blob)");
-  sql(db, "insert into photos (jpeg) values (x'ffd8ffe0')");
-  sql(db, "pragma user_version = 3");
+  execute(db, "create table photos (id integer primary key, jpeg blob)");
+  execute(db, "insert into photos (jpeg) values (x'ffd8ffe0')");
+  execute(db, "pragma user_version = 3");
   const auto before = state();
   expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}), {"results.sqlite", "not a shearstudy"});
   expect_refusal(shearstudy({"status", "--db", "results.sqlite"}), {"results.sqlite", "not a shearstudy"});
@@ -381,9 +354,9 @@ TEST_F(Hostile, ForeignSqliteFileIsRefusedEvenWhenItsUserVersionMatches) {
 
 TEST_F(Hostile, ForeignWalDatabaseIsLeftWithoutWalOrShmFiles) {
   const fs::path db = at("results.sqlite");
-  sql(db, "pragma journal_mode = wal");
-  sql(db, "create table notes (text)");
-  sql(db, "insert into notes values ('mine')");
+  execute(db, "pragma journal_mode = wal");
+  execute(db, "create table notes (text)");
+  execute(db, "insert into notes values ('mine')");
   ASSERT_FALSE(fs::exists(at("results.sqlite-wal")));
   const auto before = state();
   for (const Args& args : {Args{"run", kTiny.string(), "--db", "results.sqlite"}, Args{"status", "--db", "results.sqlite"},
@@ -397,9 +370,9 @@ TEST_F(Hostile, ForeignWalDatabaseIsLeftWithoutWalOrShmFiles) {
 
 TEST_F(Hostile, SqliteFileOfAnotherApplicationIsRefused) {
   const fs::path db = at("results.sqlite");
-  sql(db, "create table studies (id integer primary key)");
-  sql(db, "pragma application_id = 42");
-  sql(db, "pragma user_version = 3");
+  execute(db, "create table studies (id integer primary key)");
+  execute(db, "pragma application_id = 42");
+  execute(db, "pragma user_version = 3");
   const auto before = state();
   expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}), {"results.sqlite", "application_id"});
   expect_refusal(shearstudy({"status", "--db", "results.sqlite"}), {"results.sqlite", "application_id"});
@@ -408,9 +381,9 @@ TEST_F(Hostile, SqliteFileOfAnotherApplicationIsRefused) {
 
 TEST_F(Hostile, FileWithOurApplicationIdButNotOurTablesIsRefused) {
   const fs::path db = at("results.sqlite");
-  sql(db, "create table notes (text)");
-  sql(db, "pragma application_id = 1397248852");
-  sql(db, "pragma user_version = 3");
+  execute(db, "create table notes (text)");
+  execute(db, "pragma application_id = 1397248852");
+  execute(db, "pragma user_version = 3");
   const auto before = state();
   expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}), {"results.sqlite", "not its tables"});
   expect_refusal(shearstudy({"status", "--db", "results.sqlite"}), {"results.sqlite", "not its tables"});
@@ -430,8 +403,8 @@ TEST_F(Hostile, ReaderLeavesAWalFileItDidNotMakeAsItWas) {
 
 TEST_F(Hostile, StoreOfAnEarlierVersionIsReadAsItIsAndAdoptedOnceByARun) {
   const fs::path db = store();
-  sql(db, "pragma application_id = 0");
-  sql(db, "pragma user_version = 3");  // the last version before application_id
+  execute(db, "pragma application_id = 0");
+  execute(db, "pragma user_version = 3");  // the last version before application_id
   const auto before = state();
   const ProcessResult status = shearstudy({"status", "--db", "results.sqlite"});
   EXPECT_EQ(status.status, 0) << status.err;
@@ -441,9 +414,9 @@ TEST_F(Hostile, StoreOfAnEarlierVersionIsReadAsItIsAndAdoptedOnceByARun) {
   const ProcessResult run = shearstudy({"run", kTiny.string(), "--db", "results.sqlite", "--quiet"});
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_NE(run.out.find("nothing to run"), std::string::npos) << run.out;
-  EXPECT_EQ(sql(db, "pragma application_id"), "1397248852");
-  EXPECT_EQ(sql(db, "pragma user_version"), "4");
-  EXPECT_EQ(sql(db, "select count(*) from runs"), "4");
+  EXPECT_EQ(execute(db, "pragma application_id"), "1397248852");
+  EXPECT_EQ(execute(db, "pragma user_version"), "4");
+  EXPECT_EQ(execute(db, "select count(*) from runs"), "4");
 }
 
 TEST_F(Hostile, ReadCommandsNeverWriteIntoAnEmptyFile) {
@@ -474,9 +447,9 @@ TEST_F(Hostile, StatusAndAnalyzeReadADatabaseTheyCannotWrite) {
 
 TEST_F(Hostile, DamagedStoreIsReportedNotAnalysed) {
   const fs::path db = store();
-  const long page_size = std::stol(sql(db, "pragma page_size"));
-  const long root_page = std::stol(sql(db, "select rootpage from sqlite_master where name = 'samples'"));
-  ASSERT_GT(std::stol(sql(db, "select count(*) from samples")), 40) << "samples must span pages for this test";
+  const long page_size = std::stol(execute(db, "pragma page_size"));
+  const long root_page = std::stol(execute(db, "select rootpage from sqlite_master where name = 'samples'"));
+  ASSERT_GT(std::stol(execute(db, "select count(*) from samples")), 40) << "samples must span pages for this test";
   // Garbage over the samples table's root page, header kept: its cells point nowhere.
   std::string bytes = read_file(db);
   const std::size_t offset = static_cast<std::size_t>((root_page - 1) * page_size);
@@ -520,7 +493,7 @@ TEST_F(Hostile, StudyFileThatDropsStoredPointsOrReplicasIsRefusedAndOneThatGrows
                                        {"replicas", 2}}));
   const ProcessResult grown = shearstudy({"run", "grown.json", "--db", "results.sqlite", "--quiet"});
   ASSERT_EQ(grown.status, 0) << grown.err;
-  EXPECT_EQ(sql(at("results.sqlite"), "select count(*) from runs"), "12");
+  EXPECT_EQ(execute(at("results.sqlite"), "select count(*) from runs"), "12");
 
   const auto grown_state = state();
   expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}), {"tiny", "8 run(s)", "replica"});
@@ -533,7 +506,7 @@ TEST_F(Hostile, StudyFileThatChangesOnlyTheCheckpointIntervalIsTheSameStudy) {
   const ProcessResult rerun = shearstudy({"run", "often.json", "--db", "results.sqlite", "--quiet"});
   EXPECT_EQ(rerun.status, 0) << rerun.err;
   EXPECT_NE(rerun.out.find("nothing to run"), std::string::npos) << rerun.out;
-  EXPECT_EQ(sql(db, "select count(*) from runs"), "4");
+  EXPECT_EQ(execute(db, "select count(*) from runs"), "4");
   const ProcessResult status = shearstudy({"status", "--db", "results.sqlite"});
   EXPECT_NE(status.out.find("tiny: 4 runs"), std::string::npos) << status.out;
 }

@@ -7,10 +7,7 @@
 
 #include "engine/run/mpi_transport.h"
 
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -26,7 +23,6 @@
 #include <map>
 #include <optional>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -36,23 +32,18 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/study/study.h"
-#include "study_fixtures.h"
+#include "tests/test_support.h"
 
-#ifndef SHEARSTUDY_BINARY
-#error "SHEARSTUDY_BINARY must name the shearstudy executable built with MPI (CMake defines it)"
-#endif
 #ifndef SHEARSTUDY_MPIEXEC
 #error "SHEARSTUDY_MPIEXEC must name mpiexec (CMake defines it from FindMPI)"
 #endif
-
-extern char** environ;
 
 namespace shearstudy {
 namespace {
 
 using json = nlohmann::json;
 namespace fs = std::filesystem;
-using namespace testing_support;  // study_fixtures.h
+using namespace testing_support;
 
 // ---------------------------------------------------------------------------------------------------------
 // The wire.
@@ -170,81 +161,14 @@ json interruptible_study() {
   return study;
 }
 
-
-// Equal row lists, or a message with the first row that differs (whole dumps would drown the output).
-testing::AssertionResult same_rows(const std::vector<std::string>& actual, const std::vector<std::string>& expected) {
-  for (std::size_t i = 0; i < std::min(actual.size(), expected.size()); ++i)
-    if (actual[i] != expected[i])
-      return testing::AssertionFailure() << "row " << i << " differs:\n  " << actual[i] << "\nexpected\n  " << expected[i];
-  if (actual.size() != expected.size())
-    return testing::AssertionFailure() << actual.size() << " rows, expected " << expected.size();
-  return testing::AssertionSuccess();
+// A child process with its output in OUTPUT_PREFIX.out and .err; killed when the test is done with it.
+ChildProcess start(const std::vector<std::string>& args, const fs::path& output_prefix,
+                   const std::map<std::string, std::string>& extra_env = {}) {
+  return ChildProcess(args, {.out = output_prefix.string() + ".out",
+                             .err = output_prefix.string() + ".err",
+                             .limits = {.alarm_s = 0},
+                             .environment = extra_env});
 }
-
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
-// A child process with its output in files.
-class Child {
- public:
-  Child(const std::vector<std::string>& args, const fs::path& output_prefix,
-        const std::map<std::string, std::string>& extra_env = {})
-      : out_(output_prefix.string() + ".out"), err_(output_prefix.string() + ".err") {
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    std::vector<char*> argv;
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    std::vector<std::string> env_text;
-    for (char** e = environ; *e; ++e) env_text.emplace_back(*e);
-    for (const auto& [name, value] : extra_env) env_text.push_back(name + "=" + value);
-    std::vector<char*> env;
-    for (std::string& e : env_text) env.push_back(e.data());
-    env.push_back(nullptr);
-    const int error = posix_spawnp(&pid_, argv[0], &actions, nullptr, argv.data(), env.data());
-    posix_spawn_file_actions_destroy(&actions);
-    if (error != 0) throw std::runtime_error(fmt::format("cannot start {}: {}", args[0], std::strerror(error)));
-  }
-  ~Child() {
-    if (!status_) {
-      ::kill(pid_, SIGKILL);
-      wait();
-    }
-  }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  // The exit status, or 128 + the signal that ended it.
-  int wait() {
-    if (!status_) {
-      int status = 0;
-      ::waitpid(pid_, &status, 0);
-      status_ = exit_status_of(status);
-    }
-    return *status_;
-  }
-  bool exited() {
-    if (status_) return true;
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) != pid_) return false;
-    status_ = exit_status_of(status);
-    return true;
-  }
-  void signal(int number) { ::kill(pid_, number); }
-  std::string out() const { return read_text(out_); }
-  std::string err() const { return read_text(err_); }
-
- private:
-  std::string out_, err_;
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
 
 std::vector<std::string> run_args(const std::string& study, const std::string& db) {
   return {SHEARSTUDY_BINARY, "run", study, "--db", db, "--threads", "1"};
@@ -261,17 +185,10 @@ std::vector<std::string> mpi_args(int ranks, const std::string& study, const std
 
 class MpiStudy : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    suite_dir_ = fs::temp_directory_path() / ("shearstudy_mpi_" + std::to_string(::getpid()));
-    fs::remove_all(suite_dir_);
-    fs::create_directories(suite_dir_);
-  }
-  static void TearDownTestSuite() { fs::remove_all(suite_dir_); }
+  static void SetUpTestSuite() { suite_.emplace("mpi"); }
+  static void TearDownTestSuite() { suite_.reset(); }
 
-  void SetUp() override {
-    dir_ = suite_dir_ / ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    fs::create_directories(dir_);
-  }
+  void SetUp() override { dir_ = suite_->fresh(::testing::UnitTest::GetInstance()->current_test_info()->name()); }
 
   std::string write_study(const json& study, const std::string& file = "study.json") const {
     const std::string path = (dir_ / file).string();
@@ -283,10 +200,10 @@ class MpiStudy : public ::testing::Test {
   // The uninterrupted one-process results of interruptible_study(), computed once for the suite.
   static const std::vector<std::string>& interruptible_reference() {
     static const std::vector<std::string> reference = [] {
-      const std::string study = (suite_dir_ / "interruptible.json").string();
+      const std::string study = (*suite_ / "interruptible.json").string();
       std::ofstream(study) << interruptible_study().dump(2);
-      const std::string db = (suite_dir_ / "interruptible-reference.sqlite").string();
-      Child plain(run_args(study, db), suite_dir_ / "interruptible-reference");
+      const std::string db = (*suite_ / "interruptible-reference.sqlite").string();
+      ChildProcess plain = start(run_args(study, db), *suite_ / "interruptible-reference");
       EXPECT_EQ(plain.wait(), 0) << plain.err();
       return stored_results(db);
     }();
@@ -296,10 +213,10 @@ class MpiStudy : public ::testing::Test {
   // Starts `args`, waits until a run has stored a checkpoint past strain 0, then sends `signal_number`.
   static int stop_mid_run(const std::vector<std::string>& args, const std::string& db, const fs::path& output,
                           int signal_number) {
-    Child child(args, output);
+    ChildProcess child = start(args, output);
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(2);
     bool checkpointed = false;
-    while (!checkpointed && !child.exited() && std::chrono::steady_clock::now() < deadline) {
+    while (!checkpointed && child.running() && std::chrono::steady_clock::now() < deadline) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
       try {
         checkpointed = fs::exists(db) && count(db, "select count(*) from checkpoints where strain > 0") > 0;
@@ -314,15 +231,15 @@ class MpiStudy : public ::testing::Test {
     return status;
   }
 
-  static inline fs::path suite_dir_;
+  static inline std::optional<TemporaryDirectory> suite_;
   fs::path dir_;
 };
 
 TEST_F(MpiStudy, ThreeRanksStoreBitwiseTheResultsOfOneProcessAndEveryRankRuns) {
   const std::string study = write_study(tiny_study("ranks", {0.45, 0.5, 0.55}, {1e3, 3e3}));
-  Child plain(run_args(study, path("plain.sqlite")), dir_ / "plain");
+  ChildProcess plain = start(run_args(study, path("plain.sqlite")), dir_ / "plain");
   ASSERT_EQ(plain.wait(), 0) << plain.err();
-  Child mpi(mpi_args(3, study, path("mpi.sqlite")), dir_ / "mpi");
+  ChildProcess mpi = start(mpi_args(3, study, path("mpi.sqlite")), dir_ / "mpi");
   ASSERT_EQ(mpi.wait(), 0) << mpi.err();
 
   const std::vector<std::string> one = stored_results(path("plain.sqlite"));
@@ -335,7 +252,7 @@ TEST_F(MpiStudy, ThreeRanksStoreBitwiseTheResultsOfOneProcessAndEveryRankRuns) {
   EXPECT_NE(mpi.out().find("on 3 MPI ranks with 3 threads"), std::string::npos) << mpi.out();
 
   // A rerun under MPI finds nothing to do.
-  Child again(mpi_args(3, study, path("mpi.sqlite")), dir_ / "again");
+  ChildProcess again = start(mpi_args(3, study, path("mpi.sqlite")), dir_ / "again");
   ASSERT_EQ(again.wait(), 0) << again.err();
   EXPECT_NE(again.out().find("nothing to run"), std::string::npos) << again.out();
   EXPECT_TRUE(same_rows(stored_results(path("mpi.sqlite")), one));
@@ -352,7 +269,7 @@ TEST_F(MpiStudy, StoppedWithSigusr1UnderMpiResumesWithoutMpiToTheUninterruptedRe
                       "'interrupted' and c.strain > 0"),
             count(db, "select count(*) from runs where status = 'interrupted'"));
 
-  Child resume(run_args(study, db), dir_ / "resume");
+  ChildProcess resume = start(run_args(study, db), dir_ / "resume");
   ASSERT_EQ(resume.wait(), 0) << resume.err();
   EXPECT_TRUE(same_rows(stored_results(db), reference));
 }
@@ -364,7 +281,7 @@ TEST_F(MpiStudy, KilledMpiJobResumesUnderMpiToTheUninterruptedResults) {
   // mpiexec answers SIGTERM by killing the ranks (SIGTERM, then SIGKILL a second later): like a job that dies.
   EXPECT_NE(stop_mid_run(mpi_args(3, study, db), db, dir_ / "killed", SIGTERM), 0);
 
-  Child resume(mpi_args(2, study, db), dir_ / "resume");
+  ChildProcess resume = start(mpi_args(2, study, db), dir_ / "resume");
   ASSERT_EQ(resume.wait(), 0) << resume.err();
   EXPECT_NE(resume.err().find("continues from its checkpoint at strain"), std::string::npos) << resume.err();
   EXPECT_TRUE(same_rows(stored_results(db), reference));
@@ -377,7 +294,7 @@ TEST_F(MpiStudy, StoppedWithoutMpiResumesUnderMpiToTheUninterruptedResults) {
   EXPECT_EQ(stop_mid_run(run_args(study, db), db, dir_ / "stopped", SIGINT), 130);
   EXPECT_GE(count(db, "select count(*) from runs where status = 'interrupted'"), 1);
 
-  Child resume(mpi_args(3, study, db), dir_ / "resume");
+  ChildProcess resume = start(mpi_args(3, study, db), dir_ / "resume");
   ASSERT_EQ(resume.wait(), 0) << resume.err();
   EXPECT_NE(resume.err().find("continues from its checkpoint at strain"), std::string::npos) << resume.err();
   EXPECT_TRUE(same_rows(stored_results(db), reference));
@@ -386,7 +303,7 @@ TEST_F(MpiStudy, StoppedWithoutMpiResumesUnderMpiToTheUninterruptedResults) {
 TEST_F(MpiStudy, MpiRunOnADatabaseThatAnotherRunWritesIsRefused) {
   const std::string study = write_study(interruptible_study());
   const std::string db = path("results.sqlite");
-  Child plain(run_args(study, db), dir_ / "plain");
+  ChildProcess plain = start(run_args(study, db), dir_ / "plain");
   // Wait until the one-process run writes (it holds the writer lock from before its first run starts).
   for (int i = 0; i < 6000 && !plain.exited(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -396,7 +313,7 @@ TEST_F(MpiStudy, MpiRunOnADatabaseThatAnotherRunWritesIsRefused) {
     }
   }
   ASSERT_FALSE(plain.exited()) << plain.err();
-  Child mpi(mpi_args(3, study, db), dir_ / "mpi");
+  ChildProcess mpi = start(mpi_args(3, study, db), dir_ / "mpi");
   EXPECT_EQ(mpi.wait(), 2) << mpi.err();
   EXPECT_NE(mpi.err().find("is being written by another `shearstudy run`"), std::string::npos) << mpi.err();
   EXPECT_EQ(plain.wait(), 0) << plain.err();
@@ -405,7 +322,7 @@ TEST_F(MpiStudy, MpiRunOnADatabaseThatAnotherRunWritesIsRefused) {
 TEST_F(MpiStudy, InvalidStudyExitsTwoOnEveryRankAndWritesNothing) {
   json study = tiny_study("bad", {0.5}, {1e3});
   study["base"]["e"] = 1.5;
-  Child mpi(mpi_args(3, write_study(study), path("results.sqlite")), dir_ / "mpi");
+  ChildProcess mpi = start(mpi_args(3, write_study(study), path("results.sqlite")), dir_ / "mpi");
   EXPECT_EQ(mpi.wait(), 2) << mpi.err();
   EXPECT_FALSE(fs::exists(path("results.sqlite")));
   const std::string errors = mpi.err();
@@ -418,8 +335,8 @@ TEST_F(MpiStudy, InvalidStudyExitsTwoOnEveryRankAndWritesNothing) {
 
 TEST_F(MpiStudy, SrunTasksWithoutAnMpiLaunchEnvironmentAreRefusedBeforeAnythingIsWritten) {
   const std::string study = write_study(tiny_study("srun", {0.5}, {1e3}));
-  Child task(run_args(study, path("results.sqlite")), dir_ / "task",
-             {{"SLURM_STEP_NUM_TASKS", "4"}, {"SLURM_PROCID", "1"}});
+  ChildProcess task = start(run_args(study, path("results.sqlite")), dir_ / "task",
+                            {{"SLURM_STEP_NUM_TASKS", "4"}, {"SLURM_PROCID", "1"}});
   EXPECT_EQ(task.wait(), 2);
   EXPECT_NE(task.err().find("--mpi=pmix"), std::string::npos) << task.err();
   EXPECT_FALSE(fs::exists(path("results.sqlite")));

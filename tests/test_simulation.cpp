@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "brute_force.h"
+#include "tests/test_support.h"
 #include "engine/run/statistics.h"
 #include "sim/packing.h"
 #include "sim/random.h"
@@ -33,19 +34,9 @@ SceneParams small_reference_scene(double box = 6.0) {
 double energy_drift(int n_dt, double duration_in_steps_at_50) {
   SceneParams scene;
   scene.volume_fraction = 0.5;
-  scene.restitution = 1.0;
-  scene.friction = 0.0;
   scene.box = {6.0, 6.0, 6.0};
   scene.steps_per_contact = n_dt;
-  PackingResult packed = build_packing(scene);
-  Random random(3);
-  Particles& p = packed.particles;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    p.ux[i] = random.uniform(-1.0, 1.0);
-    p.uy[i] = random.uniform(-1.0, 1.0);
-    p.uz[i] = random.uniform(-1.0, 1.0);
-  }
-  Simulation sim(scene, std::move(p), 0.0);
+  Simulation sim = testing_support::elastic_gas(scene, 3);
   const double e0 = sim.ledger().initial_energy;
   const auto steps = static_cast<std::int64_t>(duration_in_steps_at_50 * n_dt / 50.0);
   double worst = 0.0;
@@ -222,15 +213,7 @@ TEST(ShearFlow, MeanVelocityProfileHasTheImposedSlope) {
 TEST(ShearFlow, PeculiarMomentumStaysZero) {
   Simulation sim(small_reference_scene(5.0));
   sim.advance(sim.steps_per_unit_strain());
-  const Particles& p = sim.particles();
-  double px = 0, py = 0, pz = 0, scale = 0;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    px += p.mass[i] * p.ux[i];
-    py += p.mass[i] * p.uy[i];
-    pz += p.mass[i] * p.uz[i];
-    scale += p.mass[i] * std::sqrt(p.ux[i] * p.ux[i] + p.uy[i] * p.uy[i] + p.uz[i] * p.uz[i]);
-  }
-  EXPECT_LT(std::sqrt(px * px + py * py + pz * pz), 1e-10 * scale);
+  EXPECT_LT(testing_support::relative_peculiar_momentum(sim.particles()), 1e-10);
 }
 
 TEST(Stress, SignsFollowTheConventions) {

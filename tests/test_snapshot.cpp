@@ -2,7 +2,6 @@
 // found by brute force over all periodic and Lees-Edwards images, each segment ends at an image of its second
 // particle, the normal forces add up to the kernel's contact stress, and the PNG is a PNG.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -11,6 +10,7 @@
 #include <fstream>
 #include <iterator>
 #include <memory>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "engine/cli/snapshot.h"
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
@@ -62,24 +63,17 @@ class Snapshot : public testing::Test {
     scene.seed = 11;
     sim_ = std::make_unique<Simulation>(scene);
     sim_->advance(std::llround(0.5 / (sim_->dt() * sim_->box().shear_rate)));
-    // One directory per process: CTest runs each test in a process of its own, possibly side by side.
-    dir_ = std::filesystem::path(testing::TempDir()) / ("shearstudy_snapshot_test_" + std::to_string(getpid()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-    files_ = write_snapshot(*sim_, (dir_ / "small").string(), 0, false);
+    dir_.emplace("snapshot_test");
+    files_ = write_snapshot(*sim_, (*dir_ / "small").string(), 0, false);
   }
   static void TearDownTestSuite() {
-    std::filesystem::remove_all(dir_);
+    dir_.reset();
     sim_.reset();
   }
-  static std::unique_ptr<Simulation> sim_;
-  static std::filesystem::path dir_;
-  static SnapshotFiles files_;
+  static inline std::unique_ptr<Simulation> sim_;
+  static inline std::optional<testing_support::TemporaryDirectory> dir_;
+  static inline SnapshotFiles files_;
 };
-
-std::unique_ptr<Simulation> Snapshot::sim_;
-std::filesystem::path Snapshot::dir_;
-SnapshotFiles Snapshot::files_;
 
 TEST_F(Snapshot, ParticleFileHoldsEveryParticleOnceWithItsDiameterAndLabFrameVelocity) {
   const Particles& p = sim_->particles();
@@ -224,7 +218,7 @@ TEST_F(Snapshot, NormalForcesAddUpToTheKernelsContactStressAndElasticEnergy) {
 TEST_F(Snapshot, ForceNetworkPictureIsANonEmptyPng) {
   if (!find_matplotlib_python()) GTEST_SKIP() << "no python3 with matplotlib";
   SnapshotFiles files = files_;
-  draw_force_network(files, (dir_ / "small_0_force_network.png").string());
+  draw_force_network(files, (*dir_ / "small_0_force_network.png").string());
   ASSERT_FALSE(files.force_network_png.empty()) << files.png_note;
   std::ifstream in(files.force_network_png, std::ios::binary);
   ASSERT_TRUE(in);
@@ -237,7 +231,7 @@ TEST_F(Snapshot, ForceNetworkPictureIsANonEmptyPng) {
 TEST_F(Snapshot, VtkReaderReadsBothFilesWithTheirCountsAndArrays) {
   if (std::system(SHEARSTUDY_PYTHON " -c 'import vtkmodules.vtkIOXML' > /dev/null 2>&1") != 0)
     GTEST_SKIP() << "no VTK Python bindings in " SHEARSTUDY_PYTHON " (Debian: python3-vtk9)";
-  const std::filesystem::path script = dir_ / "read_with_vtk.py";
+  const std::filesystem::path script = *dir_ / "read_with_vtk.py";
   std::ofstream(script) << R"(import sys
 from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
 def read(path):
@@ -266,9 +260,7 @@ sys.exit(0 if ok else 1)
 }
 
 TEST(SnapshotCommand, WritesEachSnapshotAtItsStrain) {
-  const std::filesystem::path dir =
-      std::filesystem::path(testing::TempDir()) / ("shearstudy_snapshot_command_" + std::to_string(getpid()));
-  std::filesystem::remove_all(dir);
+  const testing_support::TemporaryDirectory dir("snapshot_command");
   SnapshotOptions options;
   options.scene.box = {5.0, 5.0, 5.0};
   options.strain = 0.1;
@@ -289,7 +281,6 @@ TEST(SnapshotCommand, WritesEachSnapshotAtItsStrain) {
     }
   }
   EXPECT_FALSE(std::filesystem::exists(snapshot_paths(options.out_prefix, 2).particles));
-  std::filesystem::remove_all(dir);
 }
 
 TEST(SnapshotCommand, RejectsBadOptionsWithStatus2) {

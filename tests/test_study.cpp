@@ -21,9 +21,7 @@
 #include <utility>
 #include <vector>
 
-#ifndef SHEARSTUDY_TEST_DATA
-#error "define SHEARSTUDY_TEST_DATA as the absolute path of tests/ (CMake does; by hand: -DSHEARSTUDY_TEST_DATA=...)"
-#endif
+#include "tests/test_support.h"  // the guard on SHEARSTUDY_TEST_DATA
 
 namespace shearstudy {
 namespace {

@@ -31,11 +31,7 @@
 #include "engine/run/progress.h"
 #include "engine/store/store.h"
 #include "engine/study/study.h"
-#include "study_fixtures.h"
-
-#ifndef SHEARSTUDY_SOURCE_DIR
-#error "SHEARSTUDY_SOURCE_DIR must name the source tree (CMake defines it; by hand: -DSHEARSTUDY_SOURCE_DIR=...)"
-#endif
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
@@ -43,7 +39,7 @@ namespace {
 using json = nlohmann::json;
 namespace fs = std::filesystem;
 
-using namespace testing_support;  // study_fixtures.h
+using namespace testing_support;
 
 // The simulations a study run asked for, and how many of them continued from a checkpoint.
 struct SimulationLog {
@@ -67,15 +63,6 @@ StudyRunHooks logging_hooks(SimulationLog& log) {
 
 class StudyRunner : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static int counter = 0;
-    dir_ = fs::temp_directory_path() /
-           ("shearstudy_runner_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   std::string write_study(const json& study, const std::string& file = "study.json") const {
     const std::string path = (dir_ / file).string();
     std::ofstream(path) << study.dump(2);
@@ -95,7 +82,7 @@ class StudyRunner : public ::testing::Test {
     return status;
   }
 
-  fs::path dir_;
+  TemporaryDirectory dir_{"runner"};
   mutable std::string last_summary_;
 };
 
@@ -207,17 +194,7 @@ TEST_F(StudyRunner, InterruptedStudyResumesToTheUninterruptedResults) {
   // The stop arrives as a signal would: the flag is set while runs are in progress (here by the first run to
   // pass strain 1), and every running run checkpoints.
   std::atomic<bool> stop{false};
-  StudyRunHooks stopping;
-  stopping.stop_flag = &stop;
-  stopping.simulate = [&stop](const RunSpec& spec, const RunControl& control) {
-    RunControl wrapped = control;
-    wrapped.on_progress = [&stop, inner = control.on_progress](double strain, const SteadyStateAssessment& a) {
-      if (inner) inner(strain, a);
-      if (strain >= 1.0) stop.store(true);
-    };
-    return run_simulation(spec, wrapped);
-  };
-  ASSERT_EQ(run(study, db_path(), 2, stopping), 130) << last_summary_;
+  ASSERT_EQ(run(study, db_path(), 2, stop_past_strain(stop, 1.0)), 130) << last_summary_;
   EXPECT_GE(count(db_path(), "select count(*) from runs where status = 'interrupted'"), 1);
   EXPECT_EQ(count(db_path(), "select count(*) from runs where status = 'running'"), 0);
   // Every interrupted run has its checkpoint, the one that set the flag at strain 1 or later.
@@ -279,8 +256,8 @@ TEST_F(StudyRunner, FailingRunsAreStoredFailedAndTheOthersFinish) {
   EXPECT_EQ(count(db_path(), "select count(*) from runs where status in ('done', 'not_converged')"), 2);
   EXPECT_EQ(dump(db_path(), "select C, error from runs where status = 'failed' order by C"),
             (std::vector<std::string>{
-                fmt::format("0.5#{:016x} | exception: injected exception | ", std::bit_cast<std::uint64_t>(0.5)),
-                fmt::format("0.55#{:016x} | unstable: injected NaN | ", std::bit_cast<std::uint64_t>(0.55))}));
+                fmt::format("0.5#{:016x} | exception: injected exception", std::bit_cast<std::uint64_t>(0.5)),
+                fmt::format("0.55#{:016x} | unstable: injected NaN", std::bit_cast<std::uint64_t>(0.55))}));
   EXPECT_EQ(count(db_path(), "select count(*) from results r join runs u on u.id = r.run_id where u.status = 'failed'"),
             0);
 
