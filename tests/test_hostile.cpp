@@ -10,6 +10,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <optional>
@@ -300,6 +301,41 @@ TEST_F(Hostile, StoreThatCannotBeCreatedLeavesNothingBehind) {
   EXPECT_EQ(result.status, 2) << result.err;
   EXPECT_NE(result.err.find("file size limit"), std::string::npos) << result.err;
   EXPECT_UNCHANGED(before);
+}
+
+// tools/figures.py started as the README does (its first line names the Debian python3, SHEARSTUDY_PYTHON).
+TEST_F(Hostile, FiguresReplaceOnlyPngsTheyWroteAndNeverWriteThroughALink) {
+  if (std::system(SHEARSTUDY_PYTHON " -c 'import matplotlib' >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << SHEARSTUDY_PYTHON " has no matplotlib (Debian: python3-matplotlib)";
+  store();
+  const Args figures{SHEARSTUDY_SOURCE_DIR "/tools/figures.py", "--db", "results.sqlite", "--out", "figures"};
+  const auto inode = [](const fs::path& path) {
+    struct stat info {};
+    return ::lstat(path.c_str(), &info) == 0 ? info.st_ino : 0;
+  };
+  const ProcessResult made = run_process(figures, dir_);
+  ASSERT_EQ(made.status, 0) << made.err;
+  const fs::path ours = at("figures/tiny_fig4_stress_vs_kstar.png");
+  ASSERT_TRUE(fs::exists(ours)) << made.out;
+  const ino_t first = inode(ours);
+  const ProcessResult again = run_process(figures, dir_);
+  EXPECT_EQ(again.status, 0) << again.err;
+  EXPECT_NE(inode(ours), first) << "its own earlier figure is replaced";
+
+  // Someone else's files in its place: a text, a PNG without the mark (ours, the mark changed), a link.
+  std::string png = read_file(ours);
+  png.replace(png.find("shearstudy tools"), 16, "holidays of 2026");
+  write_file(at("victim.png"), "precious\n");
+  for (const std::string& file : {std::string("my notes\n"), png, std::string()}) {
+    fs::remove(ours);
+    if (file.empty()) fs::create_symlink("../victim.png", ours);
+    else write_file(ours, file);
+    const auto before = state();
+    expect_refusal(run_process(figures, dir_), {"figures/tiny_fig4_stress_vs_kstar.png",
+                                                file.empty() ? "symbolic link" : "not written by tools/figures.py"});
+    EXPECT_UNCHANGED(before);
+  }
+  EXPECT_EQ(read_file(at("victim.png")), "precious\n");
 }
 
 // ---------------------------------------------------------------------------------------------------------

@@ -1,7 +1,10 @@
 // Snapshots read back: the particle file holds every particle once, the contact file exactly the touching pairs
 // found by brute force over all periodic and Lees-Edwards images, each segment ends at an image of its second
-// particle, the normal forces add up to the kernel's contact stress, and the PNG is a PNG.
+// particle, the normal forces add up to the kernel's contact stress, and the PNG is a PNG. Through the real
+// binary: `snapshot --out` replaces only files an earlier snapshot wrote, never writes through a symbolic link
+// and leaves a refused directory unchanged byte for byte.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cmath>
@@ -293,6 +296,121 @@ TEST(SnapshotCommand, RejectsBadOptionsWithStatus2) {
   options.count = 1;
   options.strain = -1;
   EXPECT_EQ(snapshot_command(options), 2);
+}
+
+// ---- `shearstudy snapshot --out`: our files only, through the binary ----
+
+using testing_support::changes;
+using testing_support::directory_state;
+using testing_support::lines_of;
+using testing_support::ProcessResult;
+using testing_support::read_file;
+using testing_support::write_file;
+
+class SnapshotOutput : public testing::Test {
+ protected:
+  // A quick snapshot (a box of 4 diameters, strain 0.05) with the file prefix "snap" in the test's directory.
+  ProcessResult snapshot(bool png = false) const {
+    std::vector<std::string> args{"snapshot", "--box", "4", "--strain", "0.05", "--out", "snap"};
+    if (!png) args.push_back("--no-png");
+    return testing_support::run_binary(args, dir_.path());
+  }
+  std::filesystem::path at(const std::string& name) const { return dir_ / name; }
+  static ino_t inode(const std::filesystem::path& path) {
+    struct stat info {};
+    return ::lstat(path.c_str(), &info) == 0 ? info.st_ino : 0;
+  }
+  // A refusal: status 2, nothing on stdout, one line naming `path` and `why`, the directory as it was.
+  void expect_refused(const std::string& path, const std::string& why, bool png = false) const {
+    const auto before = directory_state(dir_.path());
+    const ProcessResult refused = snapshot(png);
+    EXPECT_EQ(refused.status, 2) << refused.err;
+    EXPECT_EQ(refused.out, "");
+    ASSERT_EQ(lines_of(refused.err).size(), 1u) << refused.err;
+    EXPECT_NE(refused.err.find(path), std::string::npos) << refused.err;
+    EXPECT_NE(refused.err.find(why), std::string::npos) << refused.err;
+    EXPECT_NE(refused.err.find("--out"), std::string::npos) << refused.err;
+    EXPECT_EQ(changes(before, directory_state(dir_.path())), std::vector<std::string>{});
+  }
+
+  testing_support::TemporaryDirectory dir_{"snapshot_output"};
+};
+
+TEST_F(SnapshotOutput, EachVtpFileStartsWithTheMark) {
+  ASSERT_EQ(snapshot().status, 0);
+  for (const char* name : {"snap_0_particles.vtp", "snap_0_contacts.vtp"}) {
+    const std::vector<std::string> lines = lines_of(read_file(at(name)));
+    ASSERT_GE(lines.size(), 3u) << name;
+    EXPECT_EQ(lines[0], "<?xml version=\"1.0\"?>") << name;
+    EXPECT_EQ(lines[1], "<!-- written by shearstudy snapshot -->") << name;
+    EXPECT_TRUE(lines[2].starts_with("<!-- shearstudy ")) << name;  // what the file holds, as before
+  }
+}
+
+TEST_F(SnapshotOutput, ItsOwnEarlierFilesAreReplacedLeavingNoTemporaryBehind) {
+  ASSERT_EQ(snapshot().status, 0);
+  const std::string particles = read_file(at("snap_0_particles.vtp"));
+  const ino_t first = inode(at("snap_0_particles.vtp"));
+  const ProcessResult again = snapshot();
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_NE(inode(at("snap_0_particles.vtp")), first) << "a new file, renamed into place";
+  EXPECT_EQ(read_file(at("snap_0_particles.vtp")), particles) << "the same scene, the same bytes";
+  std::vector<std::string> names;
+  for (const auto& entry : std::filesystem::directory_iterator(dir_.path())) names.push_back(entry.path().filename());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"snap_0_contacts.vtp", "snap_0_particles.vtp"}));
+}
+
+TEST_F(SnapshotOutput, ForeignFileIsRefusedAndLeftUnchanged) {
+  write_file(at("snap_0_contacts.vtp"), "my notes, not a snapshot\n");
+  expect_refused("snap_0_contacts.vtp", "not written by shearstudy snapshot");
+  EXPECT_FALSE(std::filesystem::exists(at("snap_0_particles.vtp"))) << "nothing is written, not even the other file";
+}
+
+TEST_F(SnapshotOutput, VtkFileWithoutTheMarkIsRefused) {
+  ASSERT_EQ(snapshot().status, 0);
+  std::string text = read_file(at("snap_0_particles.vtp"));
+  const std::string mark = "<!-- written by shearstudy snapshot -->\n";
+  text.erase(text.find(mark), mark.size());  // a VTK file as ParaView or an older shearstudy writes it
+  write_file(at("snap_0_particles.vtp"), text);
+  expect_refused("snap_0_particles.vtp", "not written by shearstudy snapshot");
+}
+
+TEST_F(SnapshotOutput, SymbolicLinkIsRefusedAndItsTargetLeftUnchanged) {
+  write_file(at("victim.txt"), "precious\n");
+  std::filesystem::create_symlink("victim.txt", at("snap_0_particles.vtp"));
+  expect_refused("snap_0_particles.vtp", "symbolic link");
+  EXPECT_EQ(read_file(at("victim.txt")), "precious\n");
+  std::filesystem::remove(at("snap_0_particles.vtp"));
+  std::filesystem::create_symlink("missing.vtp", at("snap_0_contacts.vtp"));  // a dangling link is a link too
+  expect_refused("snap_0_contacts.vtp", "symbolic link");
+  EXPECT_FALSE(std::filesystem::exists(at("missing.vtp")));
+}
+
+TEST_F(SnapshotOutput, DirectoryOrFifoIsRefusedWithoutAHang) {
+  std::filesystem::create_directory(at("snap_0_particles.vtp"));
+  expect_refused("snap_0_particles.vtp", "directory");
+  std::filesystem::remove(at("snap_0_particles.vtp"));
+  ASSERT_EQ(::mkfifo(at("snap_0_contacts.vtp").c_str(), 0644), 0);
+  expect_refused("snap_0_contacts.vtp", "not a regular file");
+}
+
+TEST_F(SnapshotOutput, ForceNetworkPngIsReplacedOnlyIfASnapshotDrewIt) {
+  if (!find_matplotlib_python()) GTEST_SKIP() << "no python3 with matplotlib";
+  ASSERT_EQ(snapshot(true).status, 0);
+  const std::filesystem::path png = at("snap_0_force_network.png");
+  ASSERT_TRUE(std::filesystem::exists(png));
+  EXPECT_NE(read_file(png).find("shearstudy snapshot (tools/force_network.py)"), std::string::npos)
+      << "the PNG carries the mark";
+  const ino_t first = inode(png);
+  const ProcessResult again = snapshot(true);
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_NE(inode(png), first);
+  // A PNG of someone else's: our picture with its mark changed.
+  std::string foreign = read_file(png);
+  foreign.replace(foreign.find("shearstudy snapshot"), 19, "holiday photo album");
+  write_file(png, foreign);
+  expect_refused("snap_0_force_network.png", "not written by shearstudy snapshot", true);
 }
 
 }  // namespace

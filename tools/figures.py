@@ -17,6 +17,8 @@ For every study (or the one named), writes into --out:
 Error bars are standard errors; replicas of a grid point are combined as engine/analysis/analysis.h does (mean of the
 replica means; error the larger of s / sqrt(n) and sqrt(sum stderr^2) / n). Reads the database only.
 Needs matplotlib (Debian: python3-matplotlib). A figure without data is skipped with a note on stderr.
+Never writes over a file it did not write: an existing PNG is replaced only if its Software text is figures.py's
+mark, never through a symbolic link; otherwise nothing is written and the exit status is 2.
 """
 
 import argparse
@@ -25,7 +27,9 @@ import math
 import os
 import re
 import sqlite3
+import stat
 import sys
+import tempfile
 import urllib.parse
 
 from needs import need
@@ -173,10 +177,62 @@ def errorbar(ax, x, y, e, **kwargs):
 DPI = 130
 
 
+# The Software text of every PNG figures.py writes: the mark by which it knows a file as its own.
+SOFTWARE = "shearstudy tools/figures.py"
+
+
+class OutputRefused(Exception):
+    """An output path figures.py may not write."""
+
+
+def png_software(path):
+    """The Software text of the PNG at path (opened without following a link or blocking on a FIFO), or None."""
+    from PIL import Image  # matplotlib's own PNG writer
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    with os.fdopen(fd, "rb") as file:
+        if not stat.S_ISREG(os.fstat(file.fileno()).st_mode):
+            return None
+        try:
+            with Image.open(file, formats=["PNG"]) as image:
+                return image.info.get("Software")
+        except (OSError, SyntaxError, ValueError):  # not a PNG, or a damaged one
+            return None
+
+
+def output_problem(path):
+    """Why figures.py may not write path, or None: it replaces only a PNG it wrote, never a symbolic link, a
+    directory, a FIFO or a device."""
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISLNK(info.st_mode):
+        return f"figures: --out: {path} is a symbolic link: figures.py writes only to a plain path, never through a link"
+    if not stat.S_ISREG(info.st_mode):
+        return f"figures: --out: {path} is not a regular file"
+    if png_software(path) != SOFTWARE:
+        return (f"figures: --out: {path} exists and was not written by tools/figures.py (no Software \"{SOFTWARE}\" "
+                "mark): figures.py replaces only its own figures; move it away or choose another --out")
+    return None
+
+
 def save(fig, path, tight=True):
+    """Draws into a new file beside path, then renames it over path if figures.py may replace what is there."""
     if tight:
         fig.tight_layout(rect=(0, 0, 1, 0.96))  # room for the suptitle
-    fig.savefig(path, dpi=DPI)
+    fd, temporary = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".png",
+                                     dir=os.path.dirname(path) or ".")
+    os.close(fd)
+    try:
+        fig.savefig(temporary, dpi=DPI, metadata={"Software": SOFTWARE})
+        os.chmod(temporary, 0o644)
+        problem = output_problem(path)
+        if problem:
+            raise OutputRefused(problem)
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
     print(f"wrote {path}")
 
 
@@ -379,6 +435,13 @@ def safe_name(name):
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
 
 
+FIGURES = ["fig1_time_series", "fig3_sensitivity", "fig4_stress_vs_kstar", "fig5_elastic_energy"]
+
+
+def figure_path(out, study, suffix):
+    return os.path.join(out, f"{safe_name(study)}_{suffix}.png")
+
+
 def main(argv=None):
     global DPI
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -413,20 +476,32 @@ def main(argv=None):
                   file=sys.stderr)
             return 1
         run_study = row[0]
+    # Every file it may write, checked before anything is written.
+    if os.path.lexists(args.out) and not os.path.isdir(args.out):
+        print(f"figures: --out: {args.out} exists and is not a directory", file=sys.stderr)
+        return 2
+    problems = [p for p in (output_problem(figure_path(args.out, name, suffix)) for _, name, _ in studies
+                            for suffix in FIGURES) if p]
+    if problems:
+        print("\n".join(problems), file=sys.stderr)
+        return 2
     os.makedirs(args.out, exist_ok=True)
     quantities = quantity_names(db)
     for study_id, name, base in studies:
         points = load_points(db, study_id, quantities)
         reference = reference_of(base)
         family = main_family(points, reference)
-        prefix = os.path.join(args.out, safe_name(name))
         run = args.run if run_study == study_id else None
-        jobs = [("fig1_time_series", lambda path: figure1(plt, db, study_id, run, reference, path)),
-                ("fig3_sensitivity", lambda path: figure3(plt, points, reference, path)),
-                ("fig4_stress_vs_kstar", lambda path: figure4(plt, family, path)),
-                ("fig5_elastic_energy", lambda path: figure5(plt, db, study_id, family, path))]
-        for suffix, job in jobs:
-            skipped = job(f"{prefix}_{suffix}.png")
+        jobs = {"fig1_time_series": lambda path: figure1(plt, db, study_id, run, reference, path),
+                "fig3_sensitivity": lambda path: figure3(plt, points, reference, path),
+                "fig4_stress_vs_kstar": lambda path: figure4(plt, family, path),
+                "fig5_elastic_energy": lambda path: figure5(plt, db, study_id, family, path)}
+        for suffix in FIGURES:
+            try:
+                skipped = jobs[suffix](figure_path(args.out, name, suffix))
+            except OutputRefused as refused:  # a file that appeared while the figures were drawn
+                print(refused, file=sys.stderr)
+                return 1
             plt.close("all")
             if skipped:
                 print(f"figures: study \"{name}\": {suffix} skipped: {skipped}", file=sys.stderr)

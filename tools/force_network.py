@@ -113,7 +113,9 @@ def main(argv=None):
     axes.set_ylabel(r"$y / D$ (gradient)")
     axes.set_title(f"strong-force network at strain {strain:.2f}: {len(strong)} of {len(force)} contacts "
                    f"above the mean force {mean_force:.3g}", fontsize=9)
-    figure.savefig(args.out, dpi=args.dpi, bbox_inches="tight")
+    # The mark by which `shearstudy snapshot` knows the PNG as its own and may replace it (engine/cli/snapshot.cpp).
+    figure.savefig(args.out, dpi=args.dpi, bbox_inches="tight",
+                   metadata={"Software": "shearstudy snapshot (tools/force_network.py)"})
     plt.close(figure)
     return 0
 

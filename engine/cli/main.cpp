@@ -328,7 +328,8 @@ int main(int argc, char** argv) {
       ->check(integer_in(1, 10000));
   snapshot->add_option("--every", snapshot_options.every, "strain between snapshots (default 0.5)")
       ->check(positive_number());
-  snapshot->add_option("--out", snapshot_options.out_prefix, "file prefix (default: snapshot)");
+  snapshot->add_option("--out", snapshot_options.out_prefix,
+                       "file prefix (default: snapshot); an existing file is replaced only if a snapshot wrote it");
   snapshot->add_flag("--no-png", no_png, "write the VTK files only");
 
   bool parameters_json = false;

@@ -1,21 +1,23 @@
 // Snapshots of a sheared scene: the contact network recomputed from the particle state, VTK XML PolyData
-// writers (ASCII, every double in its shortest round-trip form), and the call of tools/force_network.py for the
-// PNG. See snapshot.h.
+// writers (ASCII, every double in its shortest round-trip form), the call of tools/force_network.py for the
+// PNG, and the rule that an output replaces only a file an earlier snapshot wrote. See snapshot.h.
 #include "engine/cli/snapshot.h"
 
 #include <fcntl.h>
 #include <spawn.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <iterator>
 #include <stdexcept>
+#include <string_view>
 
 #include <fmt/format.h>
 
@@ -74,6 +76,55 @@ SnapshotFiles snapshot_paths(const std::string& prefix, int k) {
 
 namespace {
 
+// The mark of a file snapshot wrote: the start of each .vtp file (its second line), and the Software text of
+// the force-network PNG (tools/force_network.py writes it). An existing output is replaced only when it has it.
+constexpr std::string_view kVtpStart = "<?xml version=\"1.0\"?>\n<!-- written by shearstudy snapshot -->\n";
+constexpr std::string_view kPngSoftware = "shearstudy snapshot (tools/force_network.py)";
+
+// Up to `size` bytes from the start of the regular file at `path`, opened without following a link or
+// blocking on a FIFO; nothing when it cannot be read as such.
+std::optional<std::string> first_bytes(const std::string& path, std::size_t size) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) return std::nullopt;
+  struct stat info {};
+  std::optional<std::string> bytes;
+  if (::fstat(fd, &info) == 0 && S_ISREG(info.st_mode)) {
+    bytes.emplace(size, '\0');
+    std::size_t done = 0;
+    while (done < size) {
+      const ssize_t n = ::read(fd, bytes->data() + done, size - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) break;
+      done += static_cast<std::size_t>(n);
+    }
+    bytes->resize(done);
+  }
+  ::close(fd);
+  return bytes;
+}
+
+std::uint32_t big_endian_32(std::string_view bytes, std::size_t at) {
+  std::uint32_t value = 0;
+  for (std::size_t k = 0; k < 4; ++k) value = (value << 8) | static_cast<unsigned char>(bytes[at + k]);
+  return value;
+}
+
+// Whether a PNG's tEXt chunks before its image data hold "Software" = kPngSoftware. Chunks: a 4-byte length,
+// a 4-byte type, the data and a 4-byte CRC (PNG specification, section 5.3).
+bool png_has_mark(std::string_view png) {
+  constexpr std::string_view signature = "\x89PNG\r\n\x1a\n";
+  if (!png.starts_with(signature)) return false;
+  const std::string text = fmt::format("Software{}{}", '\0', kPngSoftware);
+  for (std::size_t at = signature.size(); at + 8 <= png.size();) {
+    const std::size_t length = big_endian_32(png, at);
+    const std::string_view type = png.substr(at + 4, 4);
+    if (type == "IDAT" || length > png.size() - at - 8) return false;
+    if (type == "tEXt" && png.substr(at + 8, length) == text) return true;
+    at += 12 + length;
+  }
+  return false;
+}
+
 using Buffer = fmt::memory_buffer;
 
 template <class... Args>
@@ -99,7 +150,7 @@ void data_array(Buffer& out, const char* type, const char* name, std::size_t tup
 
 void file_header(Buffer& out, const Simulation& sim, const char* comment) {
   const LeesEdwardsBox& box = sim.box();
-  put(out, "<?xml version=\"1.0\"?>\n");
+  put(out, "{}", kVtpStart);
   put(out, "<!-- {} -->\n", comment);
   put(out, "<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n");
   put(out, "  <PolyData>\n");
@@ -136,15 +187,47 @@ void cells(Buffer& out, const char* tag, std::size_t count, std::size_t per_cell
   put(out, "      </{}>\n", tag);
 }
 
-void write_file(const std::string& path, const Buffer& out) {
-  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+// A new empty file beside `path` (in its directory, so that rename() replaces `path` in one step), made with
+// O_EXCL so that no name that exists is opened; its name ends in `suffix`. The directory is made if missing.
+std::string temporary_beside(const std::string& path, const std::string& suffix, int& fd) {
+  const std::filesystem::path target(path);
+  const std::filesystem::path directory = target.parent_path().empty() ? "." : target.parent_path();
   std::error_code ignored;
-  if (!parent.empty()) std::filesystem::create_directories(parent, ignored);
-  std::ofstream file(path, std::ios::binary | std::ios::trunc);
-  if (!file) throw std::runtime_error(fmt::format("cannot open {} for writing", path));
-  file.write(out.data(), static_cast<std::streamsize>(out.size()));
-  file.close();
-  if (!file) throw std::runtime_error(fmt::format("cannot write {}", path));
+  std::filesystem::create_directories(directory, ignored);
+  std::string name = (directory / fmt::format(".{}.XXXXXX{}", target.filename().string(), suffix)).string();
+  fd = ::mkstemps(name.data(), static_cast<int>(suffix.size()));
+  if (fd < 0) throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(errno)));
+  ::fchmod(fd, 0644);
+  return name;
+}
+
+// Renames the finished `temporary` to `path` if snapshot may replace what is there now, else removes it and
+// throws the reason. rename() replaces a name; it never writes through a link at it.
+void replace_with(const std::string& temporary, const std::string& path) {
+  std::string problem = snapshot_output_problem(path);
+  if (problem.empty() && ::rename(temporary.c_str(), path.c_str()) != 0)
+    problem = fmt::format("cannot write {}: {}", path, std::strerror(errno));
+  if (problem.empty()) return;
+  ::unlink(temporary.c_str());
+  throw std::runtime_error(problem);
+}
+
+void write_file(const std::string& path, const Buffer& out) {
+  int fd = -1;
+  const std::string temporary = temporary_beside(path, "", fd);
+  bool written = true;
+  for (std::size_t done = 0; written && done < out.size();) {
+    const ssize_t n = ::write(fd, out.data() + done, out.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    written = n > 0;
+    if (written) done += static_cast<std::size_t>(n);
+  }
+  const int error = errno;
+  if (::close(fd) != 0 || !written) {
+    ::unlink(temporary.c_str());
+    throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(written ? errno : error)));
+  }
+  replace_with(temporary, path);
 }
 
 // Runs argv without a shell and waits; -1 when it could not be started or did not exit normally.
@@ -245,6 +328,25 @@ void write_contacts_vtp(const Simulation& sim, const std::vector<NetworkContact>
   write_file(path, out);
 }
 
+std::string snapshot_output_problem(const std::string& path) {
+  struct stat info {};
+  if (::lstat(path.c_str(), &info) != 0) {
+    if (errno == ENOENT) return {};
+    return fmt::format("--out: {}: {}", path, std::strerror(errno));
+  }
+  if (S_ISLNK(info.st_mode))
+    return fmt::format("--out: {} is a symbolic link: snapshot writes only to a plain path, never through a link",
+                       path);
+  if (S_ISDIR(info.st_mode)) return fmt::format("--out: {} is a directory: name a file prefix", path);
+  if (!S_ISREG(info.st_mode)) return fmt::format("--out: {} is not a regular file (a FIFO or a device)", path);
+  const bool png = std::filesystem::path(path).extension() == ".png";
+  const std::optional<std::string> start = first_bytes(path, png ? 64 * 1024 : kVtpStart.size());
+  if (start && (png ? png_has_mark(*start) : *start == kVtpStart)) return {};
+  return fmt::format("--out: {} exists and was not written by shearstudy snapshot (no \"{}\" mark): snapshot "
+                     "replaces only its own files; move it away or choose another --out",
+                     path, png ? "Software: " + std::string(kPngSoftware) : "written by shearstudy snapshot");
+}
+
 std::optional<std::string> find_matplotlib_python() {
   // The first python3 on PATH may be one (pyenv, a virtualenv) without matplotlib; Debian's has it when
   // python3-matplotlib is installed.
@@ -263,12 +365,19 @@ void draw_force_network(SnapshotFiles& files, const std::string& png_path) {
                      "(Debian: apt-get install python3-matplotlib); the .vtp files are written";
     return;
   }
+  // The script draws into a new file of ours beside png_path; only then is png_path replaced.
+  int fd = -1;
+  const std::string temporary = temporary_beside(png_path, ".png", fd);
+  ::close(fd);
   const int status = run_process({*python, force_network_script(), "--contacts", files.contacts, "--particles",
-                                  files.particles, "--out", png_path},
+                                  files.particles, "--out", temporary},
                                  false);
-  if (status != 0)
+  if (status != 0) {
+    ::unlink(temporary.c_str());
     throw std::runtime_error(fmt::format("{} {} failed (exit status {}) drawing {}", *python,
                                          force_network_script(), status, png_path));
+  }
+  replace_with(temporary, png_path);
   files.force_network_png = png_path;
 }
 
@@ -291,6 +400,18 @@ int snapshot_command(const SnapshotOptions& o) {
   if (o.count < 1) return bad("--count must be at least 1");
   if (o.count > 1 && !(std::isfinite(o.every) && o.every > 0)) return bad("--every must be > 0 when --count > 1");
   if (o.out_prefix.empty()) return bad("--out prefix must not be empty");
+  // Every file it would write, checked before anything is: snapshot replaces only files it wrote itself.
+  std::vector<std::string> problems;
+  for (int k = 0; k < o.count; ++k) {
+    const SnapshotFiles files = snapshot_paths(o.out_prefix, k);
+    std::vector<std::string> paths{files.particles, files.contacts};
+    if (o.png) paths.push_back(files.force_network_png);
+    for (const std::string& path : paths)
+      if (std::string problem = snapshot_output_problem(path); !problem.empty()) problems.push_back(std::move(problem));
+  }
+  if (!problems.empty())
+    return bad(problems.size() == 1 ? problems[0]
+                                    : fmt::format("{} (and {} more)", problems[0], problems.size() - 1));
   try {
     Simulation sim(o.scene);
     fmt::print("shearstudy snapshot: C = {}, K* = {:g}, e = {}, mu = {}, box {} x {} x {} D, seed {}: N = {}\n",

@@ -26,7 +26,8 @@ struct SnapshotOptions {
 // Builds Simulation(scene), shears it to options.strain (then on by options.every for each further snapshot)
 // and writes the snapshots, printing each file written. Exit status: 0 (also when the PNG was asked for but no
 // python with matplotlib was found: the .vtp files are written and a message says so), 1 when the scene cannot
-// be packed, a file cannot be written or the plotting script fails, 2 for bad options.
+// be packed, a file cannot be written or the plotting script fails, 2 for bad options and for an output it may
+// not replace (snapshot_output_problem), checked for every file before anything is written.
 int snapshot_command(const SnapshotOptions& options);
 
 // One contact of the network, recomputed from the particle state with the kernel's contact law (sim/contact.h).
@@ -54,8 +55,16 @@ struct SnapshotFiles {
 // Paths of snapshot k: <prefix>_<k>_particles.vtp and so on.
 SnapshotFiles snapshot_paths(const std::string& prefix, int k);
 
+// Why snapshot may not write the output `path`, or "" if it may. It never writes over a file it did not write:
+// an existing file is replaced only if it carries snapshot's mark (a .vtp file whose second line is
+// "<!-- written by shearstudy snapshot -->", a PNG whose Software text is "shearstudy snapshot
+// (tools/force_network.py)"), never a symbolic link (nor its target), a directory, a FIFO or a device. Every
+// file is written to a new file beside it and renamed into place after this check.
+std::string snapshot_output_problem(const std::string& path);
+
 // Particles as vertices with point data diameter, velocity (lab frame, u' + gammadot y x_hat), peculiar_velocity,
-// spin and id; field data box (a, b, c), lees_edwards_offset and strain. Throws std::runtime_error on I/O errors.
+// spin and id; field data box (a, b, c), lees_edwards_offset and strain. Throws std::runtime_error on I/O errors
+// and when `path` may not be replaced (snapshot_output_problem).
 void write_particles_vtp(const Simulation& sim, const std::string& path);
 // Contacts as lines from particle i to the minimum image of j, with cell data normal_force,
 // elastic_normal_force, overlap, id_i and id_j, and the same field data. Throws std::runtime_error.
