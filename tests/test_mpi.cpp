@@ -305,14 +305,14 @@ TEST_F(MpiStudy, MpiRunOnADatabaseThatAnotherRunWritesIsRefused) {
   const std::string db = path("results.sqlite");
   ChildProcess plain = start(run_args(study, db), dir_ / "plain");
   // Wait until the one-process run writes (it holds the writer lock from before its first run starts).
-  for (int i = 0; i < 6000 && !plain.exited(); ++i) {
+  for (int i = 0; i < 6000 && plain.running(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     try {
       if (fs::exists(db) && count(db, "select count(*) from checkpoints") > 0) break;
     } catch (const std::runtime_error&) {
     }
   }
-  ASSERT_FALSE(plain.exited()) << plain.err();
+  ASSERT_TRUE(plain.running()) << plain.err();
   ChildProcess mpi = start(mpi_args(3, study, db), dir_ / "mpi");
   EXPECT_EQ(mpi.wait(), 2) << mpi.err();
   EXPECT_NE(mpi.err().find("is being written by another `shearstudy run`"), std::string::npos) << mpi.err();

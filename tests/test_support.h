@@ -72,8 +72,8 @@ struct ProcessLimits {
 
 // Where a child process runs and what it may do. Its stdin is /dev/null.
 struct ChildSetup {
-  fs::path cwd;      // its working directory; empty: the test's own
-  fs::path out, err;  // the files its stdout and stderr go to
+  fs::path cwd{};         // its working directory; empty: the test's own
+  fs::path out{}, err{};  // the files its stdout and stderr go to
   ProcessLimits limits{};
   std::map<std::string, std::string> environment{};  // added to the test process's own
 };

@@ -222,10 +222,11 @@ void write_file(const std::string& path, const Buffer& out) {
     written = n > 0;
     if (written) done += static_cast<std::size_t>(n);
   }
-  const int error = errno;
-  if (::close(fd) != 0 || !written) {
+  int error = written ? 0 : (errno != 0 ? errno : EIO);
+  if (::close(fd) != 0 && error == 0) error = errno;
+  if (error != 0) {
     ::unlink(temporary.c_str());
-    throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(written ? errno : error)));
+    throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(error)));
   }
   replace_with(temporary, path);
 }
