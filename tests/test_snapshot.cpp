@@ -313,16 +313,16 @@ class SnapshotOutput : public testing::Test {
   ProcessResult snapshot(bool png = false) const {
     std::vector<std::string> args{"snapshot", "--box", "4", "--strain", "0.05", "--out", "snap"};
     if (!png) args.push_back("--no-png");
-    return testing_support::run_binary(args, dir_.path());
+    return testing_support::run_binary(args, work_);
   }
-  std::filesystem::path at(const std::string& name) const { return dir_ / name; }
+  std::filesystem::path at(const std::string& name) const { return work_ / name; }
   static ino_t inode(const std::filesystem::path& path) {
     struct stat info {};
     return ::lstat(path.c_str(), &info) == 0 ? info.st_ino : 0;
   }
   // A refusal: status 2, nothing on stdout, one line naming `path` and `why`, the directory as it was.
   void expect_refused(const std::string& path, const std::string& why, bool png = false) const {
-    const auto before = directory_state(dir_.path());
+    const auto before = directory_state(work_);
     const ProcessResult refused = snapshot(png);
     EXPECT_EQ(refused.status, 2) << refused.err;
     EXPECT_EQ(refused.out, "");
@@ -330,10 +330,11 @@ class SnapshotOutput : public testing::Test {
     EXPECT_NE(refused.err.find(path), std::string::npos) << refused.err;
     EXPECT_NE(refused.err.find(why), std::string::npos) << refused.err;
     EXPECT_NE(refused.err.find("--out"), std::string::npos) << refused.err;
-    EXPECT_EQ(changes(before, directory_state(dir_.path())), std::vector<std::string>{});
+    EXPECT_EQ(changes(before, directory_state(work_)), std::vector<std::string>{});
   }
 
   testing_support::TemporaryDirectory dir_{"snapshot_output"};
+  std::filesystem::path work_ = dir_.fresh("work");  // the binary's stdout and stderr go beside it, in dir_
 };
 
 TEST_F(SnapshotOutput, EachVtpFileStartsWithTheMark) {
@@ -356,7 +357,7 @@ TEST_F(SnapshotOutput, ItsOwnEarlierFilesAreReplacedLeavingNoTemporaryBehind) {
   EXPECT_NE(inode(at("snap_0_particles.vtp")), first) << "a new file, renamed into place";
   EXPECT_EQ(read_file(at("snap_0_particles.vtp")), particles) << "the same scene, the same bytes";
   std::vector<std::string> names;
-  for (const auto& entry : std::filesystem::directory_iterator(dir_.path())) names.push_back(entry.path().filename());
+  for (const auto& entry : std::filesystem::directory_iterator(work_)) names.push_back(entry.path().filename());
   std::sort(names.begin(), names.end());
   EXPECT_EQ(names, (std::vector<std::string>{"snap_0_contacts.vtp", "snap_0_particles.vtp"}));
 }
