@@ -1,8 +1,10 @@
 // Snapshots read back: the particle file holds every particle once, the contact file exactly the touching pairs
 // found by brute force over all periodic and Lees-Edwards images, each segment ends at an image of its second
-// particle, the normal forces add up to the kernel's contact stress, and the PNG is a PNG.
+// particle, the normal forces add up to the kernel's contact stress, and the PNG is a PNG. Through the real
+// binary: `snapshot --out` replaces only files an earlier snapshot wrote, never writes through a symbolic link
+// and leaves a refused directory unchanged byte for byte.
 #include <gtest/gtest.h>
-#include <unistd.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cmath>
@@ -11,6 +13,7 @@
 #include <fstream>
 #include <iterator>
 #include <memory>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -18,6 +21,7 @@
 #include <vector>
 
 #include "engine/cli/snapshot.h"
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
@@ -62,24 +66,17 @@ class Snapshot : public testing::Test {
     scene.seed = 11;
     sim_ = std::make_unique<Simulation>(scene);
     sim_->advance(std::llround(0.5 / (sim_->dt() * sim_->box().shear_rate)));
-    // One directory per process: CTest runs each test in a process of its own, possibly side by side.
-    dir_ = std::filesystem::path(testing::TempDir()) / ("shearstudy_snapshot_test_" + std::to_string(getpid()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-    files_ = write_snapshot(*sim_, (dir_ / "small").string(), 0, false);
+    dir_.emplace("snapshot_test");
+    files_ = write_snapshot(*sim_, (*dir_ / "small").string(), 0, false);
   }
   static void TearDownTestSuite() {
-    std::filesystem::remove_all(dir_);
+    dir_.reset();
     sim_.reset();
   }
-  static std::unique_ptr<Simulation> sim_;
-  static std::filesystem::path dir_;
-  static SnapshotFiles files_;
+  static inline std::unique_ptr<Simulation> sim_;
+  static inline std::optional<testing_support::TemporaryDirectory> dir_;
+  static inline SnapshotFiles files_;
 };
-
-std::unique_ptr<Simulation> Snapshot::sim_;
-std::filesystem::path Snapshot::dir_;
-SnapshotFiles Snapshot::files_;
 
 TEST_F(Snapshot, ParticleFileHoldsEveryParticleOnceWithItsDiameterAndLabFrameVelocity) {
   const Particles& p = sim_->particles();
@@ -224,7 +221,7 @@ TEST_F(Snapshot, NormalForcesAddUpToTheKernelsContactStressAndElasticEnergy) {
 TEST_F(Snapshot, ForceNetworkPictureIsANonEmptyPng) {
   if (!find_matplotlib_python()) GTEST_SKIP() << "no python3 with matplotlib";
   SnapshotFiles files = files_;
-  draw_force_network(files, (dir_ / "small_0_force_network.png").string());
+  draw_force_network(files, (*dir_ / "small_0_force_network.png").string());
   ASSERT_FALSE(files.force_network_png.empty()) << files.png_note;
   std::ifstream in(files.force_network_png, std::ios::binary);
   ASSERT_TRUE(in);
@@ -237,7 +234,7 @@ TEST_F(Snapshot, ForceNetworkPictureIsANonEmptyPng) {
 TEST_F(Snapshot, VtkReaderReadsBothFilesWithTheirCountsAndArrays) {
   if (std::system(SHEARSTUDY_PYTHON " -c 'import vtkmodules.vtkIOXML' > /dev/null 2>&1") != 0)
     GTEST_SKIP() << "no VTK Python bindings in " SHEARSTUDY_PYTHON " (Debian: python3-vtk9)";
-  const std::filesystem::path script = dir_ / "read_with_vtk.py";
+  const std::filesystem::path script = *dir_ / "read_with_vtk.py";
   std::ofstream(script) << R"(import sys
 from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
 def read(path):
@@ -266,9 +263,7 @@ sys.exit(0 if ok else 1)
 }
 
 TEST(SnapshotCommand, WritesEachSnapshotAtItsStrain) {
-  const std::filesystem::path dir =
-      std::filesystem::path(testing::TempDir()) / ("shearstudy_snapshot_command_" + std::to_string(getpid()));
-  std::filesystem::remove_all(dir);
+  const testing_support::TemporaryDirectory dir("snapshot_command");
   SnapshotOptions options;
   options.scene.box = {5.0, 5.0, 5.0};
   options.strain = 0.1;
@@ -289,7 +284,6 @@ TEST(SnapshotCommand, WritesEachSnapshotAtItsStrain) {
     }
   }
   EXPECT_FALSE(std::filesystem::exists(snapshot_paths(options.out_prefix, 2).particles));
-  std::filesystem::remove_all(dir);
 }
 
 TEST(SnapshotCommand, RejectsBadOptionsWithStatus2) {
@@ -302,6 +296,122 @@ TEST(SnapshotCommand, RejectsBadOptionsWithStatus2) {
   options.count = 1;
   options.strain = -1;
   EXPECT_EQ(snapshot_command(options), 2);
+}
+
+// ---- `shearstudy snapshot --out`: our files only, through the binary ----
+
+using testing_support::changes;
+using testing_support::directory_state;
+using testing_support::lines_of;
+using testing_support::ProcessResult;
+using testing_support::read_file;
+using testing_support::write_file;
+
+class SnapshotOutput : public testing::Test {
+ protected:
+  // A quick snapshot (a box of 4 diameters, strain 0.05) with the file prefix "snap" in the test's directory.
+  ProcessResult snapshot(bool png = false) const {
+    std::vector<std::string> args{"snapshot", "--box", "4", "--strain", "0.05", "--out", "snap"};
+    if (!png) args.push_back("--no-png");
+    return testing_support::run_binary(args, work_);
+  }
+  std::filesystem::path at(const std::string& name) const { return work_ / name; }
+  static ino_t inode(const std::filesystem::path& path) {
+    struct stat info {};
+    return ::lstat(path.c_str(), &info) == 0 ? info.st_ino : 0;
+  }
+  // A refusal: status 2, nothing on stdout, one line naming `path` and `why`, the directory as it was.
+  void expect_refused(const std::string& path, const std::string& why, bool png = false) const {
+    const auto before = directory_state(work_);
+    const ProcessResult refused = snapshot(png);
+    EXPECT_EQ(refused.status, 2) << refused.err;
+    EXPECT_EQ(refused.out, "");
+    ASSERT_EQ(lines_of(refused.err).size(), 1u) << refused.err;
+    EXPECT_NE(refused.err.find(path), std::string::npos) << refused.err;
+    EXPECT_NE(refused.err.find(why), std::string::npos) << refused.err;
+    EXPECT_NE(refused.err.find("--out"), std::string::npos) << refused.err;
+    EXPECT_EQ(changes(before, directory_state(work_)), std::vector<std::string>{});
+  }
+
+  testing_support::TemporaryDirectory dir_{"snapshot_output"};
+  std::filesystem::path work_ = dir_.fresh("work");  // the binary's stdout and stderr go beside it, in dir_
+};
+
+TEST_F(SnapshotOutput, EachVtpFileStartsWithTheMark) {
+  ASSERT_EQ(snapshot().status, 0);
+  for (const char* name : {"snap_0_particles.vtp", "snap_0_contacts.vtp"}) {
+    const std::vector<std::string> lines = lines_of(read_file(at(name)));
+    ASSERT_GE(lines.size(), 3u) << name;
+    EXPECT_EQ(lines[0], "<?xml version=\"1.0\"?>") << name;
+    EXPECT_EQ(lines[1], "<!-- written by shearstudy snapshot -->") << name;
+    EXPECT_TRUE(lines[2].starts_with("<!-- shearstudy ")) << name;  // what the file holds, as before
+  }
+}
+
+TEST_F(SnapshotOutput, ItsOwnEarlierFilesAreReplacedLeavingNoTemporaryBehind) {
+  ASSERT_EQ(snapshot().status, 0);
+  const std::string particles = read_file(at("snap_0_particles.vtp"));
+  const ino_t first = inode(at("snap_0_particles.vtp"));
+  const ProcessResult again = snapshot();
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_NE(inode(at("snap_0_particles.vtp")), first) << "a new file, renamed into place";
+  EXPECT_EQ(read_file(at("snap_0_particles.vtp")), particles) << "the same scene, the same bytes";
+  std::vector<std::string> names;
+  for (const auto& entry : std::filesystem::directory_iterator(work_)) names.push_back(entry.path().filename());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"snap_0_contacts.vtp", "snap_0_particles.vtp"}));
+}
+
+TEST_F(SnapshotOutput, ForeignFileIsRefusedAndLeftUnchanged) {
+  write_file(at("snap_0_contacts.vtp"), "my notes, not a snapshot\n");
+  expect_refused("snap_0_contacts.vtp", "not written by shearstudy snapshot");
+  EXPECT_FALSE(std::filesystem::exists(at("snap_0_particles.vtp"))) << "nothing is written, not even the other file";
+}
+
+TEST_F(SnapshotOutput, VtkFileWithoutTheMarkIsRefused) {
+  ASSERT_EQ(snapshot().status, 0);
+  std::string text = read_file(at("snap_0_particles.vtp"));
+  const std::string mark = "<!-- written by shearstudy snapshot -->\n";
+  text.erase(text.find(mark), mark.size());  // a VTK file as ParaView or an older shearstudy writes it
+  write_file(at("snap_0_particles.vtp"), text);
+  expect_refused("snap_0_particles.vtp", "not written by shearstudy snapshot");
+}
+
+TEST_F(SnapshotOutput, SymbolicLinkIsRefusedAndItsTargetLeftUnchanged) {
+  write_file(at("victim.txt"), "precious\n");
+  std::filesystem::create_symlink("victim.txt", at("snap_0_particles.vtp"));
+  expect_refused("snap_0_particles.vtp", "symbolic link");
+  EXPECT_EQ(read_file(at("victim.txt")), "precious\n");
+  std::filesystem::remove(at("snap_0_particles.vtp"));
+  std::filesystem::create_symlink("missing.vtp", at("snap_0_contacts.vtp"));  // a dangling link is a link too
+  expect_refused("snap_0_contacts.vtp", "symbolic link");
+  EXPECT_FALSE(std::filesystem::exists(at("missing.vtp")));
+}
+
+TEST_F(SnapshotOutput, DirectoryOrFifoIsRefusedWithoutAHang) {
+  std::filesystem::create_directory(at("snap_0_particles.vtp"));
+  expect_refused("snap_0_particles.vtp", "directory");
+  std::filesystem::remove(at("snap_0_particles.vtp"));
+  ASSERT_EQ(::mkfifo(at("snap_0_contacts.vtp").c_str(), 0644), 0);
+  expect_refused("snap_0_contacts.vtp", "not a regular file");
+}
+
+TEST_F(SnapshotOutput, ForceNetworkPngIsReplacedOnlyIfASnapshotDrewIt) {
+  if (!find_matplotlib_python()) GTEST_SKIP() << "no python3 with matplotlib";
+  ASSERT_EQ(snapshot(true).status, 0);
+  const std::filesystem::path png = at("snap_0_force_network.png");
+  ASSERT_TRUE(std::filesystem::exists(png));
+  EXPECT_NE(read_file(png).find("shearstudy snapshot (tools/force_network.py)"), std::string::npos)
+      << "the PNG carries the mark";
+  const ino_t first = inode(png);
+  const ProcessResult again = snapshot(true);
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_NE(inode(png), first);
+  // A PNG of someone else's: our picture with its mark changed.
+  std::string foreign = read_file(png);
+  foreign.replace(foreign.find("shearstudy snapshot"), 19, "holiday photo album");
+  write_file(png, foreign);
+  expect_refused("snap_0_force_network.png", "not written by shearstudy snapshot", true);
 }
 
 }  // namespace
