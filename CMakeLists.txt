@@ -50,6 +50,11 @@ find_package(fmt REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
+# The web status page (engine/web): cpp-httplib for HTTP (Debian's is a compiled library, found by pkg-config) and
+# Debian's Chart.js for the plots, served from its installed file, never fetched from the internet.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_file(SHEARSTUDY_CHARTJS chart.min.js PATHS /usr/share/javascript/chart.js NO_DEFAULT_PATH REQUIRED)
 # Debian's python3 has the packages tools/setup.sh installs; the first python3 on PATH may be another (pyenv, a
 # virtualenv) without them. The tests start the one found here (SHEARSTUDY_PYTHON).
 if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
@@ -76,8 +81,9 @@ target_compile_definitions(shearstudy_engine PUBLIC
   SHEARSTUDY_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   SHEARSTUDY_VERSION="${PROJECT_VERSION}")
 target_link_libraries(shearstudy_engine PUBLIC shearstudy_sim TBB::tbb Eigen3::Eigen SQLite::SQLite3
-  nlohmann_json::nlohmann_json fmt::fmt CLI11::CLI11)
+  nlohmann_json::nlohmann_json fmt::fmt CLI11::CLI11 PkgConfig::HTTPLIB)
 target_compile_options(shearstudy_engine PRIVATE ${SHEARSTUDY_WARNINGS})
+target_compile_definitions(shearstudy_engine PRIVATE SHEARSTUDY_CHARTJS="${SHEARSTUDY_CHARTJS}")
 # The results schema is compiled in (engine/store/store.cpp includes it as a raw string), so that the binary works
 # without the source tree; editing schemas/results.sql reconfigures and rebuilds.
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/schemas/results.sql)
@@ -85,6 +91,28 @@ file(READ ${CMAKE_SOURCE_DIR}/schemas/results.sql SHEARSTUDY_RESULTS_SCHEMA)
 file(CONFIGURE OUTPUT ${CMAKE_BINARY_DIR}/generated/results_schema.inc
   CONTENT "R\"schema_sql(@SHEARSTUDY_RESULTS_SCHEMA@)schema_sql\"\n" @ONLY)
 target_include_directories(shearstudy_engine PRIVATE ${CMAKE_BINARY_DIR}/generated)
+# The web page's files (engine/web/assets) are compiled in the same way, as generated/web_assets.inc, an array of
+# {name, content type, text} that engine/web/server.cpp serves.
+file(GLOB SHEARSTUDY_WEB_ASSETS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/web/assets/*)
+set(SHEARSTUDY_WEB_ASSETS_INC "constexpr Asset kAssets[] = {\n")
+foreach(asset ${SHEARSTUDY_WEB_ASSETS})
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${asset})
+  file(READ ${asset} asset_text)
+  get_filename_component(asset_name ${asset} NAME)
+  get_filename_component(asset_ext ${asset} LAST_EXT)
+  set(asset_type "text/plain")
+  if(asset_ext STREQUAL ".html")
+    set(asset_type "text/html; charset=utf-8")
+  elseif(asset_ext STREQUAL ".js")
+    set(asset_type "text/javascript; charset=utf-8")
+  elseif(asset_ext STREQUAL ".css")
+    set(asset_type "text/css; charset=utf-8")
+  endif()
+  string(APPEND SHEARSTUDY_WEB_ASSETS_INC "    {\"${asset_name}\", \"${asset_type}\", R\"asset(${asset_text})asset\"},\n")
+endforeach()
+string(APPEND SHEARSTUDY_WEB_ASSETS_INC "};\n")
+file(WRITE ${CMAKE_BINARY_DIR}/generated/web_assets.inc.new "${SHEARSTUDY_WEB_ASSETS_INC}")
+configure_file(${CMAKE_BINARY_DIR}/generated/web_assets.inc.new ${CMAKE_BINARY_DIR}/generated/web_assets.inc COPYONLY)
 
 add_executable(shearstudy engine/cli/main.cpp)
 target_link_libraries(shearstudy PRIVATE shearstudy_engine)

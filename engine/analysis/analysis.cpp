@@ -934,6 +934,8 @@ std::string list(std::span<const double> v) {
   return out;
 }
 
+}  // namespace
+
 json transition_family_json(const TransitionFamily& f) {
   json j;
   j["fixed"] = fixed_parameters_json(f.fixed);
@@ -987,6 +989,8 @@ json transition_family_json(const TransitionFamily& f) {
   }
   return j;
 }
+
+namespace {
 
 void print_transition_family(std::ostream& out, const TransitionFamily& f, Quantity q) {
   const std::string_view name = quantity_name(q);

@@ -15,6 +15,8 @@
 #include <string_view>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
 #include "engine/study/parameters.h"
 
 #include "engine/store/store.h"
@@ -303,6 +305,8 @@ std::vector<Quantity> slope_quantities(Quantity requested);
 // C x K* grid, whose C_t the analyses row carries). Exponents are fitted at every C with two or more K* points.
 std::vector<TransitionFamily> analyze_transition(std::span<const GridPoint> points, Quantity quantity,
                                                  const CrossingOptions& options = {});
+// One family as `analyze transition --json` prints it (the web page's /api/transition serves the same).
+nlohmann::json transition_family_json(const TransitionFamily& family);
 
 // ---------------------------------------------------------------------------------------------------------
 // Sensitivity around a reference point (the paper's Fig. 3).

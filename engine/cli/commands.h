@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "engine/run/run_simulation.h"
@@ -28,6 +29,9 @@ struct RunCommandOptions {
   int threads = 0;     // simulations at once, each serial on one thread; 0: every core (tbb::info)
   bool yes = false;    // run studies of more than kLargeStudyRuns runs
   bool quiet = false;  // print only the final summary
+  // --serve [PORT]: the web status page (engine/web/server.h) on serve_bind:PORT while the study runs.
+  std::optional<int> serve_port;
+  std::string serve_bind = "127.0.0.1";
 };
 
 // Runs a study: validates it (nothing is written when it is invalid), registers it and its runs in the store,

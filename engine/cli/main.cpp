@@ -25,6 +25,7 @@
 #include "engine/run/mpi_transport.h"
 #endif
 #include "engine/study/study.h"
+#include "engine/web/server.h"
 #include "sim/packing.h"
 
 namespace shearstudy {
@@ -262,6 +263,19 @@ int main(int argc, char** argv) {
       ->check(integer_in(1, 4096));
   run->add_flag("--yes", run_options.yes, "run studies of more than 10,000 runs");
   run->add_flag("--quiet", run_options.quiet, "print only the final summary");
+  int run_serve_port = 8080;
+  CLI::Option* run_serve =
+      run->add_option("--serve", run_serve_port, "serve the study's web page on 127.0.0.1:PORT while it runs (default 8080)")
+          ->expected(0, 1)
+          ->check(integer_in(0, 65535));
+
+  ServeOptions serve_options;
+  CLI::App* serve = app.add_subcommand("serve", "serve a results database's web page: runs, time series, transition");
+  serve->add_option("--db", serve_options.db_path, "results database (SQLite), opened read-only")
+      ->required()
+      ->check(non_empty_path());
+  serve->add_option("--port", serve_options.port, "TCP port (default 8080; 0: any free port)")->check(integer_in(0, 65535));
+  serve->add_option("--bind", serve_options.bind, "address to listen on (default 127.0.0.1: this machine only)");
 
   std::string validate_path;
   CLI::App* validate = app.add_subcommand("validate", "check a study file: number of runs and estimated cost");
@@ -381,6 +395,8 @@ int main(int argc, char** argv) {
     snapshot_options.png = !no_png;
     return snapshot_command(snapshot_options);
   }
+  if (run->parsed() && run_serve->count() > 0) run_options.serve_port = run_serve_port;
+  if (serve->parsed()) return serve_command(serve_options);
 #ifdef SHEARSTUDY_WITH_MPI
   if (run->parsed()) return run_study_command_mpi(run_options);  // the plain path unless launched by mpirun/srun
 #else

@@ -37,7 +37,10 @@ void Progress::queue(std::size_t index) {
 
 void Progress::start_display() {
   if (mode_ != ProgressMode::live) return;
-  start_ = std::chrono::steady_clock::now();
+  {
+    std::lock_guard lock(mutex_);  // snapshot() reads it from the web server's thread
+    start_ = std::chrono::steady_clock::now();
+  }
   display_ = std::jthread([this](std::stop_token stop) {
     std::unique_lock lock(mutex_);
     while (!stop.stop_requested()) {
@@ -85,6 +88,15 @@ void Progress::note(const std::string& line) {
   print_line(line);
 }
 
+Progress::Snapshot Progress::snapshot() {
+  std::lock_guard lock(mutex_);
+  Snapshot view;
+  view.elapsed_s = seconds_since(start_);
+  count_work(view.done, view.left);
+  for (const RunState& s : state_) view.runs.push_back({s.strain, s.steady, s.running});
+  return view;
+}
+
 void Progress::print_line(const std::string& line) {
   if (mode_ == ProgressMode::quiet) return;
   clear_live_line();
@@ -102,14 +114,18 @@ void Progress::clear_live_line() {
 // The ETA divides the estimated work left by the rate of work done in this session. Work is counted in
 // particle-steps to max_strain, so the ETA is an upper bound as long as the rate holds: runs that reach steady
 // state stop sooner.
-std::string Progress::eta() const {
-  double done = 0, left = 0;
+void Progress::count_work(double& done, double& left) const {
   for (std::size_t i = 0; i < state_.size(); ++i) {
     const RunState& s = state_[i];
     const double max_strain = runs_[i].steady.max_strain;
     if (s.running || s.ended) done += s.cost * std::max(0.0, s.strain - s.start_strain) / max_strain;
     if (s.running || (s.queued && !s.ended)) left += s.cost * std::max(0.0, 1.0 - s.strain / max_strain);
   }
+}
+
+std::string Progress::eta() const {
+  double done = 0, left = 0;
+  count_work(done, left);
   const double elapsed = seconds_since(start_);
   if (done <= 0 || elapsed <= 0) return "ETA ?";
   return "ETA <" + duration_text(std::ceil(left / (done / elapsed)));

@@ -43,6 +43,18 @@ class Progress {
   void ended(std::size_t index, double strain, bool finished, bool numbered, const std::string& line);
   void note(const std::string& line);
 
+  // What the web page of `run --serve` shows (engine/web): each run's strain and steady-state progress, and the
+  // session's work done and left in particle-steps as the ETA counts them, since the session started.
+  struct RunView {
+    double strain = 0, steady = 0;
+    bool running = false;
+  };
+  struct Snapshot {
+    double elapsed_s = 0, done = 0, left = 0;
+    std::vector<RunView> runs;  // by run index
+  };
+  Snapshot snapshot();
+
  private:
   struct RunState {
     double cost = 0;  // estimated particle-steps to max_strain
@@ -53,6 +65,7 @@ class Progress {
   void print_line(const std::string& line);
   void clear_live_line();
   std::string eta() const;
+  void count_work(double& done, double& left) const;
   void draw_live_line();
 
   const ProgressMode mode_;

@@ -55,6 +55,8 @@ class StudySession {
 
   void note(const std::string& line) { progress_->note(line); }
   Progress& progress() { return *progress_; }
+  // The store's id of a run, by its index in the study (after prepare()).
+  std::int64_t run_id(std::size_t index) const { return run_ids_.at(index); }
 
   // Prints the summary to stdout and returns the exit status. `threads` simulations ran at once for `wall_s`,
   // described as `executor` ("2 threads"); `resume_how` completes "continue when the same command runs again".

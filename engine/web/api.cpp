@@ -1,0 +1,333 @@
+// The JSON endpoints of the web status page; see api.h. Every read goes through engine/store/web_reads.h or
+// the store and analysis functions that `status` and `analyze` use; numbers are the stored ones (NaN as null).
+#include "engine/web/api.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+#include <set>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/analysis/analysis.h"
+#include "engine/run/checkpoint.h"
+#include "engine/store/web_reads.h"
+#include "engine/study/study.h"
+
+namespace shearstudy {
+
+namespace {
+
+using json = nlohmann::json;
+
+// The key results of a run in /api/runs: the quantities of the stopping rule, and two that describe the flow.
+const std::vector<Quantity>& key_quantities() {
+  static const std::vector<Quantity> quantities = [] {
+    std::vector<Quantity> q(kKeyQuantities.begin(), kKeyQuantities.end());
+    q.push_back(Quantity::mu_eff);
+    q.push_back(Quantity::coordination);
+    return q;
+  }();
+  return quantities;
+}
+
+// The series of /api/run.
+constexpr std::array kSeriesQuantities = {Quantity::sigma_xy, Quantity::sigma_yy, Quantity::P,           Quantity::E,
+                                          Quantity::W,        Quantity::Gamma,    Quantity::coordination};
+
+ApiResponse error(int status, const std::string& message) { return {status, json{{"error", message}}.dump()}; }
+
+// Every parameter must be one the endpoint takes, and given once.
+std::optional<std::string> query_problem(const ApiQuery& query, std::initializer_list<std::string_view> allowed) {
+  for (auto it = query.begin(); it != query.end(); ++it) {
+    if (std::find(allowed.begin(), allowed.end(), it->first) == allowed.end()) {
+      std::string names;
+      for (std::string_view a : allowed) names += fmt::format("{}{}", names.empty() ? "" : ", ", a);
+      return fmt::format("unknown parameter '{}' (this endpoint takes: {})", it->first,
+                         names.empty() ? "none" : names);
+    }
+    if (query.count(it->first) > 1) return fmt::format("parameter '{}' given more than once", it->first);
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> value_of(const ApiQuery& query, const std::string& name) {
+  const auto it = query.find(name);
+  if (it == query.end()) return std::nullopt;
+  return it->second;
+}
+
+// A positive id in decimal digits, or nothing.
+std::optional<std::int64_t> parse_id(const std::string& text) {
+  std::int64_t value = 0;
+  const auto [end, problem] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (problem != std::errc() || end != text.data() + text.size() || value <= 0) return std::nullopt;
+  return value;
+}
+
+std::string label_of(const std::string& spec_json) {
+  try {
+    return describe_run(run_spec_from_json(json::parse(spec_json)));
+  } catch (const std::exception&) {
+    return spec_json;  // a spec of another shearstudy version
+  }
+}
+
+bool finished(const StoredRun& run) {
+  return run.status == run_status::done || run.status == run_status::not_converged;
+}
+
+bool unfinished(const StoredRun& run) {
+  return run.status == run_status::pending || run.status == run_status::running ||
+         run.status == run_status::interrupted;
+}
+
+// Particle-steps a run has done (N steps; N estimated while it runs) and has left to max_strain.
+std::pair<double, double> particle_steps(const StoredRun& run) {
+  double particles = run.N ? static_cast<double>(*run.N) : 0.0, per_strain = 0.0;
+  try {
+    const RunSpec spec = run_spec_from_json(json::parse(run.spec_json));
+    if (!run.N) particles = estimated_particle_count(spec.scene);
+    per_strain = steps_per_unit_strain(spec.scene);
+  } catch (const std::exception&) {
+  }
+  const double done = run.steps ? particles * static_cast<double>(*run.steps) : 0.0;
+  const double strain = std::isfinite(run.total_strain) ? run.total_strain : 0.0;
+  const double left = unfinished(run) ? particles * per_strain * std::max(0.0, run.max_strain - strain) : 0.0;
+  return {done, left};
+}
+
+const LiveRun* live_run(const std::optional<LiveStatus>& live, std::int64_t run_id) {
+  if (!live) return nullptr;
+  for (const LiveRun& r : live->running)
+    if (r.run_id == run_id) return &r;
+  return nullptr;
+}
+
+json run_json(const StoredRun& run, std::span<const ParameterColumn> columns, std::span<const Quantity> quantities,
+              const LiveRun* live) {
+  json parameters = json::object();
+  for (std::size_t i = 0; i < columns.size(); ++i)
+    parameters[columns[i].name] = columns[i].integer() ? json(run.integers[i]) : json(run.numbers[i]);
+  json results = json::object();
+  for (std::size_t q = 0; q < quantities.size(); ++q)
+    results[std::string(quantity_name(quantities[q]))] = {{"mean", run.mean[q]}, {"err", run.err[q]}};
+  json j{{"id", run.id},
+         {"study_id", run.study_id},
+         {"label", label_of(run.spec_json)},
+         {"status", run.status},
+         {"parameters", parameters},
+         {"N", run.N ? json(*run.N) : json(nullptr)},
+         {"steps", run.steps ? json(*run.steps) : json(nullptr)},
+         {"total_strain", run.total_strain},
+         {"max_strain", run.max_strain},
+         {"steady_state_start_strain", run.steady_state_start_strain},
+         {"wall_shearing_s", run.wall_shearing_s},
+         {"started", run.started},
+         {"finished", run.finished},
+         {"error", run.error},
+         {"results", results},
+         {"live", nullptr}};
+  if (live) j["live"] = {{"strain", live->strain}, {"steady", live->steady}};
+  return j;
+}
+
+}  // namespace
+
+StatusApi::StatusApi(const std::string& db_path, LiveSource live)
+    : store_(db_path, {.busy_timeout = std::chrono::seconds(5), .read_only = true}), live_(std::move(live)) {}
+
+ApiResponse StatusApi::answer(std::string_view endpoint, const ApiQuery& query) {
+  try {
+    if (endpoint == "study") return study(query);
+    if (endpoint == "runs") return runs(query);
+    if (endpoint == "run") return run(query);
+    if (endpoint == "transition") return transition(query);
+    return error(404, fmt::format("no endpoint /api/{} (endpoints: study, runs, run, transition)", endpoint));
+  } catch (const std::exception& e) {
+    // A store error (the file replaced, damaged, a busy timeout) is the server's, not the request's.
+    return error(503, e.what());
+  }
+}
+
+ApiResponse StatusApi::study(const ApiQuery& query) {
+  if (auto problem = query_problem(query, {"study"})) return error(400, *problem);
+  std::optional<std::int64_t> only;
+  if (auto text = value_of(query, "study")) {
+    only = parse_id(*text);
+    if (!only) return error(400, fmt::format("study: expected a positive study id, got '{}'", *text));
+  }
+  const std::optional<LiveStatus> live = live_ ? std::optional(live_()) : std::nullopt;
+  std::vector<StudyStatus> studies;
+  std::vector<StoredRun> runs;
+  {
+    std::lock_guard lock(mutex_);
+    studies = store_.study_status();
+    runs = read_runs(store_.database(), only, {});
+  }
+  if (only) std::erase_if(studies, [&](const StudyStatus& s) { return s.id != *only; });
+  if (only && studies.empty()) return error(404, fmt::format("no study with id {}", *only));
+  json list = json::array();
+  for (const StudyStatus& s : studies) {
+    json by_status{{"pending", 0}, {"running", 0}, {"interrupted", 0}, {"done", 0}, {"not_converged", 0}, {"failed", 0}};
+    json failures = json::array(), not_converged = json::array();
+    double done = 0, left = 0;
+    std::int64_t total = 0;
+    for (const StoredRun& r : runs) {
+      if (r.study_id != s.id) continue;
+      ++total;
+      by_status[r.status] = by_status.value(r.status, 0) + 1;
+      const auto [d, l] = particle_steps(r);
+      done += d;
+      left += l;
+      if (r.status == run_status::failed)
+        failures.push_back({{"run_id", r.id}, {"label", label_of(r.spec_json)}, {"reason", r.error}});
+      if (r.status == run_status::not_converged)
+        not_converged.push_back({{"run_id", r.id}, {"label", label_of(r.spec_json)}, {"total_strain", r.total_strain}});
+    }
+    list.push_back({{"id", s.id},
+                    {"name", s.name},
+                    {"created", s.created},
+                    {"code_version", s.code_version},
+                    {"runs", total},
+                    {"by_status", by_status},
+                    {"particle_steps", {{"done", done}, {"left", left}}},
+                    {"failures", failures},
+                    {"not_converged", not_converged}});
+  }
+  json document{{"database", std::filesystem::path(store_.path()).filename().string()},
+                {"studies", list},
+                {"live", nullptr}};
+  if (live) {
+    const double throughput = live->elapsed_s > 0 ? live->done_particle_steps / live->elapsed_s : 0.0;
+    document["live"] = {{"elapsed_s", live->elapsed_s},
+                        {"threads", live->threads},
+                        {"busy", live->running.size()},
+                        {"particle_steps_done", live->done_particle_steps},
+                        {"particle_steps_left", live->left_particle_steps},
+                        {"throughput", throughput},
+                        {"eta_s", throughput > 0 ? json(live->left_particle_steps / throughput) : json(nullptr)}};
+  }
+  return {200, document.dump()};
+}
+
+ApiResponse StatusApi::runs(const ApiQuery& query) {
+  if (auto problem = query_problem(query, {"study"})) return error(400, *problem);
+  std::optional<std::int64_t> only;
+  if (auto text = value_of(query, "study")) {
+    only = parse_id(*text);
+    if (!only) return error(400, fmt::format("study: expected a positive study id, got '{}'", *text));
+  }
+  const std::optional<LiveStatus> live = live_ ? std::optional(live_()) : std::nullopt;
+  std::vector<StoredRun> runs;
+  {
+    std::lock_guard lock(mutex_);
+    if (only) {
+      const std::vector<StudyStatus> studies = store_.study_status();
+      if (std::none_of(studies.begin(), studies.end(), [&](const StudyStatus& s) { return s.id == *only; }))
+        return error(404, fmt::format("no study with id {}", *only));
+    }
+    runs = read_runs(store_.database(), only, key_quantities());
+  }
+  const std::vector<ParameterColumn> columns = parameter_column_list();
+  json parameter_list = json::array();
+  for (const ParameterColumn& c : columns)
+    parameter_list.push_back({{"column", c.name},
+                              {"key", c.parameter->key},
+                              {"role", role_name(c.parameter->role)},
+                              {"units", c.parameter->units},
+                              {"meaning", c.parameter->meaning}});
+  json quantity_list = json::array();
+  for (Quantity q : key_quantities()) quantity_list.push_back(quantity_name(q));
+  json list = json::array();
+  for (const StoredRun& r : runs) list.push_back(run_json(r, columns, key_quantities(), live_run(live, r.id)));
+  return {200, json{{"parameters", parameter_list}, {"quantities", quantity_list}, {"runs", list}}.dump()};
+}
+
+ApiResponse StatusApi::run(const ApiQuery& query) {
+  if (auto problem = query_problem(query, {"id"})) return error(400, *problem);
+  const auto text = value_of(query, "id");
+  if (!text) return error(400, "id: a run id is required, e.g. /api/run?id=1");
+  const auto id = parse_id(*text);
+  if (!id) return error(400, fmt::format("id: expected a positive run id, got '{}'", *text));
+  const std::optional<LiveStatus> live = live_ ? std::optional(live_()) : std::nullopt;
+  std::optional<StoredRun> run;
+  StoredSeries series;
+  std::optional<Checkpoint> checkpoint;
+  {
+    std::lock_guard lock(mutex_);
+    run = read_run(store_.database(), *id, kSeriesQuantities);
+    if (!run) return error(404, fmt::format("no run with id {}", *id));
+    series = read_samples(store_.database(), *id, kSeriesQuantities);
+    // A run that has not finished has no samples rows yet; its last checkpoint holds the samples so far.
+    if (series.strain.empty() && !finished(*run)) checkpoint = store_.load_checkpoint(*id);
+  }
+  std::string source = series.strain.empty() ? "none" : "samples";
+  if (checkpoint) {
+    try {
+      const RunCheckpoint state = RunCheckpoint::deserialize(
+          std::string_view(reinterpret_cast<const char*>(checkpoint->state.data()), checkpoint->state.size()));
+      for (const Sample& s : downsample(state.samples, kMaxSamplesPerRun)) {
+        series.strain.push_back(s.strain);
+        for (std::size_t q = 0; q < kSeriesQuantities.size(); ++q) series.values[q].push_back(s[kSeriesQuantities[q]]);
+      }
+      source = "checkpoint";
+    } catch (const CheckpointError&) {
+      source = "none";  // a damaged checkpoint: the run will start again from its packing
+    }
+  }
+  json values = json::object();
+  for (std::size_t q = 0; q < kSeriesQuantities.size(); ++q)
+    values[std::string(quantity_name(kSeriesQuantities[q]))] = series.values[q];
+  const std::vector<ParameterColumn> columns = parameter_column_list();
+  json document{{"run", run_json(*run, columns, kSeriesQuantities, live_run(live, run->id))},
+                {"series", {{"source", source}, {"strain", series.strain}, {"values", values}}}};
+  return {200, document.dump()};
+}
+
+ApiResponse StatusApi::transition(const ApiQuery& query) {
+  if (auto problem = query_problem(query, {"study", "quantity"})) return error(400, *problem);
+  const std::string quantity_text = value_of(query, "quantity").value_or("P");
+  const std::optional<Quantity> quantity = quantity_from_name(quantity_text);
+  if (!quantity) return error(400, fmt::format("quantity: unknown quantity '{}' (e.g. P, sigma_yy)", quantity_text));
+  std::optional<std::int64_t> wanted;
+  if (auto text = value_of(query, "study")) {
+    wanted = parse_id(*text);
+    if (!wanted) return error(400, fmt::format("study: expected a positive study id, got '{}'", *text));
+  }
+  std::vector<GridPoint> points;
+  std::int64_t version = 0;
+  StudyStatus study;
+  {
+    std::lock_guard lock(mutex_);
+    const std::vector<StudyStatus> studies = store_.study_status();
+    if (studies.empty()) return error(404, "the database holds no study");
+    const auto it = std::find_if(studies.begin(), studies.end(),
+                                 [&](const StudyStatus& s) { return !wanted || s.id == *wanted; });
+    if (it == studies.end()) return error(404, fmt::format("no study with id {}", *wanted));
+    study = *it;
+    version = data_version(store_.database());
+    const auto cached = transition_cache_.find({study.id, quantity_text});
+    if (cached != transition_cache_.end() && cached->second.data_version == version) return {200, cached->second.body};
+    points = load_grid_points(store_.database(), study.name);
+  }
+  // The resampling runs outside the lock: other requests go on meanwhile.
+  const CrossingOptions options;
+  json families = json::array();
+  for (const TransitionFamily& f : analyze_transition(points, *quantity, options))
+    families.push_back(transition_family_json(f));
+  const std::string body = json{{"study_id", study.id},
+                                {"study", study.name},
+                                {"quantity", quantity_text},
+                                {"points", points.size()},
+                                {"resamples", options.resamples},
+                                {"families", families}}
+                               .dump();
+  std::lock_guard lock(mutex_);
+  transition_cache_[{study.id, quantity_text}] = {version, body};
+  return {200, body};
+}
+
+}  // namespace shearstudy

@@ -1,0 +1,70 @@
+// The JSON endpoints of the web status page, /api/study, /api/runs, /api/run and /api/transition (README,
+// "Watching a study"), answered from a results database opened read-only and, under `run --serve`, from the
+// study session's progress in memory. No HTTP here (server.cpp carries it), so tests can call it directly.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "engine/store/store.h"
+
+namespace shearstudy {
+
+// What `run --serve` knows beyond the database: the session's progress (engine/run/progress.h).
+struct LiveRun {
+  std::int64_t run_id = 0;
+  double strain = 0;
+  double steady = 0;  // how far from passing the stopping rule, in [0, 1]
+};
+struct LiveStatus {
+  double elapsed_s = 0;
+  double done_particle_steps = 0;  // in this session
+  double left_particle_steps = 0;  // to max_strain of every run still to do: an upper bound
+  int threads = 0;
+  std::vector<LiveRun> running;
+};
+using LiveSource = std::function<LiveStatus()>;
+
+// A request's query parameters (httplib::Params is the same multimap).
+using ApiQuery = std::multimap<std::string, std::string>;
+
+// An HTTP status and its JSON body: {"error": "..."} unless the status is 200.
+struct ApiResponse {
+  int status = 200;
+  std::string body;
+};
+
+class StatusApi {
+ public:
+  // Opens the database read-only (StoreOptions::read_only); throws StoreError naming the file when it is
+  // missing, not a shearstudy results store, damaged or of a newer schema.
+  explicit StatusApi(const std::string& db_path, LiveSource live = {});
+
+  // `endpoint` is the path after "/api/". Unknown endpoints are 404, unknown or repeated parameters and bad
+  // values 400, a study or run that does not exist 404. Thread-safe.
+  ApiResponse answer(std::string_view endpoint, const ApiQuery& query);
+
+ private:
+  ApiResponse study(const ApiQuery& query);
+  ApiResponse runs(const ApiQuery& query);
+  ApiResponse run(const ApiQuery& query);
+  ApiResponse transition(const ApiQuery& query);
+
+  std::mutex mutex_;  // one connection, used by one request at a time
+  ResultsStore store_;
+  LiveSource live_;
+  // The transition analysis is the one expensive answer: kept until the database changes.
+  struct CachedTransition {
+    std::int64_t data_version = -1;
+    std::string body;
+  };
+  std::map<std::pair<std::int64_t, std::string>, CachedTransition> transition_cache_;
+};
+
+}  // namespace shearstudy

@@ -1,0 +1,194 @@
+// The web status page over HTTP; see server.h.
+#include "engine/web/server.h"
+
+#include <signal.h>
+
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string_view>
+
+#include <fmt/format.h>
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/cli/commands.h"
+
+#ifndef SHEARSTUDY_CHARTJS
+#error "SHEARSTUDY_CHARTJS must name Debian's chart.min.js (CMake finds it)"
+#endif
+
+namespace shearstudy {
+
+namespace {
+
+struct Asset {
+  std::string_view path;
+  std::string_view content_type;
+  std::string_view text;
+};
+
+// engine/web/assets/*, compiled in by CMake (generated/web_assets.inc defines kAssets).
+#include "web_assets.inc"
+
+// Threads that answer requests: enough that 100 clients polling at once queue only briefly, few enough to
+// leave the cores to the simulations.
+constexpr std::size_t kServerThreads = 16;
+
+std::string random_token() {
+  std::random_device device;  // /dev/urandom
+  std::string token;
+  for (int i = 0; i < 4; ++i) token += fmt::format("{:08x}", device());
+  return token;
+}
+
+// Compares every byte, so that the time taken says nothing about how much of a guessed token was right.
+bool same_token(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  unsigned char differ = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) differ |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return differ == 0;
+}
+
+void send_error(httplib::Response& response, int status, const std::string& message) {
+  response.status = status;
+  response.set_content(nlohmann::json{{"error", message}}.dump(), "application/json");
+}
+
+}  // namespace
+
+struct StatusServer::Impl {
+  httplib::Server http;
+  std::unique_ptr<StatusApi> api;
+  std::string chart_js;
+};
+
+StatusServer::StatusServer(const std::string& bind, int port) : impl_(std::make_unique<Impl>()), bind_(bind) {
+  httplib::Server& http = impl_->http;
+  if (port == 0) {
+    port_ = http.bind_to_any_port(bind);
+    if (port_ < 0) throw WebError(fmt::format("cannot listen on {}: no free port", bind));
+  } else {
+    if (!http.bind_to_port(bind, port))
+      throw WebError(fmt::format("cannot listen on {}:{}: the address is in use or not this machine's", bind, port));
+    port_ = port;
+  }
+}
+
+StatusServer::~StatusServer() { stop(); }
+
+std::string StatusServer::url() const {
+  const bool v6 = bind_.find(':') != std::string::npos;
+  return fmt::format("http://{}{}{}:{}/", v6 ? "[" : "", bind_, v6 ? "]" : "", port_);
+}
+
+void StatusServer::start(const std::string& db_path, LiveSource live, std::function<void()> stop_study) {
+  impl_->api = std::make_unique<StatusApi>(db_path, std::move(live));
+  {
+    std::ifstream file(SHEARSTUDY_CHARTJS, std::ios::binary);
+    std::ostringstream text;
+    text << file.rdbuf();
+    impl_->chart_js = text.str();
+    if (impl_->chart_js.empty())
+      fmt::print(stderr, "shearstudy: warning: {} is missing (Debian's libjs-chart.js): the page draws no plots\n",
+                 SHEARSTUDY_CHARTJS);
+  }
+  httplib::Server& http = impl_->http;
+  StatusApi& api = *impl_->api;
+  http.new_task_queue = [] { return new httplib::ThreadPool(kServerThreads); };
+  // A client that sends nothing, or stops reading, holds a thread for at most this long.
+  http.set_read_timeout(5, 0);
+  http.set_write_timeout(5, 0);
+  http.set_keep_alive_timeout(2);
+  http.set_payload_max_length(4096);  // the one POST carries a token
+  http.set_default_headers({{"X-Content-Type-Options", "nosniff"},
+                            {"Content-Security-Policy", "default-src 'self'; style-src 'self' 'unsafe-inline'"},
+                            {"Cache-Control", "no-store"}});
+  for (const Asset& asset : kAssets) {
+    const std::string path = asset.path == "index.html" ? "/" : "/" + std::string(asset.path);
+    http.Get(path, [asset](const httplib::Request&, httplib::Response& response) {
+      response.set_content(asset.text.data(), asset.text.size(), std::string(asset.content_type).c_str());
+    });
+  }
+  http.Get("/chart.js", [this](const httplib::Request&, httplib::Response& response) {
+    if (impl_->chart_js.empty()) return send_error(response, 404, fmt::format("{} is missing", SHEARSTUDY_CHARTJS));
+    response.set_content(impl_->chart_js, "text/javascript");
+  });
+  // The page asks for this to know whether to show the stop button.
+  const bool can_stop = static_cast<bool>(stop_study);
+  http.Get("/api/control", [can_stop](const httplib::Request& request, httplib::Response& response) {
+    if (!request.params.empty()) return send_error(response, 400, "/api/control takes no parameters");
+    response.set_content(nlohmann::json{{"stop", can_stop}}.dump(), "application/json");
+  });
+  http.Get(R"(/api/([a-z_]+))", [&api](const httplib::Request& request, httplib::Response& response) {
+    const ApiResponse answer = api.answer(request.matches[1].str(), request.params);
+    response.status = answer.status;
+    response.set_content(answer.body, "application/json");
+  });
+  if (stop_study)
+    http.Post("/api/stop", [this, stop_study](const httplib::Request& request, httplib::Response& response) {
+      if (!same_token(request.get_header_value("X-Stop-Token"), token_))
+        return send_error(response, 403, "stop: wrong or missing token (X-Stop-Token, printed by `shearstudy run`)");
+      fmt::print(stderr, "shearstudy: stop requested from the web page\n");
+      stop_study();
+      response.set_content(R"({"stopping":true})", "application/json");
+    });
+  http.Post(R"(/.*)", [](const httplib::Request& request, httplib::Response& response) {
+    send_error(response, 405, fmt::format("{} takes no POST", request.path));
+  });
+  // Anything else that reaches no handler (an unknown path, another method): a short JSON message.
+  http.set_error_handler([](const httplib::Request& request, httplib::Response& response) {
+    if (!response.body.empty()) return;
+    const std::string what = response.status == 404 ? fmt::format("no page {}", request.path)
+                                                    : fmt::format("{} {}: not served", request.method, request.path);
+    send_error(response, response.status, what);
+  });
+  http.set_exception_handler([](const httplib::Request&, httplib::Response& response, std::exception_ptr) {
+    send_error(response, 500, "internal error");
+  });
+  if (stop_study) token_ = random_token();
+  listener_ = std::thread([this] {
+    // The answering threads start from this one and inherit its mask: a client that disconnects mid-response
+    // makes send() fail with EPIPE instead of killing the process with SIGPIPE, and the stop signals go to the
+    // threads of the study.
+    sigset_t blocked;
+    sigemptyset(&blocked);
+    for (int s : {SIGPIPE, SIGINT, SIGTERM, SIGUSR1}) sigaddset(&blocked, s);
+    pthread_sigmask(SIG_BLOCK, &blocked, nullptr);
+    impl_->http.listen_after_bind();
+  });
+}
+
+void StatusServer::stop() {
+  if (!impl_) return;
+  impl_->http.stop();
+  if (listener_.joinable()) listener_.join();
+}
+
+int serve_command(const ServeOptions& options) {
+  // SIGINT and SIGTERM are taken by sigwait() below: blocked before any thread starts, so none of them takes one.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGINT);
+  sigaddset(&stop_signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  try {
+    StatusServer server(options.bind, options.port);
+    server.start(options.db_path);
+    fmt::print("shearstudy serve: {} on {} (read-only; Ctrl-C stops)\n", options.db_path, server.url());
+    std::fflush(stdout);
+    int signal = 0;
+    sigwait(&stop_signals, &signal);
+    server.stop();
+  } catch (const StoreError& e) {
+    fmt::print(stderr, "shearstudy serve: {}\n", e.what());
+    return exit_status::usage;
+  } catch (const WebError& e) {
+    fmt::print(stderr, "shearstudy serve: {}\n", e.what());
+    return exit_status::usage;
+  }
+  return exit_status::ok;
+}
+
+}  // namespace shearstudy
