@@ -135,6 +135,10 @@ endif()
 include(GoogleTest)
 # Tests labelled "long" (name prefix Long) are left out of the default run; see README.
 gtest_discover_tests(shearstudy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1200)
+# The web status page in headless Chromium (tests/web_browser_test.py; tools/setup.sh installs the browser).
+add_test(NAME WebBrowser.PageShowsTheStoredStudyAndFollowsARunningOne
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/tests/web_browser_test.py --binary $<TARGET_FILE:shearstudy>)
+set_tests_properties(WebBrowser.PageShowsTheStoredStudyAndFollowsARunningOne PROPERTIES LABELS browser TIMEOUT 900)
 
 file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/*.cpp)
 if(BENCH_SOURCES)

@@ -112,7 +112,6 @@ fs::path fresh_directory(const std::string& name) {
   return dir;
 }
 
-double as_double(const std::string& text) { return text == "NULL" ? std::nan("") : std::stod(text); }
 
 // The stored text of a real as dump() prints it, "value#bits": the bits.
 std::string bits(const std::string& cell) { return cell.substr(cell.find('#') + 1); }
@@ -208,7 +207,7 @@ TEST_F(WebServe, RunsCarryTheStoredParametersStatusAndResultsBitForBit) {
     EXPECT_EQ(run["parameters"]["seed"], std::stoll(cell[4]));
     EXPECT_EQ(bits_of(run["total_strain"]), bits(cell[5]));
     EXPECT_EQ(bits_of(run["steady_state_start_strain"]), bits(cell[6]));
-    for (const std::string& q : {"P", "sigma_xy", "mu_eff"}) {
+    for (const std::string q : {"P", "sigma_xy", "mu_eff"}) {
       const auto result = cells(dump(db_, fmt::format("select mean, stderr from results where run_id = {} and "
                                                       "quantity = '{}'",
                                                       cell[0], q))
@@ -233,7 +232,7 @@ TEST_F(WebServe, RunSeriesAreTheStoredSamples) {
     EXPECT_EQ(bits_of(doc["series"]["values"]["P"][i]), bits(cell[2]));
     EXPECT_EQ(bits_of(doc["series"]["values"]["coordination"][i]), bits(cell[3]));
   }
-  for (const std::string& q : {"sigma_yy", "E", "W", "Gamma"}) EXPECT_EQ(doc["series"]["values"][q].size(), rows.size());
+  for (const std::string q : {"sigma_yy", "E", "W", "Gamma"}) EXPECT_EQ(doc["series"]["values"][q].size(), rows.size());
   const auto cut = cells(dump(db_, "select steady_state_start_strain from runs where id = 2").at(0));
   EXPECT_EQ(bits_of(doc["run"]["steady_state_start_strain"]), bits(cut[0]));
 }
@@ -365,7 +364,7 @@ TEST(WebServeRefuses, FilesThatAreNotResultsStoresAndMissingOnes) {
     sqlite3_close(db);
   }
   const auto before = testing_cli::directory_state(dir);
-  for (const std::string& file : {"notes.txt", "other.sqlite", "missing.sqlite"}) {
+  for (const std::string file : {"notes.txt", "other.sqlite", "missing.sqlite"}) {
     const auto result = run_binary({"serve", "--db", file, "--port", "0"}, dir);
     EXPECT_EQ(result.status, 2) << file << ": " << result.err;
     const auto lines = testing_cli::lines_of(result.err);
@@ -412,7 +411,7 @@ TEST(WebRunServe, ShowsRunningRunsAndStopsOnlyWithThePrintedToken) {
   EXPECT_EQ(study["live"]["threads"], 1);
   EXPECT_EQ(study["live"]["busy"], 1);
   EXPECT_GT(study["live"]["particle_steps_left"].get<double>(), 0);
-  for (const std::string& token : {"", "0123", std::string(32, 'a')}) {
+  for (const std::string& token : {std::string(), std::string("0123"), std::string(32, 'a')}) {
     const auto refused = c.Post("/api/stop", httplib::Headers{{"X-Stop-Token", token}}, "", "text/plain");
     ASSERT_TRUE(refused);
     EXPECT_EQ(refused->status, 403) << refused->body;

@@ -7,10 +7,12 @@ cd "$(dirname "$0")/.."
 # (Store.*, Faults.*, tools/kill-test.sh), python3-jsonschema (StudyCorpus.SchemaChecker*), python3-matplotlib
 # (the figure, accuracy-plot and force-network tests), python3-vtk9 (Snapshot.VtkReader*), e2fsprogs for chattr
 # (Faults.DatabaseMadeReadOnly*). The MPI build: OpenMPI. The tests and tools use Debian's /usr/bin/python3,
-# which these packages serve, whatever python3 comes first on PATH.
-packages=(g++ cmake make libtbb-dev libeigen3-dev libsqlite3-dev nlohmann-json3-dev libfmt-dev libcli11-dev
-          libgtest-dev libbenchmark-dev
+# which these packages serve, whatever python3 comes first on PATH. The web status page: cpp-httplib and Chart.js
+# (engine/web); its browser test (tests/web_browser_test.py): Chromium, its driver and Selenium.
+packages=(g++ cmake make pkg-config libtbb-dev libeigen3-dev libsqlite3-dev nlohmann-json3-dev libfmt-dev libcli11-dev
+          libgtest-dev libbenchmark-dev libcpp-httplib-dev libjs-chart.js
           sqlite3 python3 python3-jsonschema python3-matplotlib python3-vtk9 e2fsprogs
+          chromium chromium-driver python3-selenium
           libopenmpi-dev openmpi-bin)
 missing=()
 for p in "${packages[@]}"; do
@@ -22,7 +24,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   apt-get update -qq
   apt-get install -y -qq "${missing[@]}"
 fi
-/usr/bin/python3 -c 'import jsonschema, matplotlib, vtkmodules.vtkIOXML' ||
+/usr/bin/python3 -c 'import jsonschema, matplotlib, vtkmodules.vtkIOXML, selenium' ||
   { echo "setup: /usr/bin/python3 cannot import what the tests need (see above)" >&2; exit 1; }
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)"

@@ -1,8 +1,11 @@
 // The web status page over HTTP; see server.h.
 #include "engine/web/server.h"
 
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <random>
@@ -51,6 +54,38 @@ bool same_token(std::string_view a, std::string_view b) {
   return differ == 0;
 }
 
+// Debian's cpp-httplib 0.11 is compiled with a listen backlog of 5 (CPPHTTPLIB_LISTEN_BACKLOG), and hides its
+// socket: connections beyond five at once have their SYN dropped and retried a second later. The listening
+// socket is found by its port and given the system's backlog instead (listen() again only resizes the queue).
+void widen_listen_backlog(int port) {
+  for (int fd = 0; fd < 4096; ++fd) {
+    int listening = 0;
+    socklen_t length = sizeof listening;
+    if (::getsockopt(fd, SOL_SOCKET, SO_ACCEPTCONN, &listening, &length) != 0 || !listening) continue;
+    sockaddr_storage address{};
+    socklen_t size = sizeof address;
+    if (::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &size) != 0) continue;
+    const int bound = address.ss_family == AF_INET    ? ntohs(reinterpret_cast<sockaddr_in*>(&address)->sin_port)
+                      : address.ss_family == AF_INET6 ? ntohs(reinterpret_cast<sockaddr_in6*>(&address)->sin6_port)
+                                                      : -1;
+    if (bound == port) ::listen(fd, SOMAXCONN);
+  }
+}
+
+// Every part of the query is NAME=VALUE: httplib reads "id=1=2" as id=2, which is better refused.
+bool well_formed_query(const std::string& target) {
+  const auto question = target.find('?');
+  if (question == std::string::npos) return true;
+  std::string_view query(target);
+  query.remove_prefix(question + 1);
+  while (!query.empty()) {
+    const std::string_view part = query.substr(0, query.find('&'));
+    if (std::count(part.begin(), part.end(), '=') != 1 || part.front() == '=') return false;
+    query.remove_prefix(std::min(query.size(), part.size() + 1));
+  }
+  return true;
+}
+
 void send_error(httplib::Response& response, int status, const std::string& message) {
   response.status = status;
   response.set_content(nlohmann::json{{"error", message}}.dump(), "application/json");
@@ -66,6 +101,12 @@ struct StatusServer::Impl {
 
 StatusServer::StatusServer(const std::string& bind, int port) : impl_(std::make_unique<Impl>()), bind_(bind) {
   httplib::Server& http = impl_->http;
+  // SO_REUSEADDR (a restart need not wait for the old connections to time out) but not httplib's SO_REUSEPORT,
+  // with which a second server on the same port would share it silently instead of being refused.
+  http.set_socket_options([](socket_t sock) {
+    const int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
   if (port == 0) {
     port_ = http.bind_to_any_port(bind);
     if (port_ < 0) throw WebError(fmt::format("cannot listen on {}: no free port", bind));
@@ -74,6 +115,7 @@ StatusServer::StatusServer(const std::string& bind, int port) : impl_(std::make_
       throw WebError(fmt::format("cannot listen on {}:{}: the address is in use or not this machine's", bind, port));
     port_ = port;
   }
+  widen_listen_backlog(port_);
 }
 
 StatusServer::~StatusServer() { stop(); }
@@ -103,7 +145,7 @@ void StatusServer::start(const std::string& db_path, LiveSource live, std::funct
   http.set_keep_alive_timeout(2);
   http.set_payload_max_length(4096);  // the one POST carries a token
   http.set_default_headers({{"X-Content-Type-Options", "nosniff"},
-                            {"Content-Security-Policy", "default-src 'self'; style-src 'self' 'unsafe-inline'"},
+                            {"Content-Security-Policy", "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'"},
                             {"Cache-Control", "no-store"}});
   for (const Asset& asset : kAssets) {
     const std::string path = asset.path == "index.html" ? "/" : "/" + std::string(asset.path);
@@ -122,6 +164,8 @@ void StatusServer::start(const std::string& db_path, LiveSource live, std::funct
     response.set_content(nlohmann::json{{"stop", can_stop}}.dump(), "application/json");
   });
   http.Get(R"(/api/([a-z_]+))", [&api](const httplib::Request& request, httplib::Response& response) {
+    if (!well_formed_query(request.target))
+      return send_error(response, 400, "the query must be NAME=VALUE pairs separated by &");
     const ApiResponse answer = api.answer(request.matches[1].str(), request.params);
     response.status = answer.status;
     response.set_content(answer.body, "application/json");

@@ -87,7 +87,11 @@ function renderStudy(doc) {
       for (const [text, cls] of cells(item)) tr.append(el("td", cls ? { class: cls } : {}, text));
       return tr;
     }));
-    if (!list.length) body.append(el("tr", {}, "")).firstChild.append(el("td", { class: "text", colspan: 3 }, "none"));
+    if (!list.length) {
+      const tr = el("tr");
+      tr.append(el("td", { class: "text", colspan: 3 }, "none"));
+      body.append(tr);
+    }
   };
   rows("failures", study.failures, f => [[String(f.run_id)], [f.label, "text"], [f.reason, "text"]]);
   rows("not-converged", study.not_converged, r => [[String(r.run_id)], [r.label, "text"], [num(r.total_strain)]]);
