@@ -57,6 +57,10 @@ class BackgroundProcess {
       ::dup2(in, STDIN_FILENO);
       ::dup2(out, STDOUT_FILENO);
       ::dup2(err, STDERR_FILENO);
+      // SIGPIPE as a user's shell leaves it: a test runner may ignore it, and the child would inherit that.
+      struct sigaction default_action {};
+      default_action.sa_handler = SIG_DFL;
+      ::sigaction(SIGPIPE, &default_action, nullptr);
       ::alarm(600);
       ::execv(argv[0], argv.data());
       ::_exit(127);
@@ -327,9 +331,10 @@ TEST_F(WebServe, HundredConcurrentClientsAreAllAnswered) {
 }
 
 TEST_F(WebServe, ClientsThatHangUpMidResponseDoNotStopIt) {
-  // A small receive buffer and a large answer (Chart.js, 200 kB): the server is still writing when the client
-  // resets the connection, so its send() fails (EPIPE or ECONNRESET), which must not end the process.
-  for (int i = 0; i < 20; ++i) {
+  // Clients that close right after their request (the server's first write meets the closed socket, and the
+  // next one fails with EPIPE), and clients with a small receive buffer that read a little of a large answer
+  // (Chart.js, 200 kB) and reset the connection: neither may end the process (SIGPIPE would).
+  for (int i = 0; i < 40; ++i) {
     const int s = ::socket(AF_INET, SOCK_STREAM, 0);
     ASSERT_GE(s, 0);
     const int small = 2048;
@@ -342,6 +347,10 @@ TEST_F(WebServe, ClientsThatHangUpMidResponseDoNotStopIt) {
     const std::string request = i % 2 ? "GET /chart.js HTTP/1.1\r\nHost: x\r\n\r\n"
                                       : "GET /api/runs?study=1 HTTP/1.1\r\nHost: x\r\n\r\n";
     ASSERT_EQ(::send(s, request.data(), request.size(), 0), static_cast<ssize_t>(request.size()));
+    if (i % 4 < 2) {
+      ::close(s);
+      continue;
+    }
     char buffer[100];
     ASSERT_GT(::recv(s, buffer, sizeof buffer, 0), 0);
     const linger reset{1, 0};  // close with RST, not FIN

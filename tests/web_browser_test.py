@@ -31,6 +31,10 @@ TINY_BASE = {"box": 4, "max_strain": 2, "min_strain": 0.5, "sample_interval": 0.
 
 failures = []
 
+# The runs table as a user reads it: each row's run id and the text of each cell by its column.
+TABLE_ROWS = """return [...document.querySelectorAll('#runs-table tbody tr')].map(tr => ({id: tr.dataset.runId,
+  cells: Object.fromEntries([...tr.children].map(td => [td.dataset.column, td.textContent]))}));"""
+
 
 def check(condition, what):
     if not condition:
@@ -115,27 +119,28 @@ def served_database(args, work, driver):
         driver.get(url + "#runs")
         wait_for(driver, f"document.querySelectorAll('#runs-table tbody tr').length === {len(runs)}",
                  what="one table row per run")
-        rows = driver.find_elements(By.CSS_SELECTOR, "#runs-table tbody tr")
+        # Read in one script: the table is redrawn at every poll, which makes element handles stale.
+        rows = driver.execute_script(TABLE_ROWS)
         check(len(rows) == len(runs), f"runs table has {len(rows)} rows, the database {len(runs)} runs")
         for row in rows:
-            run_id = int(row.get_attribute("data-run-id"))
+            run_id = int(row["id"])
             run = next(r for r in runs if r[0] == run_id)
-            cell = {td.get_attribute("data-column"): td for td in row.find_elements(By.TAG_NAME, "td")}
-            check(cell["status"].text == run[1], f"run {run_id}: status {cell['status'].text!r}, stored {run[1]!r}")
-            check(float(cell["C"].text) == four_digits(run[2]), f"run {run_id}: C {cell['C'].text}, stored {run[2]}")
-            check(float(cell["kstar"].text) == four_digits(run[3]), f"run {run_id}: kstar {cell['kstar'].text}")
-            shown = cell["total_strain"].text.split(" / ")[0]
+            cell = row["cells"]
+            check(cell["status"] == run[1], f"run {run_id}: status {cell['status']!r}, stored {run[1]!r}")
+            check(float(cell["C"]) == four_digits(run[2]), f"run {run_id}: C {cell['C']}, stored {run[2]}")
+            check(float(cell["kstar"]) == four_digits(run[3]), f"run {run_id}: kstar {cell['kstar']}")
+            shown = cell["total_strain"].split(" / ")[0]
             check(float(shown) == four_digits(run[4]), f"run {run_id}: strain {shown}, stored {run[4]}")
             mean, err = results[(run_id, "P")]
-            shown_mean, shown_err = cell["P"].text.split(" ± ")
+            shown_mean, shown_err = cell["P"].split(" ± ")
             check(float(shown_mean) == four_digits(mean) and float(shown_err) == float(f"{err:.2g}"),
-                  f"run {run_id}: P shown {cell['P'].text}, stored {mean} +- {err}")
+                  f"run {run_id}: P shown {cell['P']}, stored {mean} +- {err}")
         screenshot(driver, args.screenshots, "web-runs.png")
 
         # Sorting by a column, as a click on its header asks.
         driver.find_element(By.CSS_SELECTOR, "#runs-table th[data-key='P']").click()
-        shown = [float(td.get_attribute("data-value")) for td in
-                 driver.find_elements(By.CSS_SELECTOR, "#runs-table td[data-column='P']")]
+        shown = driver.execute_script("return [...document.querySelectorAll(\"#runs-table td[data-column='P']\")]"
+                                      ".map(td => JSON.parse(td.dataset.value));")
         check(shown == sorted(shown), f"sorted by P: {shown}")
 
         # One run: every chart has drawn the stored samples.
@@ -167,8 +172,8 @@ def served_database(args, work, driver):
 
         driver.get(url + "#study")
         wait_for(driver, "document.querySelector('#card-runs')", what="the study view")
-        counts = {e.get_attribute("data-status"): int(e.get_attribute("data-count"))
-                  for e in driver.find_elements(By.CSS_SELECTOR, "#card-runs [data-status]")}
+        counts = driver.execute_script("return Object.fromEntries([...document.querySelectorAll('#card-runs [data-status]')]"
+                                       ".map(e => [e.dataset.status, Number(e.dataset.count)]));")
         stored_counts = dict(stored.execute("select status, count(*) from runs group by status").fetchall())
         check(all(counts[s] == n for s, n in stored_counts.items()), f"study counts {counts}, stored {stored_counts}")
         errors = console_errors(driver)

@@ -388,6 +388,14 @@ int run_study_command_mpi(const RunCommandOptions& options) {
     if (const long tasks = slurm_step_tasks(); tasks > 1) return refuse_tasks_without_mpi(tasks);
     return run_study_command(options);
   }
+  if (options.serve_port) {
+    // Rank 0 does not serve the page yet; `serve` reads the database beside the job (without the live progress).
+    if (rank == kCoordinator)
+      fmt::print(stderr, "shearstudy: --serve is not available across MPI ranks yet; run `shearstudy serve --db {}` "
+                         "beside the job\n", options.db_path);
+    MPI_Finalize();
+    return exit_status::usage;
+  }
   if (provided < MPI_THREAD_FUNNELED) {
     if (rank == kCoordinator)
       fmt::print(stderr, "shearstudy: this MPI library does not support threads (MPI_THREAD_FUNNELED)\n");

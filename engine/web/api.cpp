@@ -84,8 +84,9 @@ bool unfinished(const StoredRun& run) {
          run.status == run_status::interrupted;
 }
 
-// Particle-steps a run has done (N steps; N estimated while it runs) and has left to max_strain.
-std::pair<double, double> particle_steps(const StoredRun& run) {
+// Particle-steps a run has done (N steps; N estimated while it runs) and has left to max_strain. A run the
+// session is running counts at its strain now (`live_strain`), not at its last checkpoint.
+std::pair<double, double> particle_steps(const StoredRun& run, std::optional<double> live_strain) {
   double particles = run.N ? static_cast<double>(*run.N) : 0.0, per_strain = 0.0;
   try {
     const RunSpec spec = run_spec_from_json(json::parse(run.spec_json));
@@ -93,8 +94,10 @@ std::pair<double, double> particle_steps(const StoredRun& run) {
     per_strain = steps_per_unit_strain(spec.scene);
   } catch (const std::exception&) {
   }
-  const double done = run.steps ? particles * static_cast<double>(*run.steps) : 0.0;
-  const double strain = std::isfinite(run.total_strain) ? run.total_strain : 0.0;
+  const double strain = live_strain ? *live_strain : std::isfinite(run.total_strain) ? run.total_strain : 0.0;
+  const double done = live_strain ? particles * per_strain * strain
+                      : run.steps ? particles * static_cast<double>(*run.steps)
+                                  : 0.0;
   const double left = unfinished(run) ? particles * per_strain * std::max(0.0, run.max_strain - strain) : 0.0;
   return {done, left};
 }
@@ -179,7 +182,8 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
       if (r.study_id != s.id) continue;
       ++total;
       by_status[r.status] = by_status.value(r.status, 0) + 1;
-      const auto [d, l] = particle_steps(r);
+      const LiveRun* now = live_run(live, r.id);
+      const auto [d, l] = particle_steps(r, now ? std::optional(now->strain) : std::nullopt);
       done += d;
       left += l;
       if (r.status == run_status::failed)

@@ -193,12 +193,12 @@ void StatusServer::start(const std::string& db_path, LiveSource live, std::funct
   });
   if (stop_study) token_ = random_token();
   listener_ = std::thread([this] {
-    // The answering threads start from this one and inherit its mask: a client that disconnects mid-response
-    // makes send() fail with EPIPE instead of killing the process with SIGPIPE, and the stop signals go to the
-    // threads of the study.
+    // The answering threads start from this one and inherit its mask: the stop signals go to the threads of the
+    // study. (A client that disconnects mid-response makes send() fail with EPIPE: httplib's Server constructor
+    // ignores SIGPIPE for the whole process.)
     sigset_t blocked;
     sigemptyset(&blocked);
-    for (int s : {SIGPIPE, SIGINT, SIGTERM, SIGUSR1}) sigaddset(&blocked, s);
+    for (int s : {SIGINT, SIGTERM, SIGUSR1}) sigaddset(&blocked, s);
     pthread_sigmask(SIG_BLOCK, &blocked, nullptr);
     impl_->http.listen_after_bind();
   });
