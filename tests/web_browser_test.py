@@ -5,9 +5,10 @@ A tiny study is run into a database and `shearstudy serve` serves it; the runs t
 with the stored values, a run's charts must have drawn its stored samples (read back from the Chart objects),
 the transition view must show the C_t that `analyze transition` finds, and the console must stay free of errors.
 Then `shearstudy run --serve` runs a slower study: a run that finishes while the page is open must appear in the
-table without a reload. Exit status 0 when every check holds. ctest runs it (label "browser"); by hand:
-  /usr/bin/python3 tests/web_browser_test.py --binary build/shearstudy --screenshots docs/figures
-writes the README's screenshots as well.
+table without a reload. Exit status 0 when every check holds. ctest runs it (label "browser"). The README's
+screenshots are of studies/quick.json while it runs:
+  ./build/shearstudy run studies/quick.json --db quick.sqlite --serve 8765 &
+  /usr/bin/python3 tests/web_browser_test.py --url http://127.0.0.1:8765/ --run 3 --screenshots docs/figures
 """
 import argparse
 import json
@@ -218,11 +219,34 @@ def live_study(args, work, driver):
         check(process.wait(timeout=600) == 0, "the live study finishes with status 0")
 
 
+def screenshots_of(url, directory, run_id):
+    """The four views of a page already served (say a study running with --serve), into `directory`."""
+    os.makedirs(directory, exist_ok=True)
+    driver = browser()
+    try:
+        for view, ready, name in [("study", "#card-runs", "web-study.png"), ("runs", "#runs-table tbody tr", "web-runs.png"),
+                                  (f"run={run_id}", "#run-charts canvas", "web-run.png"),
+                                  ("transition", "#transition-families canvas", "web-transition.png")]:
+            driver.get(f"{url}#{view}")
+            wait_for(driver, f"document.querySelector('{ready}')", what=view)
+            time.sleep(1)
+            screenshot(driver, directory, name)
+    finally:
+        driver.quit()
+    return 0 if not failures else 1
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--binary", required=True)
+    parser.add_argument("--binary")
     parser.add_argument("--screenshots", help="directory for the README's screenshots (default: none)")
+    parser.add_argument("--url", help="only take the screenshots of this page (with --screenshots and --run)")
+    parser.add_argument("--run", type=int, default=1, help="the run whose view --url shoots")
     args = parser.parse_args()
+    if args.url:
+        return screenshots_of(args.url, args.screenshots, args.run)
+    if not args.binary:
+        parser.error("--binary is required")
     args.binary = os.path.abspath(args.binary)
     if args.screenshots:
         os.makedirs(args.screenshots, exist_ok=True)

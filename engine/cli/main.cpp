@@ -395,7 +395,9 @@ int main(int argc, char** argv) {
     snapshot_options.png = !no_png;
     return snapshot_command(snapshot_options);
   }
-  if (run->parsed() && run_serve->count() > 0) run_options.serve_port = run_serve_port;
+  // `--serve` without a value reads as an empty result (which CLI11 converts to 0): the default port.
+  if (run->parsed() && run_serve->count() > 0)
+    run_options.serve_port = run_serve->results().at(0).empty() ? 8080 : run_serve_port;
   if (serve->parsed()) return serve_command(serve_options);
 #ifdef SHEARSTUDY_WITH_MPI
   if (run->parsed()) return run_study_command_mpi(run_options);  // the plain path unless launched by mpirun/srun

@@ -144,11 +144,14 @@ void StatusServer::start(const std::string& db_path, LiveSource live, std::funct
   http.set_write_timeout(5, 0);
   http.set_keep_alive_timeout(2);
   http.set_payload_max_length(4096);  // the one POST carries a token
-  http.set_default_headers({{"X-Content-Type-Options", "nosniff"},
-                            {"Content-Security-Policy", "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'"},
-                            {"Cache-Control", "no-store"}});
+  // Nothing but this server's own files (the icon is an empty data: URL); Chart.js sets inline styles.
+  http.set_default_headers(
+      {{"X-Content-Type-Options", "nosniff"},
+       {"Content-Security-Policy", "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'"},
+       {"Cache-Control", "no-store"}});
   for (const Asset& asset : kAssets) {
-    const std::string path = asset.path == "index.html" ? "/" : "/" + std::string(asset.path);
+    std::string path = "/";
+    if (asset.path != "index.html") path += asset.path;
     http.Get(path, [asset](const httplib::Request&, httplib::Response& response) {
       response.set_content(asset.text.data(), asset.text.size(), std::string(asset.content_type).c_str());
     });
