@@ -185,9 +185,10 @@ def served_database(args, work, driver):
 
 
 def live_study(args, work, driver):
-    # Two runs of a few seconds each, one thread: the second is pending while the first runs.
-    base = dict(TINY_BASE, max_strain=30, min_strain=30)
-    study = {"name": "live", "base": base, "grids": [{"C": [0.5, 0.55], "kstar": [1e3]}]}
+    # Three runs of about ten seconds each (strain 200 of 61 particles), one thread: while the page loads, the
+    # first runs and the others wait, and at least one finishes while the page is open.
+    base = dict(TINY_BASE, max_strain=200, min_strain=200)
+    study = {"name": "live", "base": base, "grids": [{"C": [0.5, 0.55, 0.6], "kstar": [1e3]}]}
     with open(os.path.join(work, "live.json"), "w") as f:
         json.dump(study, f)
     process, port, _ = start(args.binary, ["run", "live.json", "--db", "live.sqlite", "--threads", "1", "--serve", "0"],
@@ -195,7 +196,7 @@ def live_study(args, work, driver):
     try:
         driver.get(f"http://127.0.0.1:{port}/#runs")
         driver.execute_script("window.notReloaded = true;")
-        wait_for(driver, "document.querySelectorAll('#runs-table tbody tr').length === 2", what="the live runs table")
+        wait_for(driver, "document.querySelectorAll('#runs-table tbody tr').length === 3", what="the live runs table")
         finished = "[...document.querySelectorAll(\"#runs-table td[data-column='status']\")]" \
                    ".filter(td => ['done', 'not_converged'].includes(td.textContent)).length"
         before = driver.execute_script(f"return {finished};")
