@@ -144,15 +144,37 @@ StatusApi::StatusApi(const std::string& db_path, LiveSource live)
 
 ApiResponse StatusApi::answer(std::string_view endpoint, const ApiQuery& query) {
   try {
-    if (endpoint == "study") return study(query);
-    if (endpoint == "runs") return runs(query);
-    if (endpoint == "run") return run(query);
-    if (endpoint == "transition") return transition(query);
-    return error(404, fmt::format("no endpoint /api/{} (endpoints: study, runs, run, transition)", endpoint));
+    // Under `serve` an answer follows from the database alone: it is kept until the database changes, so that
+    // many pages polling the same views cost one computation per change. (Under `run --serve` the answers
+    // carry the session's progress, which changes all the time.)
+    std::string key(endpoint);
+    for (const auto& [name, value] : query) key += "\n" + name + "=" + value;
+    std::int64_t version = 0;
+    if (!live_) {
+      std::lock_guard lock(mutex_);
+      version = data_version(store_.database());
+      const auto kept = answers_.find(key);
+      if (kept != answers_.end() && kept->second.data_version == version) return {200, kept->second.body};
+    }
+    const ApiResponse response = compute(endpoint, query);
+    if (!live_ && response.status == 200) {
+      std::lock_guard lock(mutex_);
+      if (answers_.size() >= kKeptAnswers) answers_.clear();
+      answers_[key] = {version, response.body};
+    }
+    return response;
   } catch (const std::exception& e) {
     // A store error (the file replaced, damaged, a busy timeout) is the server's, not the request's.
     return error(503, e.what());
   }
+}
+
+ApiResponse StatusApi::compute(std::string_view endpoint, const ApiQuery& query) {
+  if (endpoint == "study") return study(query);
+  if (endpoint == "runs") return runs(query);
+  if (endpoint == "run") return run(query);
+  if (endpoint == "transition") return transition(query);
+  return error(404, fmt::format("no endpoint /api/{} (endpoints: study, runs, run, transition)", endpoint));
 }
 
 ApiResponse StatusApi::study(const ApiQuery& query) {
@@ -313,8 +335,8 @@ ApiResponse StatusApi::transition(const ApiQuery& query) {
     if (it == studies.end()) return error(404, fmt::format("no study with id {}", *wanted));
     study = *it;
     version = data_version(store_.database());
-    const auto cached = transition_cache_.find({study.id, quantity_text});
-    if (cached != transition_cache_.end() && cached->second.data_version == version) return {200, cached->second.body};
+    const auto kept = transitions_.find({study.id, quantity_text});
+    if (kept != transitions_.end() && kept->second.data_version == version) return {200, kept->second.body};
     points = load_grid_points(store_.database(), study.name);
   }
   // The resampling runs outside the lock: other requests go on meanwhile.
@@ -330,7 +352,7 @@ ApiResponse StatusApi::transition(const ApiQuery& query) {
                                 {"families", families}}
                                .dump();
   std::lock_guard lock(mutex_);
-  transition_cache_[{study.id, quantity_text}] = {version, body};
+  transitions_[{study.id, quantity_text}] = {version, body};
   return {200, body};
 }
 

@@ -51,6 +51,7 @@ class StatusApi {
   ApiResponse answer(std::string_view endpoint, const ApiQuery& query);
 
  private:
+  ApiResponse compute(std::string_view endpoint, const ApiQuery& query);
   ApiResponse study(const ApiQuery& query);
   ApiResponse runs(const ApiQuery& query);
   ApiResponse run(const ApiQuery& query);
@@ -59,12 +60,16 @@ class StatusApi {
   std::mutex mutex_;  // one connection, used by one request at a time
   ResultsStore store_;
   LiveSource live_;
-  // The transition analysis is the one expensive answer: kept until the database changes.
-  struct CachedTransition {
+  // Answers kept until the database changes (data_version): every answer under `serve`, by endpoint and query
+  // (at most kKeptAnswers, then forgotten at once), and the transition, the one expensive answer, also under
+  // `run --serve`, by study and quantity.
+  struct KeptAnswer {
     std::int64_t data_version = -1;
     std::string body;
   };
-  std::map<std::pair<std::int64_t, std::string>, CachedTransition> transition_cache_;
+  static constexpr std::size_t kKeptAnswers = 1000;
+  std::map<std::string, KeptAnswer> answers_;
+  std::map<std::pair<std::int64_t, std::string>, KeptAnswer> transitions_;
 };
 
 }  // namespace shearstudy

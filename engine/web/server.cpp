@@ -35,9 +35,10 @@ struct Asset {
 // engine/web/assets/*, compiled in by CMake (generated/web_assets.inc defines kAssets).
 #include "web_assets.inc"
 
-// Threads that answer requests: enough that 100 clients polling at once queue only briefly, few enough to
-// leave the cores to the simulations.
-constexpr std::size_t kServerThreads = 16;
+// Threads that answer requests. httplib gives each connection a thread while it is kept alive, so 100 clients
+// at once queue behind 16 threads (p99 0.5-0.7 s in bench/web-load.py) and not behind 64 (p99 0.1-0.2 s).
+// Threads that wait for a request take no CPU from the simulations.
+constexpr std::size_t kServerThreads = 64;
 
 std::string random_token() {
   std::random_device device;  // /dev/urandom
@@ -107,6 +108,9 @@ StatusServer::StatusServer(const std::string& bind, int port) : impl_(std::make_
     const int yes = 1;
     ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
   });
+  // httplib sends the headers and the body in two writes: with Nagle's algorithm the body waits for the
+  // client's delayed ACK of the headers, 40 ms on Linux. Set on the listening socket, before the bind.
+  http.set_tcp_nodelay(true);
   if (port == 0) {
     port_ = http.bind_to_any_port(bind);
     if (port_ < 0) throw WebError(fmt::format("cannot listen on {}: no free port", bind));
