@@ -6,9 +6,9 @@ with the stored values, a run's charts must have drawn its stored samples (read 
 the transition view must show the C_t that `analyze transition` finds, and the console must stay free of errors.
 Then `shearstudy run --serve` runs a slower study: a run that finishes while the page is open must appear in the
 table without a reload. Exit status 0 when every check holds. ctest runs it (label "browser"). The README's
-screenshots are of studies/quick.json while it runs:
-  ./build/shearstudy run studies/quick.json --db quick.sqlite --serve 8765 &
-  /usr/bin/python3 tests/web_browser_test.py --url http://127.0.0.1:8765/ --run 3 --screenshots docs/figures
+screenshots are of a database of studies/quick.json:
+  ./build/shearstudy serve --db quick.sqlite --port 8766 &
+  /usr/bin/python3 tests/web_browser_test.py --url http://127.0.0.1:8766/ --run 11 --screenshots docs/figures
 """
 import argparse
 import json
