@@ -199,7 +199,8 @@ TEST_F(WebServe, RunsCarryTheStoredParametersStatusAndResultsBitForBit) {
   for (const std::string& row : dump(db_, "select name from parameters order by position"))
     stored_columns.push_back(cells(row)[0]);
   EXPECT_EQ(columns, stored_columns);
-  const auto rows = dump(db_, "select id, status, C, kstar, seed, total_strain, steady_state_start_strain from runs order by id");
+  const auto rows =
+      dump(db_, "select id, status, C, kstar, seed, total_strain, steady_state_start_strain from runs order by id");
   ASSERT_EQ(doc["runs"].size(), rows.size());
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const auto cell = cells(rows[i]);
@@ -226,7 +227,8 @@ TEST_F(WebServe, RunSeriesAreTheStoredSamples) {
   auto c = client();
   const json doc = get_json(c, "/api/run?id=2");
   EXPECT_EQ(doc["series"]["source"], "samples");
-  const auto rows = dump(db_, "select strain, sigma_xy, P, coordination from samples where run_id = 2 order by sample_index");
+  const auto rows =
+      dump(db_, "select strain, sigma_xy, P, coordination from samples where run_id = 2 order by sample_index");
   ASSERT_EQ(doc["series"]["strain"].size(), rows.size());
   ASSERT_GT(rows.size(), 10u);
   for (std::size_t i = 0; i < rows.size(); ++i) {
@@ -416,6 +418,17 @@ TEST(WebRunServe, ShowsRunningRunsAndStopsOnlyWithThePrintedToken) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   ASSERT_FALSE(running.is_null()) << run.err();
+  // Its series so far come from its last checkpoint (every 0.5 s here), before any samples row exists.
+  json series;
+  const std::string run_path = fmt::format("/api/run?id={}", running["id"].get<std::int64_t>());
+  while (std::chrono::steady_clock::now() < until) {
+    series = get_json(c, run_path)["series"];
+    if (series["source"] == "checkpoint") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(series["source"], "checkpoint") << series.dump().substr(0, 200);
+  EXPECT_GT(series["strain"].size(), 1u);
+  EXPECT_EQ(series["values"]["P"].size(), series["strain"].size());
   const json study = get_json(c, "/api/study");
   EXPECT_EQ(study["live"]["threads"], 1);
   EXPECT_EQ(study["live"]["busy"], 1);

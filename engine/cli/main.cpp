@@ -265,7 +265,8 @@ int main(int argc, char** argv) {
   run->add_flag("--quiet", run_options.quiet, "print only the final summary");
   int run_serve_port = 8080;
   CLI::Option* run_serve =
-      run->add_option("--serve", run_serve_port, "serve the study's web page on 127.0.0.1:PORT while it runs (default 8080)")
+      run->add_option("--serve", run_serve_port,
+                      "serve the study's web page on 127.0.0.1:PORT while it runs (default 8080)")
           ->expected(0, 1)
           ->check(integer_in(0, 65535));
 
@@ -274,7 +275,8 @@ int main(int argc, char** argv) {
   serve->add_option("--db", serve_options.db_path, "results database (SQLite), opened read-only")
       ->required()
       ->check(non_empty_path());
-  serve->add_option("--port", serve_options.port, "TCP port (default 8080; 0: any free port)")->check(integer_in(0, 65535));
+  serve->add_option("--port", serve_options.port, "TCP port (default 8080; 0: any free port)")
+      ->check(integer_in(0, 65535));
   serve->add_option("--bind", serve_options.bind, "address to listen on (default 127.0.0.1: this machine only)");
 
   std::string validate_path;

@@ -44,7 +44,8 @@ struct StoredRun {
 };
 
 // The runs of one study (every study if none), by id, with the results of `quantities`.
-std::vector<StoredRun> read_runs(Database& db, std::optional<std::int64_t> study_id, std::span<const Quantity> quantities);
+std::vector<StoredRun> read_runs(Database& db, std::optional<std::int64_t> study_id,
+                                 std::span<const Quantity> quantities);
 std::optional<StoredRun> read_run(Database& db, std::int64_t run_id, std::span<const Quantity> quantities);
 
 // A run's stored (downsampled) series: strain and one column per requested quantity, in sample order.

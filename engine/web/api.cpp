@@ -6,7 +6,6 @@
 #include <charconv>
 #include <cmath>
 #include <filesystem>
-#include <set>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -196,7 +195,10 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
   if (only && studies.empty()) return error(404, fmt::format("no study with id {}", *only));
   json list = json::array();
   for (const StudyStatus& s : studies) {
-    json by_status{{"pending", 0}, {"running", 0}, {"interrupted", 0}, {"done", 0}, {"not_converged", 0}, {"failed", 0}};
+    json by_status = json::object();
+    for (std::string_view status : {run_status::pending, run_status::running, run_status::interrupted, run_status::done,
+                                    run_status::not_converged, run_status::failed})
+      by_status[std::string(status)] = 0;
     json failures = json::array(), not_converged = json::array();
     double done = 0, left = 0;
     std::int64_t total = 0;

@@ -170,10 +170,11 @@ function runDatasets(doc, name) {
   const cut = doc.run.steady_state_start_strain, end = strain.length ? strain[strain.length - 1] : null;
   const sets = [{ label: name, data: points, showLine: true, borderWidth: 1, pointRadius: 1 }];
   if (cut !== null && end !== null && result && result.mean !== null) {
-    const line = y => [{ x: cut, y }, { x: end, y }];
-    sets.push({ label: "steady mean", data: line(result.mean), showLine: true, pointRadius: 0, borderColor: "#000", borderWidth: 2 },
-              { label: "± error", data: line(result.mean + result.err), showLine: true, pointRadius: 0, borderColor: "#000", borderDash: [4, 3], borderWidth: 1 },
-              { label: "", data: line(result.mean - result.err), showLine: true, pointRadius: 0, borderColor: "#000", borderDash: [4, 3], borderWidth: 1 });
+    // Black lines over the steady part: the mean, and dashed at mean +- error (one legend entry for both).
+    const line = (label, y, dash, width) => ({ label, data: [{ x: cut, y }, { x: end, y }], showLine: true,
+                                               pointRadius: 0, borderColor: "#000", borderDash: dash, borderWidth: width });
+    sets.push(line("steady mean", result.mean, [], 2), line("± error", result.mean + result.err, [4, 3], 1),
+              line("", result.mean - result.err, [4, 3], 1));
     const ys = points.map(p => p.y);
     sets.push({ label: "transient cut", data: [{ x: cut, y: Math.min(...ys) }, { x: cut, y: Math.max(...ys) }],
                 showLine: true, pointRadius: 0, borderColor: "#999", borderWidth: 1 });
@@ -184,11 +185,14 @@ function runDatasets(doc, name) {
 function renderRun(doc) {
   const run = doc.run;
   document.getElementById("run-title").textContent = `run ${run.id}: ${run.label}`;
-  const strain = run.live ? `${num(run.live.strain)} (running, ${Math.round(100 * run.live.steady)}% to steady)` : num(run.total_strain);
-  const source = { samples: "", checkpoint: "; series up to its last checkpoint", none: "; no samples stored yet" }[doc.series.source];
+  const strain = run.live ? `${num(run.live.strain)} (running, ${Math.round(100 * run.live.steady)}% to steady)`
+                          : num(run.total_strain);
+  const source = { samples: "", checkpoint: "; series up to its last checkpoint",
+                   none: "; no samples stored yet" }[doc.series.source];
   document.getElementById("run-summary").textContent =
-    `${run.status}; strain ${strain} of at most ${num(run.max_strain)}; steady from ${num(run.steady_state_start_strain)}; ` +
-    `N = ${num(run.N)}, ${num(run.steps)} steps${source}` + (run.error ? `; failed: ${run.error}` : "");
+    `${run.status}; strain ${strain} of at most ${num(run.max_strain)}; ` +
+    `steady from ${num(run.steady_state_start_strain)}; N = ${num(run.N)}, ${num(run.steps)} steps${source}` +
+    (run.error ? `; failed: ${run.error}` : "");
   const box = document.getElementById("run-charts");
   if (state.runId !== run.id) {
     for (const chart of Object.values(state.runCharts)) chart.destroy();
@@ -255,12 +259,14 @@ function renderTransition(doc) {
         options: { animation: false, maintainAspectRatio: false,
                    plugins: { title: { display: true, text: `${doc.quantity}(C) for each K*` } },
                    scales: { x: { title: { display: true, text: "C" } },
-                             y: { type: positive ? "logarithmic" : "linear", title: { display: true, text: doc.quantity } } } } });
+                             y: { type: positive ? "logarithmic" : "linear",
+                                  title: { display: true, text: doc.quantity } } } } });
     } else {
       state.transitionCharts[i].data.datasets = sets;
       state.transitionCharts[i].update("none");
     }
-    section.querySelector("h2").textContent = `family ${fixed}: ${f.points} points, K* = ${f.kstar.map(k => num(k)).join(", ")}`;
+    section.querySelector("h2").textContent =
+      `family ${fixed}: ${f.points} points, K* = ${f.kstar.map(k => num(k)).join(", ")}`;
     section.querySelector(".ct").textContent = ct.value === null ? "C_t: no crossing found"
       : `C_t = ${num(ct.value)} ± ${num(ct.err, 2)} (${ct.crossings_used} crossings)`;
     section.querySelector(".ct").dataset.value = JSON.stringify(ct.value);
@@ -276,9 +282,11 @@ function renderTransition(doc) {
       }));
     };
     table(".crossings", ["K* a", "K* b", "C", "probability", "used"],
-          f.crossings.map(c => [num(c.kstar_a), num(c.kstar_b), `${num(c.C)} ± ${num(c.C_err, 2)}`, num(c.probability, 2), c.used ? "yes" : "no"]));
+          f.crossings.map(c => [num(c.kstar_a), num(c.kstar_b), `${num(c.C)} ± ${num(c.C_err, 2)}`,
+                                num(c.probability, 2), c.used ? "yes" : "no"]));
     table(".slopes", ["C", "exponent", "regime"],
-          (f.slopes[doc.quantity] || []).map(s => [num(s.C), `${num(s.exponent, 3)} ± ${num(s.exponent_err, 2)}`, s.regime || "–"]));
+          (f.slopes[doc.quantity] || []).map(s => [num(s.C), `${num(s.exponent, 3)} ± ${num(s.exponent_err, 2)}`,
+                                                   s.regime || "–"]));
   });
 }
 
