@@ -85,10 +85,21 @@ ChildProcess::ChildProcess(const std::vector<std::string>& argv, ChildSetup setu
   std::vector<std::string> env_text;
   for (char** e = environ; *e; ++e) env_text.emplace_back(*e);
   for (const auto& [name, value] : setup_.environment) env_text.push_back(name + "=" + value);
+  ProcessLimits limits = setup_.limits;
+#if defined(__SANITIZE_ADDRESS__)
+  // AddressSanitizer reserves terabytes of shadow address space, so RLIMIT_AS would stop a sanitized binary
+  // before main: its allocator's own limit bounds what the command may hold instead.
+  if (limits.address_space != RLIM_INFINITY) {
+    const std::string bound = "malloc_limit_mb=" + std::to_string(limits.address_space >> 20);
+    auto asan = std::find_if(env_text.begin(), env_text.end(), [](const std::string& e) { return e.starts_with("ASAN_OPTIONS="); });
+    if (asan == env_text.end()) env_text.push_back("ASAN_OPTIONS=" + bound);
+    else *asan += ":" + bound;
+    limits.address_space = RLIM_INFINITY;
+  }
+#endif
   std::vector<char*> env;
   for (std::string& e : env_text) env.push_back(e.data());
   env.push_back(nullptr);
-  const ProcessLimits& limits = setup_.limits;
   const std::string cwd = setup_.cwd.string(), out_path = setup_.out.string(), err_path = setup_.err.string();
 
   pid_ = ::fork();
