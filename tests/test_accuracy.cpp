@@ -19,7 +19,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/store/store.h"
 #include "engine/study/study.h"
+#include "study_fixtures.h"
 
 namespace shearstudy {
 namespace {
@@ -206,7 +208,8 @@ class AccuracyDatabase : public ::testing::Test {
 
   std::vector<AccuracyFamily> analyzed() {
     ResultsStore store(db_path());
-    points_ = load_accuracy_points(store.database(), std::string("synthetic-accuracy"));
+    const std::string study = "synthetic-accuracy";
+    points_ = accuracy_points(grid_points(store.finished_runs(study)), store.finished_run_costs(study));
     return analyze_accuracy(points_);
   }
 
@@ -407,11 +410,9 @@ TEST_F(AccuracyDatabase, CommandPrintsTheTablesAndRecordsTheAnalysisOrWarns) {
   // The analyses table takes the row once its kind check allows 'accuracy'; until then the command warns.
   std::ifstream schema(SHEARSTUDY_SOURCE_DIR "/schemas/results.sql");
   const std::string sql{std::istreambuf_iterator<char>(schema), std::istreambuf_iterator<char>()};
-  Database db(db_path(), std::chrono::milliseconds(1000));
-  auto count = db.prepare("select count(*) from analyses where kind = 'accuracy'");
-  ASSERT_TRUE(count.step());
+  const std::int64_t recorded = testing_support::count(db_path(), "select count(*) from analyses where kind = 'accuracy'");
   if (sql.find("'accuracy'") != std::string::npos)
-    EXPECT_EQ(count.column_int64(0), 2);
+    EXPECT_EQ(recorded, 2);
   else
     EXPECT_NE(err.str().find("warning: not recorded"), std::string::npos) << err.str();
 }

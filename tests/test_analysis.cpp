@@ -19,7 +19,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/store/store.h"
 #include "engine/study/study.h"
+#include "study_fixtures.h"
 
 namespace shearstudy {
 namespace {
@@ -570,12 +572,7 @@ class AnalysisDatabase : public ::testing::Test {
     return json::parse(out.str());
   }
 
-  std::int64_t count(const std::string& sql) {
-    Database db(db_path(), std::chrono::milliseconds(1000));
-    auto s = db.prepare(sql);
-    EXPECT_TRUE(s.step());
-    return s.column_int64(0);
-  }
+  std::int64_t count(const std::string& sql) { return testing_support::count(db_path(), sql); }
 
   fs::path dir_;
   std::int64_t flagged_run_ = 0;
@@ -586,7 +583,7 @@ class AnalysisDatabase : public ::testing::Test {
 TEST_F(AnalysisDatabase, GridPointsCombineReplicasWithTheLargerOfBetweenAndWithinErrors) {
   build();
   ResultsStore store(db_path());
-  const auto points = load_grid_points(store.database(), std::string("synthetic"));
+  const auto points = grid_points(store.finished_runs(std::string("synthetic")));
   EXPECT_EQ(points.size(), kStudyC.size() * kStudyK.size() + 5);  // the failed run is not a point
   const GridPoint* e09 = nullptr;
   for (const GridPoint& p : points)

@@ -5,9 +5,11 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -184,15 +186,19 @@ class Refine : public ::testing::Test {
 
   TransitionEstimate transition_now() {
     ResultsStore store(db());
-    const auto families = analyze_transition(load_grid_points(store.database(), std::string("coarse")), Quantity::P);
+    const auto families = analyze_transition(grid_points(store.finished_runs(std::string("coarse"))), Quantity::P);
     return families.front().transition;
   }
 
-  std::vector<double> run_Cs(const std::string& where = "1") {
+  // The C of every run of the study (those whose status and C pass `keep`), in increasing order.
+  std::vector<double> run_Cs(const std::function<bool(const std::string& status, double C)>& keep = {}) {
     ResultsStore store(db());
     std::vector<double> out;
-    Statement s = store.database().prepare("select C from runs where " + where + " order by C, kstar");
-    while (s.step()) out.push_back(s.column_double(0));
+    for (const ResultsStore::RunRow& run : store.runs_of_study(store.find_study("coarse").value())) {
+      const double C = run_spec_from_json(json::parse(run.spec_json)).scene.volume_fraction;
+      if (!keep || keep(run.status, C)) out.push_back(C);
+    }
+    std::sort(out.begin(), out.end());
     return out;
   }
 
@@ -221,9 +227,9 @@ TEST_F(Refine, NarrowsTheCrossingUntilTheTargetAndStoresOrdinaryRuns) {
   const std::vector<double> all = run_Cs();
   ASSERT_GT(all.size(), 12u);
   EXPECT_LE(all.size(), 12u + 60u);
-  EXPECT_EQ(run_Cs("status != 'done'").size(), 0u);
+  EXPECT_EQ(run_Cs([](const std::string& status, double) { return status != "done"; }).size(), 0u);
   EXPECT_EQ(all.size() % 3, 0u);
-  for (double C : run_Cs("C not in (0.4, 0.5, 0.6, 0.65)")) {
+  for (double C : run_Cs([](const std::string&, double C) { return C != 0.4 && C != 0.5 && C != 0.6 && C != 0.65; })) {
     EXPECT_GT(C, 0.40);
     EXPECT_LT(C, 0.65);
     EXPECT_NEAR(C * 1e4, std::round(C * 1e4), 1e-6) << C;

@@ -1,7 +1,9 @@
 // Tests of the SQLite results store: schema application, round trips through the summary views, the
 // atomicity of a finished run, checkpoints, refusals with useful messages, and readers beside a writer (WAL).
-// Every test works in its own temporary directory and takes milliseconds.
+// Every test works in its own temporary directory and takes milliseconds. The tables are inspected through a
+// connection of the test's own (engine/store/sqlite.h, whose RAII layer these tests also check).
 #include "engine/store/store.h"
+#include "engine/store/sqlite.h"
 #include "engine/study/parameters.h"
 
 #include <gtest/gtest.h>
@@ -136,7 +138,7 @@ TEST(Sqlite, LinkedLibraryHasMathFunctions) {
 
 TEST_F(ResultsStoreTest, NewDatabaseGetsSchemaVersionWalAndForeignKeys) {
   ResultsStore store(db_path());
-  Database& db = store.database();
+  Database db(db_path(), std::chrono::milliseconds(0));
   EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
   EXPECT_EQ(count(db, "pragma foreign_keys"), 1);
   for (const char* table : {"studies", "runs", "results", "samples", "checkpoints", "quantities", "t_quantiles"})
@@ -165,7 +167,7 @@ TEST_F(ResultsStoreTest, ReopeningIsIdempotentAndKeepsData) {
   }
   for (int reopen = 0; reopen < 2; ++reopen) {
     ResultsStore store(db_path());
-    Database& db = store.database();
+    Database db(db_path(), std::chrono::milliseconds(0));
     EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
     EXPECT_EQ(count(db, "select count(*) from studies"), 1);
     EXPECT_EQ(count(db, "select count(*) from runs"), 1);
@@ -187,7 +189,7 @@ TEST_F(ResultsStoreTest, FinishedRunRoundTripsThroughSummaryView) {
   run.quantities[static_cast<std::size_t>(Quantity::mu_eff)].standard_error = std::nan("");
   store.store_finished_run(run);
 
-  Database& db = store.database();
+  Database db(db_path(), std::chrono::milliseconds(0));
   auto row = db.prepare(
       "select C, kstar, restitution, mu, status, N, steps, steady_state_start_strain, total_strain, "
       "wall_packing_s, wall_shearing_s, energy_balance, energy_balance_err, P, P_err, mu_eff_err "
@@ -253,7 +255,8 @@ TEST_F(ResultsStoreTest, ColumnsOfRunSpecLandInTheirNamedColumns) {
   ResultsStore store(db_path());
   const auto study = store.register_study("s", "{}", "{}");
   const auto id = store.sync_runs(study, {"{\"r\": 1}"}, std::vector<RunSpec>{spec})[0].id;
-  auto row = store.database().prepare(
+  Database db(db_path(), std::chrono::milliseconds(0));
+  auto row = db.prepare(
       "select C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, seed, "
       "replica, sample_interval, checkpoint_interval_s, target_error, min_samples, min_strain, max_strain, "
       "check_interval, density, diameter, shear_rate from runs where id = ?");
@@ -323,10 +326,11 @@ TEST(ResultsSchema, GeneratedBlockIsUpToDate) {
 
 TEST_F(ResultsStoreTest, SummaryViewsHaveMeanAndErrColumnsForExactlyTheQuantities) {
   ResultsStore store(db_path());
-  expect_quantity_columns(store.database(), "summary", true);
-  expect_quantity_columns(store.database(), "summary_replicas", true);
-  expect_quantity_columns(store.database(), "samples", false);
-  const auto summary = column_names(store.database(), "summary");
+  Database db(db_path(), std::chrono::milliseconds(0));
+  expect_quantity_columns(db, "summary", true);
+  expect_quantity_columns(db, "summary_replicas", true);
+  expect_quantity_columns(db, "samples", false);
+  const auto summary = column_names(db, "summary");
   for (const char* parameter : {"run_id", "C", "kstar", "restitution", "mu", "n_dt", "box_a", "seed", "replica", "status"})
     EXPECT_NE(std::find(summary.begin(), summary.end(), parameter), summary.end()) << parameter;
 }
@@ -355,7 +359,8 @@ TEST_F(ResultsStoreTest, SummaryReplicasGivesStudentTHalfWidthOfThreeReplicas) {
   for (double p : P) squares += (p - mean) * (p - mean);
   const double half_width = 4.303 * std::sqrt(squares / 2.0) / std::sqrt(3.0);
 
-  auto row = store.database().prepare(
+  Database db(db_path(), std::chrono::milliseconds(0));
+  auto row = db.prepare(
       "select replicas, not_converged, P, P_err from summary_replicas where C = 0.6 and kstar = 1e4");
   ASSERT_TRUE(row.step());
   EXPECT_EQ(row.column_int64(0), 3);
@@ -364,7 +369,7 @@ TEST_F(ResultsStoreTest, SummaryReplicasGivesStudentTHalfWidthOfThreeReplicas) {
   EXPECT_NEAR(row.column_double(3), half_width, 2e-4 * half_width);  // the table's 4.302653 against 4.303
   EXPECT_FALSE(row.step()) << "one row per point";
 
-  auto lone = store.database().prepare("select replicas, P, P_err from summary_replicas where C = 0.4");
+  auto lone = db.prepare("select replicas, P, P_err from summary_replicas where C = 0.4");
   ASSERT_TRUE(lone.step());
   EXPECT_EQ(lone.column_int64(0), 1);
   EXPECT_EQ(lone.column_double(1), 5.0);
@@ -387,7 +392,7 @@ TEST_F(ResultsStoreTest, StudyOfSameNameWithOtherBaseIsRefused) {
     EXPECT_NE(message.find(db_path()), std::string::npos) << message;
     EXPECT_EQ(message.find('\n'), std::string::npos) << message;
   }
-  EXPECT_EQ(count(store.database(), "select count(*) from studies"), 1);
+  EXPECT_EQ(store.studies().size(), 1u);
   EXPECT_EQ(store.find_study("dense"), id);
   EXPECT_FALSE(store.find_study("sparse"));
 }
@@ -410,12 +415,13 @@ TEST_F(ResultsStoreTest, AddingRunsKeepsExistingRunsAndTheirStatus) {
   EXPECT_EQ(second[2].id, first[0].id);
   EXPECT_EQ(second[2].status, "done");
   EXPECT_EQ(store.runs_of_study(study).size(), 3u);
-  EXPECT_EQ(count(store.database(), "select count(*) from results"), static_cast<std::int64_t>(kQuantityCount));
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "select count(*) from results"), static_cast<std::int64_t>(kQuantityCount));
 }
 
 TEST_F(ResultsStoreTest, TransactionRollsBackUnlessCommitted) {
   ResultsStore store(db_path());
-  Database& db = store.database();
+  Database db(db_path(), std::chrono::milliseconds(0));
   try {
     Transaction transaction(db);
     db.exec("insert into studies (name, spec, base, code_version) values ('a', '{}', '{}', 'x')");
@@ -438,8 +444,9 @@ TEST_F(ResultsStoreTest, FinishedRunThatFailsMidwayLeavesNothing) {
   store.mark_running(run_id);
   store.save_checkpoint(run_id, 30.0, 90000, std::vector<std::byte>(8, std::byte{1}));
   // Fails the fourth sample row: after the runs row and every results row were written.
-  store.database().exec(
-      "create temp trigger fail_midway before insert on samples when new.sample_index = 3 "
+  Database db(db_path(), std::chrono::milliseconds(0));
+  db.exec(
+      "create trigger fail_midway before insert on samples when new.sample_index = 3 "
       "begin select raise(abort, 'injected failure'); end");
   try {
     store.store_finished_run(finished_run(run_id));
@@ -447,7 +454,6 @@ TEST_F(ResultsStoreTest, FinishedRunThatFailsMidwayLeavesNothing) {
   } catch (const StoreError& error) {
     EXPECT_NE(std::string(error.what()).find("injected failure"), std::string::npos) << error.what();
   }
-  Database& db = store.database();
   EXPECT_EQ(count(db, "select count(*) from runs where status = 'running' and N is null and finished is null"), 1);
   EXPECT_EQ(count(db, "select count(*) from results"), 0);
   EXPECT_EQ(count(db, "select count(*) from samples"), 0);
@@ -477,8 +483,9 @@ TEST_F(ResultsStoreTest, CheckpointIsSavedLoadedAndReplaced) {
   ASSERT_TRUE(loaded);
   EXPECT_EQ(loaded->strain, 14.0);
   EXPECT_EQ(loaded->state, later);
-  EXPECT_EQ(count(store.database(), "select count(*) from checkpoints"), 1);
-  EXPECT_EQ(count(store.database(), "select steps from runs"), 46000) << "progress is visible in the runs row";
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "select count(*) from checkpoints"), 1);
+  EXPECT_EQ(count(db, "select steps from runs"), 46000) << "progress is visible in the runs row";
 
   store.delete_checkpoint(run_id);
   EXPECT_FALSE(store.load_checkpoint(run_id));
@@ -529,10 +536,11 @@ TEST_F(ResultsStoreTest, SecondConnectionReadsWhileWriteTransactionIsOpen) {
   const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
   store.store_finished_run(finished_run(run_id));
 
+  Database writer(db_path(), std::chrono::milliseconds(0));
   Database reader(db_path(), std::chrono::milliseconds(0));  // no waiting: a blocked read fails at once
   {
-    Transaction transaction(store.database());
-    store.database().exec("update runs set status = 'failed' where id = 1");
+    Transaction transaction(writer);
+    writer.exec("update runs set status = 'failed' where id = 1");
     auto read = reader.prepare("select status, P from summary where run_id = 1");
     ASSERT_TRUE(read.step());
     EXPECT_EQ(read.column_text(0), "done") << "the reader sees the last commit, not the open transaction";
@@ -548,8 +556,9 @@ TEST_F(ResultsStoreTest, SqliteShellReadsSummaryWhileWriteTransactionIsOpen) {
   const auto run_id = sync(store, study, {test_run(0.6, 1e4, 0)})[0].id;
   store.store_finished_run(finished_run(run_id));
 
-  Transaction transaction(store.database());
-  store.database().exec("delete from results");
+  Database writer(db_path(), std::chrono::milliseconds(0));
+  Transaction transaction(writer);
+  writer.exec("delete from results");
   const auto output = (dir_ / "shell.txt").string();
   const std::string command =
       "sqlite3 '" + db_path() + "' 'select C, kstar, P, P_err from summary' > '" + output + "' 2>&1";
@@ -626,7 +635,8 @@ TEST_F(ResultsStoreTest, RunStatusFollowsTheRunLifecycle) {
   EXPECT_EQ(store.recover_stale_runs(study), 1);
   EXPECT_EQ(store.study_status()[0].counts.interrupted, 2);
   store.mark_running(rows[1].id);  // a failed run may be retried
-  EXPECT_EQ(count(store.database(), "select count(*) from runs where status = 'running' and error is null"), 1);
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "select count(*) from runs where status = 'running' and error is null"), 1);
 }
 
 TEST_F(ResultsStoreTest, LongTimeSeriesIsThinnedToAtMostMaxRows) {
@@ -641,7 +651,7 @@ TEST_F(ResultsStoreTest, LongTimeSeriesIsThinnedToAtMostMaxRows) {
     run.samples.push_back(sample);
   }
   store.store_finished_run(run);
-  Database& db = store.database();
+  Database db(db_path(), std::chrono::milliseconds(0));
   EXPECT_EQ(count(db, "select count(*) from samples"), static_cast<std::int64_t>(kMaxSamplesPerRun));
   auto ends = db.prepare("select min(strain), max(strain) from samples");
   ASSERT_TRUE(ends.step());

@@ -17,6 +17,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/store/store.h"
 #include "engine/study/run_spec.h"
 #include "engine/study/study_text.h"
 
@@ -135,35 +136,22 @@ Deviation deviation_from(ValueError x, ValueError reference, bool nested) {
   return d;
 }
 
-std::vector<AccuracyPoint> load_accuracy_points(Database& db, const std::optional<std::string>& study) {
-  std::string sql = "select study_id";
-  for (const PointParameter& p : point_parameters())
-    for (std::string_view c : p.columns) sql += fmt::format(", {}", c);
-  sql += ", N, steps, total_strain, wall_packing_s, wall_shearing_s from summary "
-         "where status in ('done', 'not_converged')";
-  if (study) sql += " and study = ?";
-  Statement statement = db.prepare(sql);
-  if (study) statement.bind(*study);
-
-  std::map<std::vector<double>, PointCost> costs;
-  while (statement.step()) {
-    std::vector<double> key{static_cast<double>(statement.column_int64(0))};
-    int column = 1;
-    for (const PointParameter& p : point_parameters())
-      for (std::size_t i = 0; i < p.columns.size(); ++i) key.push_back(statement.column_double(column++));
-    PointCost& cost = costs[key];
-    const double N = statement.column_double(column), steps = statement.column_double(column + 1);
-    cost.particle_steps += N * steps;
-    cost.strain += statement.column_double(column + 2);
-    cost.wall_s += statement.column_double(column + 3) + statement.column_double(column + 4);
+std::vector<AccuracyPoint> accuracy_points(std::span<const GridPoint> points, std::span<const RunCost> costs) {
+  std::map<std::vector<double>, PointCost> by_point;
+  for (const RunCost& run : costs) {
+    PointCost& cost = by_point[cost_key(run.study_id, run.params)];
+    cost.particle_steps += run.particle_count * run.steps;
+    cost.strain += run.total_strain;
+    cost.wall_s += run.wall_packing_s + run.wall_shearing_s;
     cost.runs += 1;
   }
 
   std::vector<AccuracyPoint> out;
-  for (GridPoint& point : load_grid_points(db, study)) {
-    AccuracyPoint p{std::move(point), {}};
+  for (const GridPoint& point : points) {
+    AccuracyPoint p{point, {}};
     // Both keys come from the same columns read as doubles: the lookup is exact.
-    if (const auto it = costs.find(cost_key(p.point.study_id, p.point.params)); it != costs.end()) p.cost = it->second;
+    if (const auto it = by_point.find(cost_key(p.point.study_id, p.point.params)); it != by_point.end())
+      p.cost = it->second;
     out.push_back(std::move(p));
   }
   return out;
@@ -454,11 +442,6 @@ void print_series(std::ostream& out, const AccuracySeries& s, std::span<const Ac
   }
 }
 
-struct StudyRow {
-  std::int64_t id = 0;
-  std::string name;
-};
-
 }  // namespace
 
 int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
@@ -471,24 +454,17 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
   }
   ResultsStore& store = *opened;
   try {
-    Database& db = store.database();
-    std::vector<StudyRow> studies;
-    {
-      Statement rows = db.prepare(std::string("select id, name from studies") +
-                                  (options.study ? " where name = ?" : "") + " order by id");
-      if (options.study) rows.bind(*options.study);
-      while (rows.step()) studies.push_back({rows.column_int64(0), rows.column_text(1)});
-    }
+    const std::vector<StudyRow> studies = store.studies(options.study);
     if (options.study && studies.empty()) {
       std::string known;
-      Statement all = db.prepare("select name from studies order by id");
-      while (all.step()) known += (known.empty() ? "" : ", ") + all.column_text(0);
+      for (const StudyRow& study : store.studies()) known += (known.empty() ? "" : ", ") + study.name;
       err << fmt::format("shearstudy analyze accuracy: no study \"{}\" in {} (studies: {})\n", *options.study,
                          options.db_path, known.empty() ? "none" : known);
       return 2;
     }
 
-    const auto all = load_accuracy_points(db, options.study);
+    const auto all = accuracy_points(grid_points(store.finished_runs(options.study)),
+                                     store.finished_run_costs(options.study));
     std::vector<double> tolerances(kAccuracyTolerances.begin(), kAccuracyTolerances.end());
     std::vector<std::string> quantity_names;
     for (Quantity q : kAccuracyQuantities) quantity_names.emplace_back(quantity_name(q));
@@ -575,7 +551,7 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
       row["sigmas"] = kAccuracySigmas;
       row["quantities"] = quantity_names;
       try {
-        record_analysis(store.recorder(), "accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
+        store.record_analysis("accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
       } catch (const StoreError& e) {
         if (!warned) err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({})\n", e.what());
         warned = true;

@@ -1,7 +1,7 @@
 // What accuracy costs: for every physical state of a study, how far the results of each numerical setting (n_dt,
 // box, target error, ...) lie from those of the most accurate setting tested, against what the setting cost
 // (particle-steps and wall time), and the cheapest setting shown to be within a tolerance. The core works on plain
-// points and is tested on synthetic data; `shearstudy analyze accuracy` reads the summary view, prints, records and
+// points and is tested on synthetic data; `shearstudy analyze accuracy` reads the store's rows, prints, records and
 // recommends.
 #pragma once
 
@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "engine/analysis/analysis.h"
-#include "engine/store/store.h"
+#include "engine/store/rows.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
@@ -72,8 +72,9 @@ struct AccuracyPoint {
   PointCost cost;
 };
 
-// The grid points of one study, or of every study (load_grid_points' order), each with its cost.
-std::vector<AccuracyPoint> load_accuracy_points(Database& db, const std::optional<std::string>& study = std::nullopt);
+// The grid points (grid_points()), in their order, each with the summed cost of its finished runs among `costs`
+// (ResultsStore::finished_run_costs).
+std::vector<AccuracyPoint> accuracy_points(std::span<const GridPoint> points, std::span<const RunCost> costs);
 
 // The deviation of x from the reference, absolute and relative to |x_ref|, with the combined error bar
 // sqrt(se^2 + se_ref^2) (independent runs) or sqrt(|se^2 - se_ref^2|) (nested runs, either may be the shorter),

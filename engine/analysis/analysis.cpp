@@ -18,6 +18,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/store/store.h"
 #include "engine/study/run_spec.h"
 #include "engine/study/study.h"
 #include "engine/study/study_text.h"
@@ -499,7 +500,6 @@ struct ColumnAccess {
   const RunParameter* parameter;
   std::size_t side;
   double get(const RunSpec& run) const { return parameter_value(run, *parameter, side); }
-  void set(RunSpec& run, double value) const { set_parameter_value(run, *parameter, value, side); }
 };
 
 // The point columns of the runs table, in the order of the summary views.
@@ -559,41 +559,25 @@ std::vector<double> parameter_values(const RunSpec& point, const PointParameter&
 }
 
 // ---------------------------------------------------------------------------------------------------------
-// Reading the database
+// Grid points
 
-std::vector<GridPoint> load_grid_points(Database& db, const std::optional<std::string>& study) {
-  std::string sql = "select study_id, study, status";
-  for (const ColumnAccess& c : point_columns()) sql += fmt::format(", {}", c.name);
-  for (const QuantityInfo& q : kQuantities) sql += fmt::format(", {0}, {0}_err", q.name);
-  sql += " from summary where status in ('done', 'not_converged')";
-  if (study) sql += " and study = ?";
-  sql += " order by study_id, run_id";
-  Statement statement = db.prepare(sql);
-  if (study) statement.bind(*study);
-
+std::vector<GridPoint> grid_points(std::span<const RunSummary> runs) {
   struct Accumulator {
     GridPoint point;
     std::array<std::vector<double>, kQuantityCount> means, errs;
   };
   std::map<std::pair<std::int64_t, std::vector<double>>, Accumulator> points;
-  const int first_column = 3;
-  const int first_quantity = first_column + static_cast<int>(point_columns().size());
-  while (statement.step()) {
-    RunSpec params;
-    for (std::size_t c = 0; c < point_columns().size(); ++c)
-      point_columns()[c].set(params, statement.column_double(first_column + static_cast<int>(c)));
-    const std::int64_t study_id = statement.column_int64(0);
-    Accumulator& acc = points[{study_id, point_key(params)}];
-    acc.point.study_id = study_id;
-    acc.point.study = statement.column_text(1);
-    acc.point.params = params;
+  for (const RunSummary& run : runs) {
+    Accumulator& acc = points[{run.study_id, point_key(run.params)}];
+    acc.point.study_id = run.study_id;
+    acc.point.study = run.study;
+    acc.point.params = run.params;
     acc.point.replicas += 1;
-    if (statement.column_text(2) == run_status::not_converged) acc.point.not_converged += 1;
+    if (run.status == run_status::not_converged) acc.point.not_converged += 1;
     for (std::size_t q = 0; q < kQuantityCount; ++q) {
-      const double mean = statement.column_double(first_quantity + 2 * static_cast<int>(q));
-      if (std::isnan(mean)) continue;
-      acc.means[q].push_back(mean);
-      acc.errs[q].push_back(statement.column_double(first_quantity + 2 * static_cast<int>(q) + 1));
+      if (std::isnan(run.mean[q])) continue;
+      acc.means[q].push_back(run.mean[q]);
+      acc.errs[q].push_back(run.err[q]);
     }
   }
 
@@ -783,29 +767,11 @@ SensitivityAnalysis analyze_sensitivity(std::span<const GridPoint> points, const
 // ---------------------------------------------------------------------------------------------------------
 // Balance
 
-std::vector<RunBalance> load_run_balances(Database& db, const std::optional<std::string>& study) {
-  std::string sql =
-      "select r.id, r.study_id, s.name, r.status, r.C, r.kstar, r.restitution, r.mu, r.replica, r.energy_balance, "
-      "r.energy_balance_err from runs r join studies s on s.id = r.study_id where r.energy_balance is not null";
-  if (study) sql += " and s.name = ?";
-  sql += " order by r.study_id, r.id";
-  Statement statement = db.prepare(sql);
-  if (study) statement.bind(*study);
+std::vector<RunBalance> run_balances(std::span<const RunEnergyBalance> runs) {
   std::vector<RunBalance> out;
-  while (statement.step()) {
-    RunBalance b;
-    b.run_id = statement.column_int64(0);
-    b.study_id = statement.column_int64(1);
-    b.study = statement.column_text(2);
-    b.status = statement.column_text(3);
-    b.C = statement.column_double(4);
-    b.kstar = statement.column_double(5);
-    b.restitution = statement.column_double(6);
-    b.mu = statement.column_double(7);
-    b.replica = static_cast<int>(statement.column_int64(8));
-    b.check = check_balance(statement.column_double(9), statement.column_double(10));
-    out.push_back(std::move(b));
-  }
+  for (const RunEnergyBalance& run : runs)
+    out.push_back({run.run_id, run.study_id, run.study, run.status, run.C, run.kstar, run.restitution, run.mu,
+                   run.replica, check_balance(run.balance, run.err)});
   return out;
 }
 
@@ -813,12 +779,6 @@ std::vector<RunBalance> load_run_balances(Database& db, const std::optional<std:
 // The commands
 
 namespace {
-
-struct StudyRow {
-  std::int64_t id = 0;
-  std::string name;
-  std::string base;
-};
 
 // The exit statuses of docs/exit-status.md.
 constexpr int kExitOk = 0;
@@ -835,21 +795,16 @@ struct Session {
 };
 
 // The store is opened read-only: analysing never creates, migrates or converts a file; the analyses row is
-// written through ResultsStore::recorder().
+// written through ResultsStore::record_analysis().
 Session open_session(const AnalyzeOptions& options, std::string_view command, std::ostream& err) {
   Session s;
   s.command = std::string(command);
   try {
     s.store = std::make_unique<ResultsStore>(options.db_path, StoreOptions{.read_only = true});
-    Database& db = s.store->database();
-    Statement rows = db.prepare(std::string("select id, name, base from studies") +
-                                (options.study ? " where name = ?" : "") + " order by id");
-    if (options.study) rows.bind(*options.study);
-    while (rows.step()) s.studies.push_back({rows.column_int64(0), rows.column_text(1), rows.column_text(2)});
+    s.studies = s.store->studies(options.study);
     if (options.study && s.studies.empty()) {
       std::string known;
-      Statement all = db.prepare("select name from studies order by id");
-      while (all.step()) known += (known.empty() ? "" : ", ") + all.column_text(0);
+      for (const StudyRow& study : s.store->studies()) known += (known.empty() ? "" : ", ") + study.name;
       err << fmt::format("shearstudy analyze {}: no study \"{}\" in {} (studies: {})\n", command, *options.study,
                          options.db_path, known.empty() ? "none" : known);
       s.status = kExitUsage;
@@ -867,33 +822,12 @@ Session open_session(const AnalyzeOptions& options, std::string_view command, st
 void record(Session& s, std::ostream& err, std::string_view kind, std::int64_t study_id,
             std::optional<std::string_view> quantity, double C_t, double C_t_err, const json& result) {
   try {
-    record_analysis(s.store->recorder(), kind, study_id, quantity, C_t, C_t_err, result.dump());
+    s.store->record_analysis(kind, study_id, quantity, C_t, C_t_err, result.dump());
   } catch (const StoreError& e) {
     if (!s.warned) err << fmt::format("shearstudy analyze {}: warning: not recorded in the analyses table ({})\n", s.command, e.what());
     s.warned = true;
   }
 }
-
-}  // namespace
-
-void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
-                     std::optional<std::string_view> quantity, double C_t, double C_t_err,
-                     const std::string& result_json) {
-  Transaction transaction(db);
-  Statement insert = db.prepare(
-      "insert into analyses (kind, study_id, quantity, C_t, C_t_err, result, code_version) "
-      "values (?, ?, ?, ?, ?, ?, ?)");
-  insert.bind(kind).bind(study_id);
-  if (quantity)
-    insert.bind(*quantity);
-  else
-    insert.bind(nullptr);
-  insert.bind(C_t).bind(C_t_err).bind(result_json).bind(SHEARSTUDY_VERSION).run();
-  transaction.commit();
-}
-
-namespace {
-
 
 std::string with_err(ValueError v) { return table_number(v.value) + "+-" + table_number(v.err, 2); }
 
@@ -1067,7 +1001,7 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
   if (session.status) return session.status;
   try {
     const CrossingOptions crossing_options;
-    const auto all = load_grid_points(session.store->database(), options.study);
+    const auto all = grid_points(session.store->finished_runs(options.study));
     // A quantity never measured has no crossings to find: that is bad input, not a result. Without --study,
     // the studies that measured it are analysed and the others named.
     std::vector<StudyRow> unmeasured;
@@ -1122,7 +1056,7 @@ int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out
   Session session = open_session(options, "sensitivity", err);
   if (session.status) return session.status;
   try {
-    const auto all = load_grid_points(session.store->database(), options.study);
+    const auto all = grid_points(session.store->finished_runs(options.study));
     json document{{"analysis", "sensitivity"}, {"studies", json::array()}};
     for (const StudyRow& study : session.studies) {
       const auto points = points_of(all, study.id);
@@ -1187,7 +1121,7 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
   Session session = open_session(options, "balance", err);
   if (session.status) return session.status;
   try {
-    const auto all = load_run_balances(session.store->database(), options.study);
+    const auto all = run_balances(session.store->energy_balances(options.study));
     json document{{"analysis", "balance"}, {"sigmas", kBalanceSigmas}, {"studies", json::array()}};
     for (const StudyRow& study : session.studies) {
       json runs = json::array();

@@ -1,7 +1,8 @@
 // Analysis of a results database: where the P*(C) curves of different K* cross (the quasi-solid-liquid
 // transition C_t), the regime exponents d ln y / d ln K* per C, the sensitivity of the flow to each parameter
 // around the reference state, and the energy balance of every run. The numerical core (crossings, fits,
-// trends, shares) works on plain arrays and is tested on synthetic data; the commands read the `summary` view.
+// trends, shares) works on plain arrays and is tested on synthetic data; grid points are combined from the rows
+// the results store reads out (engine/store/rows.h).
 #pragma once
 
 #include <array>
@@ -15,9 +16,8 @@
 #include <string_view>
 #include <vector>
 
+#include "engine/store/rows.h"
 #include "engine/study/parameters.h"
-
-#include "engine/store/store.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
@@ -233,7 +233,7 @@ struct BalanceCheck {
 BalanceCheck check_balance(double balance, double err);
 
 // ---------------------------------------------------------------------------------------------------------
-// Reading the database
+// Grid points
 
 // The point columns of the runs table: every column of a grid point (the summary_replicas key), that is every
 // parameter of role Point in engine/study/parameters.h. box_a, box_b and box_c are one parameter, "box".
@@ -264,8 +264,9 @@ struct GridPoint {
   }
 };
 
-// The grid points of one study, or of every study, ordered by study id and then by point parameters.
-std::vector<GridPoint> load_grid_points(Database& db, const std::optional<std::string>& study = std::nullopt);
+// The grid points of the given finished runs (ResultsStore::finished_runs), ordered by study id and then by point
+// parameters.
+std::vector<GridPoint> grid_points(std::span<const RunSummary> runs);
 
 // ---------------------------------------------------------------------------------------------------------
 // Transition analysis of the grid points of one study.
@@ -350,8 +351,8 @@ struct RunBalance {
   int replica = 0;
   BalanceCheck check;
 };
-// Every run that has an energy_balance (finished runs), by study and run id.
-std::vector<RunBalance> load_run_balances(Database& db, const std::optional<std::string>& study = std::nullopt);
+// The balance check of every given run (ResultsStore::energy_balances), in their order.
+std::vector<RunBalance> run_balances(std::span<const RunEnergyBalance> runs);
 
 // ---------------------------------------------------------------------------------------------------------
 // The commands behind `shearstudy analyze transition|sensitivity|balance`. Each prints a table (or one JSON
@@ -366,11 +367,6 @@ struct AnalyzeOptions {
   std::string quantity = "P";
   bool json = false;
 };
-
-// One row of the analyses table, in its own transaction (every analyze command writes through this).
-void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
-                     std::optional<std::string_view> quantity, double C_t, double C_t_err,
-                     const std::string& result_json);
 
 int analyze_transition_command(const AnalyzeOptions& options);
 int analyze_sensitivity_command(const AnalyzeOptions& options);

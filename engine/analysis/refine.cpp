@@ -111,13 +111,12 @@ struct StudyFile {
   int replicas = 1;
 };
 
-std::optional<StudyFile> stored_study(Database& db, const std::string& name) {
-  Statement row = db.prepare("select id, spec from studies where name = ?");
-  row.bind(name);
-  if (!row.step()) return std::nullopt;
+std::optional<StudyFile> stored_study(ResultsStore& store, const std::string& name) {
+  const std::vector<StudyRow> rows = store.studies(name);
+  if (rows.empty()) return std::nullopt;
   StudyFile out;
-  out.id = row.column_int64(0);
-  out.spec = json::parse(row.column_text(1));
+  out.id = rows.front().id;
+  out.spec = json::parse(rows.front().spec);
   out.replicas = out.spec.value("replicas", 1);
   return out;
 }
@@ -135,12 +134,10 @@ bool in_family(const RunSpec& run, const RunSpec& fixed) {
 
 // A grid holding the new C values at every K* of the family, every other grid key at the family's value (taken
 // from one of its runs, so that a family of an e or mu scan is grown in its own e or mu).
-std::optional<json> refinement_grid(Database& db, std::int64_t study_id, const TransitionFamily& family,
+std::optional<json> refinement_grid(ResultsStore& store, std::int64_t study_id, const TransitionFamily& family,
                                     const std::vector<double>& Cs) {
-  Statement runs = db.prepare("select spec from runs where study_id = ? order by id");
-  runs.bind(study_id);
-  while (runs.step()) {
-    const RunSpec spec = run_spec_from_json(json::parse(runs.column_text(0)));
+  for (const ResultsStore::RunRow& run : store.runs_of_study(study_id)) {
+    const RunSpec spec = run_spec_from_json(json::parse(run.spec_json));
     if (!in_family(spec, family.fixed)) continue;
     const json keys = run_spec_to_json(spec);
     json grid = json::object();
@@ -294,7 +291,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
     }
     try {
       ResultsStore& store = *opened;
-      study = stored_study(store.database(), options.study);
+      study = stored_study(store, options.study);
       if (!study) {
         fmt::print(stderr, "shearstudy refine: no study \"{}\" in {}\n", options.study, options.db_path);
         return kExitUsage;
@@ -303,7 +300,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
         fmt::print(stderr, "shearstudy refine: {}\n", problem);
         return kExitUsage;
       }
-      const auto all = load_grid_points(store.database(), options.study);
+      const auto all = grid_points(store.finished_runs(options.study));
       if (!all.empty() && std::all_of(all.begin(), all.end(), [&](const GridPoint& p) {
             return std::isnan(p.mean[static_cast<std::size_t>(*quantity)]);
           })) {
@@ -364,7 +361,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
       std::vector<double> Cs;
       for (const RefinePoint& p : points) Cs.push_back(p.C);
       std::sort(Cs.begin(), Cs.end());
-      grid = refinement_grid(store.database(), study->id, *family, Cs);
+      grid = refinement_grid(store, study->id, *family, Cs);
       if (!grid) {
         fmt::print(stderr, "shearstudy refine: no run of study \"{}\" belongs to its C x K* family\n", options.study);
         return kExitUsage;

@@ -1,30 +1,29 @@
 // The SQLite results store: studies, runs, per-quantity results, downsampled time series and checkpoints.
-// schemas/results.sql is the only definition of the database (compiled in); ResultsStore applies it at open and
-// writes the rows. Database, Statement and Transaction are thin RAII wrappers over the SQLite C API, in the
-// spirit of Nix's SQLite layer: WAL, foreign keys and a busy timeout at open, chained binding, and
-// transactions that roll back unless committed.
+// schemas/results.sql is the only definition of the database (compiled in); ResultsStore applies it at open,
+// writes the rows a study session makes and reads out typed rows for the analyses (engine/store/rows.h). Every
+// SQL statement of shearstudy is in engine/store/: its sources are store.cpp (opening, what a file must be,
+// schema and migrations), runs.cpp (the rows of a study session), reads.cpp (the analyses' reads and their
+// record) and sqlite.cpp (the RAII layer over the C API, engine/store/sqlite.h).
 #pragma once
 
 #include <array>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <span>
 #include <stdexcept>
 #include <string>
 #include <string_view>
-#include <type_traits>
 #include <vector>
 
 #include <sys/types.h>
 
+#include "engine/store/rows.h"
 #include "engine/study/run_spec.h"
 #include "sim/quantities.h"
-
-struct sqlite3;
-struct sqlite3_stmt;
 
 namespace shearstudy {
 
@@ -34,138 +33,7 @@ class StoreError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// ---------------------------------------------------------------------------------------------------------
-// SQLite layer
-
-class Statement;
-
-// How a connection opens its file.
-enum class OpenMode {
-  // Read-write, the file created if missing; WAL journal (readers such as the sqlite3 shell never block the
-  // writer, nor it them). An empty file stays empty, in rollback mode, until the store that creates it has
-  // committed its schema and calls use_wal(): a creation that fails leaves at most an empty file.
-  read_write,
-  // SQLITE_OPEN_READONLY: never creates, writes or converts the file. SQLite makes the -wal and -shm files of a
-  // WAL database even for a reader; those it made and no one else uses are removed at close. A file this
-  // process cannot write, with no -wal beside it (no writer is at work), is read as immutable.
-  read_only,
-};
-
-// One connection. Opening sets what every connection of shearstudy needs: foreign keys enforced, the journal
-// as OpenMode says, and a busy timeout, so that a write that meets another process's write lock waits for it
-// instead of failing at once. The path is a file name, never a URI.
-class Database {
- public:
-  Database(const std::string& path, std::chrono::milliseconds busy_timeout, OpenMode mode = OpenMode::read_write);
-  ~Database();
-  Database(Database&& other) noexcept;
-  Database& operator=(Database&& other) noexcept;
-  Database(const Database&) = delete;
-  Database& operator=(const Database&) = delete;
-
-  // Runs one or more statements that return nothing of interest.
-  void exec(const std::string& sql);
-  Statement prepare(std::string_view sql);
-  // Switches the journal to WAL (see OpenMode::read_write); a no-op on a database already in WAL mode.
-  void use_wal();
-
-  std::int64_t last_insert_rowid() const;
-  std::int64_t changes() const;  // rows changed by the last insert, update or delete
-  const std::string& path() const { return path_; }
-  sqlite3* handle() { return db_; }
-  bool read_only() const { return mode_ == OpenMode::read_only; }
-
-  // Throws StoreError naming the file, with SQLite's message for the last error and `context`.
-  [[noreturn]] void fail(std::string_view context) const;
-
- private:
-  void close();
-
-  std::string path_;
-  sqlite3* db_ = nullptr;
-  OpenMode mode_ = OpenMode::read_write;
-  bool had_wal_ = true;  // read_only: whether the -wal and -shm files were there before this connection
-  bool had_shm_ = true;
-};
-
-// One prepared statement. Parameters are bound in order with chained bind() calls:
-//   db.prepare("insert into t (a, b) values (?, ?)").bind(1).bind("x").run();
-// Doubles that are NaN are stored as NULL (SQLite has no NaN); column_double() reads NULL back as NaN.
-class Statement {
- public:
-  Statement(Database& db, std::string_view sql);
-  ~Statement();
-  Statement(Statement&& other) noexcept;
-  Statement& operator=(Statement&&) = delete;
-  Statement(const Statement&) = delete;
-  Statement& operator=(const Statement&) = delete;
-
-  template <typename T>
-    requires std::is_integral_v<T>
-  Statement& bind(T value) {
-    return bind_int64(static_cast<std::int64_t>(value));
-  }
-  Statement& bind(double value);
-  Statement& bind(std::string_view text);
-  Statement& bind(const char* text) { return bind(std::string_view(text)); }
-  Statement& bind(std::span<const std::byte> blob);
-  Statement& bind(std::nullptr_t);
-  template <typename T>
-  Statement& bind(const std::optional<T>& value) {
-    return value ? bind(*value) : bind(nullptr);
-  }
-
-  // Advances to the next row: true if there is one, false when the statement is done.
-  bool step();
-  // Steps to the end: for statements that return no rows.
-  void run();
-  // Makes the statement reusable: resets it and clears the bindings.
-  Statement& reset();
-
-  int column_count() const;
-  std::string column_name(int i) const;
-  bool column_is_null(int i) const;
-  std::int64_t column_int64(int i) const;
-  double column_double(int i) const;  // NaN for NULL
-  std::string column_text(int i) const;
-  std::vector<std::byte> column_blob(int i) const;
-
- private:
-  Statement& bind_int64(std::int64_t value);
-  int next_index();
-
-  Database* db_;
-  sqlite3_stmt* stmt_ = nullptr;
-  int bound_ = 0;
-};
-
-// BEGIN IMMEDIATE at construction: the write lock is taken up front, so the busy timeout covers the wait for
-// it and a transaction never fails halfway on a lock upgrade. Rolls back in the destructor unless committed.
-class Transaction {
- public:
-  explicit Transaction(Database& db);
-  ~Transaction();
-  Transaction(const Transaction&) = delete;
-  Transaction& operator=(const Transaction&) = delete;
-  void commit();
-
- private:
-  Database& db_;
-  bool active_ = true;
-};
-
-// ---------------------------------------------------------------------------------------------------------
-// The results store
-
-// The run statuses: the CHECK constraint of runs.status in schemas/results.sql.
-namespace run_status {
-inline constexpr std::string_view pending = "pending";
-inline constexpr std::string_view running = "running";
-inline constexpr std::string_view interrupted = "interrupted";
-inline constexpr std::string_view done = "done";
-inline constexpr std::string_view not_converged = "not_converged";
-inline constexpr std::string_view failed = "failed";
-}  // namespace run_status
+class Database;  // engine/store/sqlite.h
 
 // Steady-state statistics of one quantity of one run.
 struct QuantityResult {
@@ -230,7 +98,7 @@ struct StoreOptions {
   std::chrono::milliseconds busy_timeout{std::chrono::minutes(10)};
   // For the commands that only read (status, analyze, refine's analysis): the store must exist, be a results
   // store of the current schema, and is opened with OpenMode::read_only. Nothing is created, migrated or
-  // written; a command that records a result asks for recorder().
+  // written; a command that records its result does so with record_analysis().
   bool read_only = false;
 };
 
@@ -291,25 +159,41 @@ class ResultsStore {
   // For `shearstudy status`: every study with its run counts by status and its failures with reasons.
   std::vector<StudyStatus> study_status();
 
-  const std::string& path() const { return db_.path(); }
-  // For analysis code that reads the views with its own SQL. Not locked: do not share with a writer thread.
-  Database& database() { return db_; }
-  // A connection that writes, for a command that reads a store and records its result (analyze): db_ itself, or
-  // on a read-only store a second connection to the same file, opened at the first call. Throws StoreError
-  // when the file cannot be written.
-  Database& recorder();
+  // The reads of the analyses (analyze, refine). `study`: the study of that name only; otherwise every study.
+  // Every registered study, by id.
+  std::vector<StudyRow> studies(const std::optional<std::string>& study = std::nullopt);
+  // The finished runs (done or not_converged) of the summary view, by study id and run id.
+  std::vector<RunSummary> finished_runs(const std::optional<std::string>& study = std::nullopt);
+  // What each finished run cost (N, steps, strain, wall times), with its point.
+  std::vector<RunCost> finished_run_costs(const std::optional<std::string>& study = std::nullopt);
+  // Every run that has an energy_balance (finished runs), by study id and run id.
+  std::vector<RunEnergyBalance> energy_balances(const std::optional<std::string>& study = std::nullopt);
+
+  // One row of the analyses table (kind: transition, sensitivity, balance or accuracy; a NaN C_t is NULL), in its
+  // own transaction. A read-only store writes it through a second connection to the same file, opened at the
+  // first call; StoreError when the file cannot be written, for the command to warn and go on.
+  void record_analysis(std::string_view kind, std::int64_t study_id, std::optional<std::string_view> quantity,
+                       double C_t, double C_t_err, const std::string& result_json);
+
+  const std::string& path() const;
 
   // Empty while the file this store opened is still the one at its path; otherwise says that it was deleted
   // or replaced (what was written since went to a file no one can open) for the command to report.
   std::string lost_file_problem() const;
 
+  ~ResultsStore();
+  ResultsStore(const ResultsStore&) = delete;
+  ResultsStore& operator=(const ResultsStore&) = delete;
+
  private:
   void apply_schema();
+  // The connection that writes the analyses row: db_ itself, or on a read-only store recorder_.
+  Database& recorder();
 
   bool created_ = false;  // set by the open, before db_ is made: this open made the file
-  Database db_;
+  std::unique_ptr<Database> db_;
   std::chrono::milliseconds busy_timeout_;
-  std::optional<Database> recorder_;  // declared after db_: closed before it
+  std::unique_ptr<Database> recorder_;  // declared after db_: closed before it
   dev_t device_ = 0;
   ino_t inode_ = 0;
   std::mutex mutex_;

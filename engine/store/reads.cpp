@@ -1,0 +1,165 @@
+// What the analyses read from the results store, as typed rows (engine/store/rows.h): the studies, the finished
+// runs of the summary view with their point and every quantity, what each run cost, the energy balance of every
+// finished run; and the analyses row an analysis writes back.
+#include "engine/store/store.h"
+
+#include <fmt/format.h>
+
+#include "engine/store/sqlite.h"
+#include "engine/study/parameters.h"
+
+#ifndef SHEARSTUDY_VERSION
+#define SHEARSTUDY_VERSION "unknown"
+#endif
+
+namespace shearstudy {
+
+namespace {
+
+// One point column of the runs table and the summary views (a box has three), in the parameter table's order:
+// the columns of a grid point.
+struct PointColumn {
+  std::string name;
+  const RunParameter* parameter;
+  std::size_t side;
+};
+
+const std::vector<PointColumn>& point_columns() {
+  static const std::vector<PointColumn> columns = [] {
+    std::vector<PointColumn> out;
+    for (const RunParameter& p : run_parameters()) {
+      if (!p.is_point()) continue;
+      const std::vector<std::string> names = parameter_columns(p);
+      for (std::size_t side = 0; side < names.size(); ++side) out.push_back({names[side], &p, side});
+    }
+    return out;
+  }();
+  return columns;
+}
+
+// The point columns of a statement's row from column `first` on, into a RunSpec otherwise at its defaults.
+RunSpec point_of(const Statement& statement, int first) {
+  RunSpec params;
+  for (std::size_t c = 0; c < point_columns().size(); ++c) {
+    const PointColumn& column = point_columns()[c];
+    set_parameter_value(params, *column.parameter, statement.column_double(first + static_cast<int>(c)), column.side);
+  }
+  return params;
+}
+
+std::string point_column_list() {
+  std::string list;
+  for (const PointColumn& c : point_columns()) list += fmt::format(", {}", c.name);
+  return list;
+}
+
+}  // namespace
+
+std::vector<StudyRow> ResultsStore::studies(const std::optional<std::string>& study) {
+  std::lock_guard lock(mutex_);
+  Statement rows = db_->prepare(std::string("select id, name, spec, base from studies") +
+                                (study ? " where name = ?" : "") + " order by id");
+  if (study) rows.bind(*study);
+  std::vector<StudyRow> out;
+  while (rows.step())
+    out.push_back({rows.column_int64(0), rows.column_text(1), rows.column_text(2), rows.column_text(3)});
+  return out;
+}
+
+std::vector<RunSummary> ResultsStore::finished_runs(const std::optional<std::string>& study) {
+  std::string sql = "select study_id, study, status" + point_column_list();
+  for (const QuantityInfo& q : kQuantities) sql += fmt::format(", {0}, {0}_err", q.name);
+  sql += " from summary where status in ('done', 'not_converged')";
+  if (study) sql += " and study = ?";
+  sql += " order by study_id, run_id";
+  std::lock_guard lock(mutex_);
+  Statement statement = db_->prepare(sql);
+  if (study) statement.bind(*study);
+  const int first_quantity = 3 + static_cast<int>(point_columns().size());
+  std::vector<RunSummary> out;
+  while (statement.step()) {
+    RunSummary run;
+    run.study_id = statement.column_int64(0);
+    run.study = statement.column_text(1);
+    run.status = statement.column_text(2);
+    run.params = point_of(statement, 3);
+    for (std::size_t q = 0; q < kQuantityCount; ++q) {
+      run.mean[q] = statement.column_double(first_quantity + 2 * static_cast<int>(q));
+      run.err[q] = statement.column_double(first_quantity + 2 * static_cast<int>(q) + 1);
+    }
+    out.push_back(std::move(run));
+  }
+  return out;
+}
+
+std::vector<RunCost> ResultsStore::finished_run_costs(const std::optional<std::string>& study) {
+  std::string sql = "select study_id" + point_column_list();
+  sql += ", N, steps, total_strain, wall_packing_s, wall_shearing_s from summary "
+         "where status in ('done', 'not_converged')";
+  if (study) sql += " and study = ?";
+  std::lock_guard lock(mutex_);
+  Statement statement = db_->prepare(sql);
+  if (study) statement.bind(*study);
+  const int first_cost = 1 + static_cast<int>(point_columns().size());
+  std::vector<RunCost> out;
+  while (statement.step()) {
+    RunCost cost;
+    cost.study_id = statement.column_int64(0);
+    cost.params = point_of(statement, 1);
+    cost.particle_count = statement.column_double(first_cost);
+    cost.steps = statement.column_double(first_cost + 1);
+    cost.total_strain = statement.column_double(first_cost + 2);
+    cost.wall_packing_s = statement.column_double(first_cost + 3);
+    cost.wall_shearing_s = statement.column_double(first_cost + 4);
+    out.push_back(std::move(cost));
+  }
+  return out;
+}
+
+std::vector<RunEnergyBalance> ResultsStore::energy_balances(const std::optional<std::string>& study) {
+  std::string sql =
+      "select r.id, r.study_id, s.name, r.status, r.C, r.kstar, r.restitution, r.mu, r.replica, r.energy_balance, "
+      "r.energy_balance_err from runs r join studies s on s.id = r.study_id where r.energy_balance is not null";
+  if (study) sql += " and s.name = ?";
+  sql += " order by r.study_id, r.id";
+  std::lock_guard lock(mutex_);
+  Statement statement = db_->prepare(sql);
+  if (study) statement.bind(*study);
+  std::vector<RunEnergyBalance> out;
+  while (statement.step()) {
+    RunEnergyBalance b;
+    b.run_id = statement.column_int64(0);
+    b.study_id = statement.column_int64(1);
+    b.study = statement.column_text(2);
+    b.status = statement.column_text(3);
+    b.C = statement.column_double(4);
+    b.kstar = statement.column_double(5);
+    b.restitution = statement.column_double(6);
+    b.mu = statement.column_double(7);
+    b.replica = static_cast<int>(statement.column_int64(8));
+    b.balance = statement.column_double(9);
+    b.err = statement.column_double(10);
+    out.push_back(std::move(b));
+  }
+  return out;
+}
+
+void ResultsStore::record_analysis(std::string_view kind, std::int64_t study_id,
+                                   std::optional<std::string_view> quantity, double C_t, double C_t_err,
+                                   const std::string& result_json) {
+  std::lock_guard lock(mutex_);
+  Database& db = recorder();
+  Transaction transaction(db);
+  Statement insert = db.prepare(
+      "insert into analyses (kind, study_id, quantity, C_t, C_t_err, result, code_version) "
+      "values (?, ?, ?, ?, ?, ?, ?)");
+  insert.bind(kind).bind(study_id);
+  if (quantity)
+    insert.bind(*quantity);
+  else
+    insert.bind(nullptr);
+  insert.bind(C_t).bind(C_t_err).bind(result_json).bind(SHEARSTUDY_VERSION).run();
+  transaction.commit();
+}
+
+}  // namespace shearstudy
