@@ -19,6 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/cli/analyze_commands.h"
 #include "engine/store/store.h"
 #include "engine/study/study.h"
 #include "study_fixtures.h"

@@ -1,4 +1,4 @@
-// Tests of `shearstudy refine` (engine/analysis/refine.h): where it proposes new C values, and whole refinements on a
+// Tests of `shearstudy refine` (engine/analysis/refine.h, engine/cli/refine_command.h): where it proposes new C values, and whole refinements on a
 // stand-in simulation whose curves cross at a known C_t, through the real study runner and results store.
 #include "engine/analysis/refine.h"
 
@@ -15,6 +15,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/cli/refine_command.h"
 #include "engine/store/store.h"
 #include "engine/study/study.h"
 

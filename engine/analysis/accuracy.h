@@ -1,13 +1,12 @@
 // What accuracy costs: for every physical state of a study, how far the results of each numerical setting (n_dt,
 // box, target error, ...) lie from those of the most accurate setting tested, against what the setting cost
 // (particle-steps and wall time), and the cheapest setting shown to be within a tolerance. The core works on plain
-// points and is tested on synthetic data; `shearstudy analyze accuracy` reads the store's rows, prints, records and
-// recommends.
+// points and is tested on synthetic data; `shearstudy analyze accuracy` (engine/cli/analyze_commands.h) prints,
+// records and recommends.
 #pragma once
 
 #include <array>
 #include <cstddef>
-#include <iosfwd>
 #include <optional>
 #include <span>
 #include <string>
@@ -37,6 +36,8 @@ struct NumericalSetting {
   bool nested = false;
 };
 const std::vector<NumericalSetting>& numerical_settings();
+// Whether a point parameter (by its point_parameters() name) is one of the numerical settings.
+bool is_numerical_setting(std::string_view name);
 
 // The quantities an accuracy is judged by: the elastic energy, both stresses and the dissipation rate.
 inline constexpr std::array kAccuracyQuantities = {Quantity::P, Quantity::sigma_xy, Quantity::sigma_yy,
@@ -149,12 +150,5 @@ struct SettingRecommendation {
 };
 std::vector<SettingRecommendation> recommend_settings(std::span<const AccuracyFamily> families,
                                                       std::span<const double> tolerances = kAccuracyTolerances);
-
-// `shearstudy analyze accuracy --db X [--study NAME] [--json]`: per study and state the tables and
-// recommendations above (or one JSON document, which tools/accuracy_plot.py turns into a figure), and one row per
-// study in `analyses` with kind 'accuracy' when the database's analyses table accepts that kind (a warning on
-// stderr otherwise). Exit status: 0 done, 1 a database or study that cannot be read. The database must exist.
-int analyze_accuracy_command(const AnalyzeOptions& options);
-int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace shearstudy

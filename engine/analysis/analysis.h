@@ -2,13 +2,13 @@
 // transition C_t), the regime exponents d ln y / d ln K* per C, the sensitivity of the flow to each parameter
 // around the reference state, and the energy balance of every run. The numerical core (crossings, fits,
 // trends, shares) works on plain arrays and is tested on synthetic data; grid points are combined from the rows
-// the results store reads out (engine/store/rows.h).
+// the results store reads out (engine/store/rows.h). The `analyze` commands that print and record these are in
+// engine/cli/analyze_commands.h.
 #pragma once
 
 #include <array>
 #include <cstddef>
 #include <cstdint>
-#include <iosfwd>
 #include <limits>
 #include <optional>
 #include <span>
@@ -23,6 +23,14 @@
 namespace shearstudy {
 
 inline constexpr double kAnalysisNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Grid values of one study come from the same JSON numbers and compare exactly; the tolerance (1e-9 relative) only
+// absorbs values that went through arithmetic (e.g. a grid written as 0.1 * i by a script).
+bool same_value(double a, double b);
+// Equal in length and, value by value, under same_value.
+bool same_values(const std::vector<double>& a, const std::vector<double>& b);
+// The sample standard deviation (n - 1 in the denominator); NaN for fewer than two values.
+double sample_stddev(std::span<const double> v);
 
 // ---------------------------------------------------------------------------------------------------------
 // Crossings of curves y_k(C), one curve per K*.
@@ -243,6 +251,8 @@ struct PointParameter {
   const RunParameter* parameter = nullptr;
 };
 const std::vector<PointParameter>& point_parameters();
+// The point parameter of that name; std::logic_error if there is none (for code that names one it knows).
+const PointParameter& point_parameter(std::string_view name);
 // The values of a parameter's columns for a point (one value; three for box).
 std::vector<double> parameter_values(const RunSpec& point, const PointParameter& parameter);
 
@@ -353,27 +363,5 @@ struct RunBalance {
 };
 // The balance check of every given run (ResultsStore::energy_balances), in their order.
 std::vector<RunBalance> run_balances(std::span<const RunEnergyBalance> runs);
-
-// ---------------------------------------------------------------------------------------------------------
-// The commands behind `shearstudy analyze transition|sensitivity|balance`. Each prints a table (or one JSON
-// document with --json) and writes one row per analysed study into `analyses` (a warning on stderr when the
-// store cannot take it, e.g. a read-only file). The store is opened read-only: it must exist, and is never
-// created, migrated or converted. Exit status (docs/exit-status.md): 0 done (flagged runs included); 1 a
-// store failure mid-work; 2 bad input, nothing analysed: no store, not a results store, damaged, an unknown
-// study or quantity, a quantity the study never measured.
-struct AnalyzeOptions {
-  std::string db_path;
-  std::optional<std::string> study;
-  std::string quantity = "P";
-  bool json = false;
-};
-
-int analyze_transition_command(const AnalyzeOptions& options);
-int analyze_sensitivity_command(const AnalyzeOptions& options);
-int analyze_balance_command(const AnalyzeOptions& options);
-// The same, writing to the given streams (for tests).
-int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
-int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
-int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace shearstudy

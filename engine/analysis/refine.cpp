@@ -1,40 +1,19 @@
-// `shearstudy refine`: rounds of (analyse the transition, propose new C values, grow the study by a grid of
-// them, run it with the ordinary study runner). The study grows as a study file does when a user adds a grid:
-// same name and base settings, so the new points are ordinary runs of it and `shearstudy run` of the grown
-// study file (written before each round) reproduces the whole study.
+// Where `shearstudy refine` adds grid points: the midpoints of the intervals that hold C_t's model error and of
+// those where the sigma_xy regime changes, alternating, from the transition analysis of one family. The command
+// that grows the study by them and runs it is engine/cli/refine_command.cpp.
 #include "engine/analysis/refine.h"
 
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
-#include <cstdlib>
-#include <cstring>
 #include <cmath>
-#include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <map>
 #include <set>
+#include <utility>
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
-
-#include "engine/store/store.h"
-#include "engine/study/study.h"
-#include "engine/store/writer_lock.h"
 
 namespace shearstudy {
 
 namespace {
-
-using nlohmann::json;
-
-constexpr int kExitMet = 0;
-constexpr int kExitNotMet = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitInterrupted = 130;
 
 // New C values are rounded to this, so that a grown study file reads 0.59, 0.585, 0.5875.
 constexpr double kRounding = 1e-4;
@@ -104,144 +83,6 @@ std::vector<Candidate> regime_candidates(const TransitionFamily& family, double 
   return out;
 }
 
-// The study's stored file, its replica count, and the grid keys of one of the family's runs.
-struct StudyFile {
-  std::int64_t id = 0;
-  json spec;
-  int replicas = 1;
-};
-
-std::optional<StudyFile> stored_study(ResultsStore& store, const std::string& name) {
-  const std::vector<StudyRow> rows = store.studies(name);
-  if (rows.empty()) return std::nullopt;
-  StudyFile out;
-  out.id = rows.front().id;
-  out.spec = json::parse(rows.front().spec);
-  out.replicas = out.spec.value("replicas", 1);
-  return out;
-}
-
-// Whether a run belongs to the family: equal in every point parameter but C and K*.
-bool in_family(const RunSpec& run, const RunSpec& fixed) {
-  for (const PointParameter& p : point_parameters()) {
-    if (p.name == "C" || p.name == "kstar") continue;
-    const auto a = parameter_values(run, p), b = parameter_values(fixed, p);
-    for (std::size_t i = 0; i < a.size(); ++i)
-      if (!(a[i] == b[i] || std::abs(a[i] - b[i]) <= 1e-9 * std::max(std::abs(a[i]), std::abs(b[i])))) return false;
-  }
-  return true;
-}
-
-// A grid holding the new C values at every K* of the family, every other grid key at the family's value (taken
-// from one of its runs, so that a family of an e or mu scan is grown in its own e or mu).
-std::optional<json> refinement_grid(ResultsStore& store, std::int64_t study_id, const TransitionFamily& family,
-                                    const std::vector<double>& Cs) {
-  for (const ResultsStore::RunRow& run : store.runs_of_study(study_id)) {
-    const RunSpec spec = run_spec_from_json(json::parse(run.spec_json));
-    if (!in_family(spec, family.fixed)) continue;
-    const json keys = run_spec_to_json(spec);
-    json grid = json::object();
-    for (const std::string& key : study_grid_keys())
-      if (keys.contains(key)) grid[key] = json::array({keys[key]});
-    grid["C"] = Cs;
-    grid["kstar"] = family.kstars;
-    return grid;
-  }
-  return std::nullopt;
-}
-
-std::string default_study_out(const RefineOptions& options) {
-  std::filesystem::path db(options.db_path);
-  return (db.parent_path() / fmt::format("{}.{}.refined.json", db.stem().string(), options.study)).string();
-}
-
-bool same_file(const struct stat& a, const std::string& path) {
-  struct stat b {};
-  return ::stat(path.c_str(), &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino;
-}
-
-// Why refine may not write the grown study file at `path`, or "" if it may. refine never writes over a file
-// it did not write: an existing file is replaced only if it holds exactly the study's stored definition (what
-// refine wrote in an earlier round or run, or the study file last run), so that nothing is lost that the
-// database does not hold; never the database, its journal or its lock, never through a symbolic link.
-std::string study_out_problem(const std::string& path, const std::string& db_path, const json& stored_spec) {
-  namespace fs = std::filesystem;
-  if (path.empty()) return "--study-out is empty: name the file to write the grown study to";
-  std::vector<std::string> own_files;
-  for (const char* suffix : {"", "-wal", "-shm", "-journal"}) own_files.push_back(db_path + suffix);
-  try {
-    own_files.push_back(writer_lock_path(db_path));
-  } catch (const StoreError&) {
-  }
-  struct stat info {};
-  if (::lstat(path.c_str(), &info) == 0) {
-    if (S_ISLNK(info.st_mode))
-      return fmt::format("--study-out '{}' is a symbolic link: refine writes its study file only to a plain path",
-                         path);
-    if (S_ISDIR(info.st_mode)) return fmt::format("--study-out '{}' is a directory: name a file", path);
-    if (!S_ISREG(info.st_mode)) return fmt::format("--study-out '{}' is not a regular file", path);
-    for (const std::string& own : own_files)
-      if (same_file(info, own))
-        return fmt::format("--study-out '{}' is the results database '{}' or its journal or lock: name another file",
-                           path, db_path);
-    const StudyParseResult existing = load_study_file(path);
-    if (!existing.study || existing.study->spec != stored_spec)
-      return fmt::format("--study-out '{}' exists and is not the stored definition of study \"{}\": refine replaces "
-                         "only a study file that holds what the database holds; move it away or choose another "
-                         "--study-out",
-                         path, stored_spec.value("name", ""));
-    return {};
-  }
-  if (errno != ENOENT) return fmt::format("--study-out '{}': {}", path, std::strerror(errno));
-  // A name that does not exist yet may still be one the database's journal or lock takes later.
-  std::error_code ec;
-  const fs::path target = fs::weakly_canonical(fs::absolute(path), ec);
-  for (const std::string& own : own_files)
-    if (!ec && target == fs::weakly_canonical(fs::absolute(own), ec))
-      return fmt::format("--study-out '{}' is a name the results database '{}' uses for its journal or lock: name "
-                         "another file",
-                         path, db_path);
-  const fs::path directory = fs::path(path).parent_path().empty() ? fs::path(".") : fs::path(path).parent_path();
-  if (!fs::is_directory(directory, ec))
-    return fmt::format("--study-out '{}': directory '{}' does not exist", path, directory.string());
-  return {};
-}
-
-// Writes the file through a temporary of its own (O_EXCL, in the same directory) renamed into place, so that a
-// reader never sees half a file and a failure leaves nothing behind.
-void write_atomically(const std::string& path, const std::string& text) {
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  const fs::path directory = target.parent_path().empty() ? fs::path(".") : target.parent_path();
-  std::string temporary = (directory / fmt::format(".{}.XXXXXX", target.filename().string())).string();
-  const int fd = ::mkstemp(temporary.data());
-  if (fd < 0) throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(errno)));
-  bool ok = ::fchmod(fd, 0644) == 0;
-  for (std::size_t done = 0; ok && done < text.size();) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    ok = n > 0;
-    if (ok) done += static_cast<std::size_t>(n);
-  }
-  const int error = errno;
-  ok = ::close(fd) == 0 && ok;
-  if (ok && ::rename(temporary.c_str(), path.c_str()) == 0) return;
-  const int rename_error = ok ? errno : error;
-  ::unlink(temporary.c_str());
-  throw std::runtime_error(fmt::format("cannot write {}: {}", path, std::strerror(rename_error)));
-}
-
-std::string bad_option(const RefineOptions& o) {
-  if (!(o.target > 0.0) || !std::isfinite(o.target)) return fmt::format("--target must be a positive number, got {}", o.target);
-  if (o.budget_runs < 1) return fmt::format("--budget must be at least 1 run, got {}", o.budget_runs);
-  if (o.max_rounds < 1) return fmt::format("--max-rounds must be at least 1, got {}", o.max_rounds);
-  if (o.points_per_round < 1) return fmt::format("--points-per-round must be at least 1, got {}", o.points_per_round);
-  if (!(o.min_spacing > 0.0) || !std::isfinite(o.min_spacing))
-    return fmt::format("--min-spacing must be a positive number, got {}", o.min_spacing);
-  if (o.threads < 0) return fmt::format("--threads must be 0 (every core) or a positive number, got {}", o.threads);
-  return {};
-}
-
 }  // namespace
 
 std::vector<RefinePoint> propose_refinement(const TransitionFamily& family, const RefineOptions& options) {
@@ -257,147 +98,6 @@ std::vector<RefinePoint> propose_refinement(const TransitionFamily& family, cons
     if (taken.insert(c.C).second) out.push_back({c.C, c.reason});
   }
   return out;
-}
-
-int refine_command(const RefineOptions& options) { return refine_command(options, StudyRunHooks{}); }
-
-int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
-  if (const std::string message = bad_option(options); !message.empty()) {
-    fmt::print(stderr, "shearstudy refine: {}\n", message);
-    return kExitUsage;
-  }
-  const auto quantity = quantity_from_name(options.quantity);
-  if (!quantity) {
-    fmt::print(stderr, "shearstudy refine: unknown quantity \"{}\" for --quantity\n", options.quantity);
-    return kExitUsage;
-  }
-  const std::string study_out = options.study_out.value_or(default_study_out(options));
-  int budget = options.budget_runs;
-  bool failures = false;
-
-  for (int round = 1;; ++round) {
-    // Analyse what the database holds now. The store is closed again before the runner opens its own.
-    std::optional<TransitionFamily> family;
-    std::optional<StudyFile> study;
-    std::optional<json> grid;
-    std::vector<RefinePoint> points;
-    // Read-only: the analysis part of refine never creates, migrates or converts a file.
-    std::optional<ResultsStore> opened;
-    try {
-      opened.emplace(options.db_path, StoreOptions{.read_only = true});
-    } catch (const StoreError& e) {
-      fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return kExitUsage;
-    }
-    try {
-      ResultsStore& store = *opened;
-      study = stored_study(store, options.study);
-      if (!study) {
-        fmt::print(stderr, "shearstudy refine: no study \"{}\" in {}\n", options.study, options.db_path);
-        return kExitUsage;
-      }
-      if (const std::string problem = study_out_problem(study_out, options.db_path, study->spec); !problem.empty()) {
-        fmt::print(stderr, "shearstudy refine: {}\n", problem);
-        return kExitUsage;
-      }
-      const auto all = grid_points(store.finished_runs(options.study));
-      if (!all.empty() && std::all_of(all.begin(), all.end(), [&](const GridPoint& p) {
-            return std::isnan(p.mean[static_cast<std::size_t>(*quantity)]);
-          })) {
-        fmt::print(stderr, "shearstudy refine: study \"{}\" never measured {}: none of its finished runs has a value "
-                   "of it, so its curves have no crossing to refine toward\n",
-                   options.study, options.quantity);
-        return kExitUsage;
-      }
-      const auto families = analyze_transition(all, *quantity);
-      if (families.empty()) {
-        fmt::print(stderr, "shearstudy refine: study \"{}\" has no C x K* grid with two or more K* values\n",
-                   options.study);
-        return kExitUsage;
-      }
-      family = families.front();
-      const TransitionEstimate& t = family->transition;
-      if (!std::isfinite(t.C_t)) {
-        // New points need a C_t to close in on; runs toward "nan" would be spent on nothing.
-        fmt::print(stderr, "shearstudy refine: study \"{}\" has no C_t of {} to refine toward (no crossing of its "
-                   "K* curves is reproduced by enough resamples): widen its C range or lengthen its runs first\n",
-                   options.study, options.quantity);
-        return round == 1 ? kExitUsage : kExitNotMet;
-      }
-      if (!options.quiet || round == 1)
-        fmt::print("refine \"{}\" round {}: {} points over C = {:g} .. {:g}; C_t = {:.4f} +- {:.2g} (statistical "
-                   "{:.2g}, model {:.2g}, Birge ratio {:.3g}); target {:g}\n",
-                   options.study, round, family->points, family->Cs.front(), family->Cs.back(), t.C_t, t.C_t_err,
-                   t.C_t_err_statistical, t.C_t_err_model, t.birge, options.target);
-      if (t.used > 0 && t.C_t_err <= options.target) {
-        fmt::print("refine: target met: C_t = {:.4f} +- {:.2g} from {} crossings\n", t.C_t, t.C_t_err, t.used);
-        return failures ? kExitNotMet : kExitMet;
-      }
-      if (t.used > 0 && std::hypot(t.C_t_err_statistical, t.C_t_err_model) <= options.target) {
-        fmt::print("refine: target not met, and refining cannot meet it: the crossings scatter about C_t "
-                   "(spread {:.2g}, Birge ratio {:.3g}) more than their errors allow; they drift with K* or the "
-                   "runs' error bars are too small. C_t = {:.4f} +- {:.2g}\n",
-                   t.spread, t.birge, t.C_t, t.C_t_err);
-        return kExitNotMet;
-      }
-      if (round > options.max_rounds) {
-        fmt::print("refine: target not met after {} rounds: C_t = {:.4f} +- {:.2g}\n", options.max_rounds, t.C_t,
-                   t.C_t_err);
-        return kExitNotMet;
-      }
-      points = propose_refinement(*family, options);
-      const int runs_per_point = static_cast<int>(family->kstars.size()) * study->replicas;
-      const int affordable = budget / std::max(1, runs_per_point);
-      if (static_cast<int>(points.size()) > affordable) points.resize(static_cast<std::size_t>(affordable));
-      if (points.empty()) {
-        fmt::print("refine: target not met, {}: C_t = {:.4f} +- {:.2g}\n",
-                   affordable == 0 ? fmt::format("the budget is spent ({} runs left, a new C costs {})", budget,
-                                                 runs_per_point)
-                                   : fmt::format("no interval is left to refine at --min-spacing {:g}",
-                                                 options.min_spacing),
-                   t.C_t, t.C_t_err);
-        return kExitNotMet;
-      }
-      std::vector<double> Cs;
-      for (const RefinePoint& p : points) Cs.push_back(p.C);
-      std::sort(Cs.begin(), Cs.end());
-      grid = refinement_grid(store, study->id, *family, Cs);
-      if (!grid) {
-        fmt::print(stderr, "shearstudy refine: no run of study \"{}\" belongs to its C x K* family\n", options.study);
-        return kExitUsage;
-      }
-      budget -= static_cast<int>(points.size()) * runs_per_point;
-    } catch (const std::exception& e) {
-      fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return kExitNotMet;
-    }
-
-    for (const RefinePoint& p : points) fmt::print("  + C = {:g}: {}\n", p.C, p.reason);
-    json grown = study->spec;
-    grown["grids"].push_back(*grid);
-    try {
-      // Under the writer lock: a refine that another `run` would refuse writes no study file either.
-      WriterLock lock(options.db_path);
-      write_atomically(study_out, grown.dump(2) + "\n");
-    } catch (const std::exception& e) {
-      fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return round == 1 ? kExitUsage : kExitNotMet;
-    }
-    fmt::print("  running {} new runs (study file {})\n", static_cast<int>(points.size()) *
-                                                               static_cast<int>(family->kstars.size()) * study->replicas,
-               study_out);
-    std::fflush(stdout);
-    RunCommandOptions run;
-    run.study_path = study_out;
-    run.db_path = options.db_path;
-    run.threads = options.threads;
-    run.yes = true;
-    run.quiet = options.quiet;
-    const int status = run_study_command(run, hooks);
-    if (status == kExitInterrupted) return kExitInterrupted;
-    if (status == kExitUsage) return kExitUsage;
-    failures = failures || status != 0;
-  }
 }
 
 }  // namespace shearstudy

@@ -1,7 +1,8 @@
 // `shearstudy refine`: adds grid points in C to a study where the transition is least certain, runs them
 // through the ordinary study runner, and repeats until C_t's error is below a target or a budget is spent.
 // Where to add points is a pure function of the transition analysis (propose_refinement, tested on synthetic
-// families); the command grows the study by extra grids, so the new points are ordinary runs of that study.
+// families); the command (engine/cli/refine_command.h) grows the study by extra grids, so the new points are
+// ordinary runs of that study.
 #pragma once
 
 #include <optional>
@@ -9,7 +10,6 @@
 #include <vector>
 
 #include "engine/analysis/analysis.h"
-#include "engine/cli/commands.h"
 
 namespace shearstudy {
 
@@ -45,14 +45,5 @@ struct RefinePoint {
 // Each proposal is its interval's midpoint rounded to 1e-4; an interval too narrow to hold a point at least
 // min_spacing from both ends is skipped. The list is empty when nothing is left to refine.
 std::vector<RefinePoint> propose_refinement(const TransitionFamily& family, const RefineOptions& options);
-
-// Exit statuses (docs/exit-status.md): 0 the target was met; 1 work was done and did not meet it (budget or
-// rounds spent, nothing left to refine, the crossings disagreeing beyond what refinement can narrow, failed
-// runs, a store failure mid-work); 2 bad input, nothing run (no or unusable database, unknown study or quantity,
-// a quantity the study never measured, no C_t to refine toward, a study without a C x K* family, a --study-out
-// refine may not write, another writer at work, a bad option); 130 interrupted.
-int refine_command(const RefineOptions& options);
-// The same with the study runner's test hooks (a stand-in simulation).
-int refine_command(const RefineOptions& options, const StudyRunHooks& hooks);
 
 }  // namespace shearstudy

@@ -15,12 +15,11 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/analysis/accuracy.h"
-#include "engine/analysis/analysis.h"
-#include "engine/analysis/refine.h"
-#include "engine/run/run_simulation.h"
-#include "engine/cli/snapshot.h"
+#include "engine/cli/analyze_commands.h"
 #include "engine/cli/commands.h"
+#include "engine/cli/refine_command.h"
+#include "engine/cli/snapshot.h"
+#include "engine/run/run_simulation.h"
 #ifdef SHEARSTUDY_WITH_MPI
 #include "engine/run/mpi_transport.h"
 #endif

@@ -1,0 +1,308 @@
+// `shearstudy analyze accuracy`: the cost-accuracy analysis of engine/analysis/accuracy.h on the rows the results
+// store reads out, per study and state its tables of deviations, bounds and costs and the recommendations (or one
+// JSON document), recorded one row per study in the analyses table.
+#include <cmath>
+#include <iostream>
+#include <optional>
+#include <ostream>
+#include <utility>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/analysis/accuracy.h"
+#include "engine/cli/analyze_commands.h"
+#include "engine/store/store.h"
+#include "engine/study/run_spec.h"
+#include "engine/study/study_text.h"
+
+namespace shearstudy {
+
+namespace {
+
+using nlohmann::json;
+
+constexpr double kNaN = kAnalysisNaN;
+
+// NaN as JSON null (nlohmann would write null for NaN anyway; this keeps the intent visible).
+json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+std::string percent(double x, int decimals = 2) {
+  if (std::isnan(x)) return "-";
+  return fmt::format("{:.{}f}", 100.0 * x, decimals);
+}
+
+std::string tolerance_text(double tolerance) { return fmt::format("{:g}%", 100.0 * tolerance); }
+
+// "C = 0.6, K* = 1e4, e = 0.7, mu = 0.5" and every other physical parameter off its RunSpec default.
+std::string describe_state(const RunSpec& state) {
+  std::string out = fmt::format("C = {:g}, K* = {}, e = {:g}, mu = {:g}", state.scene.volume_fraction, compact_number(state.scene.kstar),
+                                state.scene.restitution, state.scene.friction);
+  const RunSpec defaults = RunSpec{};
+  for (const PointParameter& p : point_parameters()) {
+    if (is_numerical_setting(p.name) || p.name == "C" || p.name == "kstar" || p.name == "restitution" || p.name == "mu")
+      continue;
+    const auto v = parameter_values(state, p), d = parameter_values(defaults, p);
+    if (!same_values(v, d)) out += fmt::format(", {} = {:g}", p.name, v.front());
+  }
+  return out;
+}
+
+std::string setting_text(const RunSpec& point, const NumericalSetting& setting) {
+  const auto v = parameter_values(point, point_parameter(setting.name));
+  if (v.size() == 3 && !(v[0] == v[1] && v[1] == v[2])) return fmt::format("{:g}x{:g}x{:g}", v[0], v[1], v[2]);
+  return fmt::format("{:g}", v.front());
+}
+
+// The reference's numerical settings: n_dt, box and target_error always, the others when off their default.
+std::string describe_reference(const RunSpec& reference) {
+  const RunSpec defaults = RunSpec{};
+  std::string out;
+  for (const NumericalSetting& s : numerical_settings()) {
+    const PointParameter& p = point_parameter(s.name);
+    const bool always = s.name == "n_dt" || s.name == "box" || s.name == "target_error";
+    if (!always && same_values(parameter_values(reference, p), parameter_values(defaults, p))) continue;
+    out += fmt::format("{}{} = {}", out.empty() ? "" : ", ", s.name, setting_text(reference, s));
+  }
+  return out;
+}
+
+json state_json(const RunSpec& columns, bool numerical) {
+  json j = json::object();
+  for (const PointParameter& p : point_parameters()) {
+    if (is_numerical_setting(p.name) != numerical) continue;
+    const auto v = parameter_values(columns, p);
+    if (p.name == "n_dt")
+      j["n_dt"] = static_cast<std::int64_t>(v.front());
+    else if (v.size() == 1)
+      j[std::string(p.name)] = v.front();
+    else
+      j[std::string(p.name)] = v;
+  }
+  return j;
+}
+
+json series_json(const AccuracySeries& s, std::span<const AccuracyPoint> points) {
+  json rows = json::array();
+  for (const AccuracyRow& r : s.rows) {
+    json deviations = json::object();
+    for (std::size_t q = 0; q < kAccuracyQuantityCount; ++q) {
+      const Deviation& d = r.deviations[q];
+      deviations[std::string(quantity_name(kAccuracyQuantities[q]))] = {
+          {"mean", number(r.measured[q].value)}, {"err", number(r.measured[q].err)},
+          {"deviation", number(d.value)},        {"deviation_err", number(d.err)},
+          {"relative", number(d.relative)},      {"relative_err", number(d.relative_err)},
+          {"bound", number(d.bound)}};
+    }
+    const RunSpec& params = points[r.point].point.params;
+    rows.push_back({{"value", r.value},
+                    {"values", parameter_values(params, point_parameter(s.setting))},
+                    {"reference", r.reference},
+                    {"replicas", r.replicas},
+                    {"not_converged", r.not_converged},
+                    {"wall_s", number(r.cost.wall_s)},
+                    {"strain", number(r.cost.strain)},
+                    {"particle_steps", number(r.cost.particle_steps)},
+                    {"bound", number(r.bound)},
+                    {"quantities", deviations}});
+  }
+  json recommendations = json::array();
+  for (const AccuracyRecommendation& rec : s.recommendations)
+    recommendations.push_back({{"tolerance", rec.tolerance},
+                               {"value", rec.row ? json(s.rows[*rec.row].value) : json(nullptr)},
+                               {"wall_s", rec.row ? number(s.rows[*rec.row].cost.wall_s) : json(nullptr)},
+                               {"particle_steps",
+                                rec.row ? number(s.rows[*rec.row].cost.particle_steps) : json(nullptr)},
+                               {"cost_fraction", number(rec.cost_fraction)},
+                               {"wall_fraction", number(rec.wall_fraction)}});
+  return {{"setting", s.setting},
+          {"larger_is_more_accurate", s.larger_is_more_accurate},
+          {"reference_value", s.reference_value},
+          {"cost_exponent", number(s.cost_fit.exponent)},
+          {"cost_exponent_err", number(s.cost_fit.exponent_err)},
+          {"rows", rows},
+          {"recommendations", recommendations}};
+}
+
+void print_series(std::ostream& out, const AccuracySeries& s, std::span<const AccuracyPoint> points) {
+  const std::string fit = std::isfinite(s.cost_fit.exponent)
+                              ? fmt::format(" (particle-steps ~ {}^{})", s.setting,
+                                            std::isfinite(s.cost_fit.exponent_err)
+                                                ? fmt::format("({:.2f} +- {:.2f})", s.cost_fit.exponent,
+                                                              s.cost_fit.exponent_err)
+                                                : fmt::format("{:.2f}", s.cost_fit.exponent))
+                              : "";
+  out << fmt::format("\n  {}{}\n  {:>10} {:>5} {:>8} {:>9} {:>8} {:>9}", s.setting, fit, "value", "runs", "strain",
+                     "pt-steps", "work/ref", "wall s");
+  for (Quantity q : kAccuracyQuantities) out << fmt::format(" {:>16}", fmt::format("{} %", quantity_name(q)));
+  out << fmt::format(" {:>8}\n", "bound %");
+  const AccuracyRow& reference = s.rows.back();
+  const NumericalSetting* setting = nullptr;
+  for (const NumericalSetting& n : numerical_settings())
+    if (n.name == s.setting) setting = &n;
+  for (const AccuracyRow& r : s.rows) {
+    const std::string runs = fmt::format("{}{}", r.cost.runs, r.not_converged > 0 ? "*" : "");
+    const double fraction =
+        reference.cost.particle_steps > 0.0 ? r.cost.particle_steps / reference.cost.particle_steps : kNaN;
+    out << fmt::format("  {:>10} {:>5} {:>8} {:>9} {:>8} {:>9}", setting_text(points[r.point].point.params, *setting),
+                       runs, table_number(r.cost.strain, 4), table_number(r.cost.particle_steps, 2), table_number(fraction, 3),
+                       table_number(r.cost.wall_s, 4));
+    for (std::size_t q = 0; q < kAccuracyQuantityCount; ++q) {
+      // The reference row shows its own relative error bars: what every deviation is measured against.
+      const std::string cell =
+          r.reference ? fmt::format("ref +-{}", percent(r.measured[q].err / std::abs(r.measured[q].value)))
+                      : fmt::format("{}+-{}", percent(r.deviations[q].relative), percent(r.deviations[q].relative_err));
+      out << fmt::format(" {:>16}", cell);
+    }
+    out << fmt::format(" {:>8}\n", r.reference ? "" : percent(r.bound));
+  }
+  for (const AccuracyRecommendation& rec : s.recommendations) {
+    if (rec.row) {
+      const AccuracyRow& r = s.rows[*rec.row];
+      out << fmt::format("  within {}: {} = {} ({} of the reference's particle-steps; {} s, {} of its wall time)\n",
+                         tolerance_text(rec.tolerance), s.setting, setting_text(points[r.point].point.params, *setting),
+                         table_number(rec.cost_fraction, 2), table_number(r.cost.wall_s, 3), table_number(rec.wall_fraction, 2));
+      continue;
+    }
+    // Why not: the smallest bound any cheaper setting reached.
+    std::optional<std::size_t> at;
+    for (std::size_t i = 0; i + 1 < s.rows.size(); ++i)
+      if (std::isfinite(s.rows[i].bound) && (!at || s.rows[i].bound < s.rows[*at].bound)) at = i;
+    out << fmt::format("  within {}: no setting cheaper than the reference is shown within it",
+                       tolerance_text(rec.tolerance));
+    if (at)
+      out << fmt::format(" (smallest bound {}% at {} = {})", percent(s.rows[*at].bound),
+                         s.setting, setting_text(points[s.rows[*at].point].point.params, *setting));
+    out << "\n";
+  }
+}
+
+}  // namespace
+
+int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
+  std::optional<ResultsStore> opened;
+  try {
+    opened.emplace(options.db_path, StoreOptions{.read_only = true});
+  } catch (const StoreError& e) {
+    err << fmt::format("shearstudy analyze accuracy: {}\n", e.what());
+    return 2;
+  }
+  ResultsStore& store = *opened;
+  try {
+    const std::vector<StudyRow> studies = store.studies(options.study);
+    if (options.study && studies.empty()) {
+      std::string known;
+      for (const StudyRow& study : store.studies()) known += (known.empty() ? "" : ", ") + study.name;
+      err << fmt::format("shearstudy analyze accuracy: no study \"{}\" in {} (studies: {})\n", *options.study,
+                         options.db_path, known.empty() ? "none" : known);
+      return 2;
+    }
+
+    const auto all = accuracy_points(grid_points(store.finished_runs(options.study)),
+                                     store.finished_run_costs(options.study));
+    std::vector<double> tolerances(kAccuracyTolerances.begin(), kAccuracyTolerances.end());
+    std::vector<std::string> quantity_names;
+    for (Quantity q : kAccuracyQuantities) quantity_names.emplace_back(quantity_name(q));
+    json document{{"analysis", "accuracy"},
+                  {"quantities", quantity_names},
+                  {"sigmas", kAccuracySigmas},
+                  {"tolerances", tolerances},
+                  {"rule", "a setting is within tol when, for every quantity, |x - x_ref| / |x_ref| + sigmas * "
+                           "err / |x_ref| <= tol, and so is every more accurate setting tested, with err = sqrt(se^2 "
+                           "+ se_ref^2), or sqrt(|se^2 - se_ref^2|) for the settings that only change when a run "
+                           "stops (nested runs); the recommendation is the one with the fewest particle-steps"},
+                  {"studies", json::array()}};
+    bool warned = false;
+    for (const StudyRow& study : studies) {
+      std::vector<AccuracyPoint> points;
+      for (const AccuracyPoint& p : all)
+        if (p.point.study_id == study.id) points.push_back(p);
+      const auto families = analyze_accuracy(points, tolerances);
+      const auto recommendations = recommend_settings(families, tolerances);
+
+      json section{{"study", study.name}, {"study_id", study.id}, {"families", json::array()},
+                   {"recommendations", json::array()}};
+      std::size_t single = 0, without_reference = 0;
+      if (!options.json)
+        out << fmt::format("study \"{}\": deviations of {} from the most accurate setting of each state, against "
+                           "their cost\n"
+                           "  deviation = (x - x_ref) / |x_ref| +- sqrt(se^2 + se_ref^2) / |x_ref| in % (settings "
+                           "that only change when a run stops, whose runs share their samples: sqrt(|se^2 - "
+                           "se_ref^2|));\n  bound = the largest |deviation| + {:g} error bars; "
+                           "a setting is within a tolerance when its bound and that of every more accurate setting "
+                           "are; the cheapest such is recommended;\n"
+                           "  cost: strain, particle-steps (N x steps, load-free) and wall time (packing + shearing), "
+                           "each summed over the point's runs (replicas); runs marked * reached max_strain first\n",
+                           study.name, fmt::join(quantity_names, ", "), kAccuracySigmas);
+      for (const AccuracyFamily& f : families) {
+        json family{{"state", state_json(f.state, false)},
+                    {"points", f.points},
+                    {"reference", f.reference ? state_json(f.state, true) : json(nullptr)},
+                    {"series", json::array()}};
+        for (const AccuracySeries& s : f.series) family["series"].push_back(series_json(s, points));
+        section["families"].push_back(std::move(family));
+        if (!f.reference) {
+          ++without_reference;
+          continue;
+        }
+        if (f.series.empty()) {
+          ++single;
+          continue;
+        }
+        if (options.json) continue;
+        out << fmt::format("\n  state {}: {} points; most accurate: {}\n", describe_state(f.state), f.points,
+                           describe_reference(f.state));
+        for (const AccuracySeries& s : f.series) print_series(out, s, points);
+      }
+      for (const SettingRecommendation& r : recommendations)
+        section["recommendations"].push_back({{"setting", r.setting},
+                                              {"tolerance", r.tolerance},
+                                              {"value", r.value ? json(*r.value) : json(nullptr)},
+                                              {"families", r.families},
+                                              {"missing", r.missing}});
+      if (!options.json) {
+        if (single + without_reference > 0)
+          out << fmt::format("\n  {} state(s) with no numerical setting varied, {} without a point most accurate in "
+                             "every setting\n",
+                             single, without_reference);
+        if (!recommendations.empty()) {
+          out << "\n  for every state of the study (the most accurate of the states' recommendations):\n";
+          for (double tolerance : tolerances) {
+            std::string line;
+            for (const SettingRecommendation& r : recommendations) {
+              if (r.tolerance != tolerance) continue;
+              line += (line.empty() ? "" : "; ") +
+                      (r.value ? fmt::format("{} = {:g}", r.setting, *r.value)
+                               : fmt::format("{}: none shown ({} of {} states)", r.setting, r.missing, r.families));
+            }
+            out << fmt::format("  within {}: {}\n", tolerance_text(tolerance), line);
+          }
+        }
+        out << "\n";
+      }
+
+      json row = section;
+      row["analysis"] = "accuracy";
+      row["sigmas"] = kAccuracySigmas;
+      row["quantities"] = quantity_names;
+      try {
+        store.record_analysis("accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
+      } catch (const StoreError& e) {
+        if (!warned) err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({})\n", e.what());
+        warned = true;
+      }
+      document["studies"].push_back(std::move(section));
+    }
+    if (options.json) out << document.dump(2) << "\n";
+  } catch (const std::exception& e) {
+    err << fmt::format("shearstudy analyze accuracy: {}\n", e.what());
+    return 1;
+  }
+  return 0;
+}
+
+int analyze_accuracy_command(const AnalyzeOptions& options) {
+  return analyze_accuracy_command(options, std::cout, std::cerr);
+}
+
+}  // namespace shearstudy
