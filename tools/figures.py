@@ -74,7 +74,7 @@ def same_except(p, q, skip):
 
 
 class GridPoint:
-    """The finished runs of one point combined, as load_grid_points() in engine/analysis/analysis.cpp."""
+    """The finished runs of one point combined, as grid_points() in engine/analysis/analysis.cpp."""
 
     def __init__(self, params):
         self.params = params

@@ -114,6 +114,9 @@ class ResultsStore {
   // application_id existed (user_version 1-3, application_id 0) is recognised by its tables and migrated. A
   // refused file is left exactly as it was.
   explicit ResultsStore(const std::string& path, StoreOptions options = {});
+  ~ResultsStore();
+  ResultsStore(const ResultsStore&) = delete;
+  ResultsStore& operator=(const ResultsStore&) = delete;
 
   // Registers a study, or finds it again. A study of a stored name may grow (more grid points, more replicas):
   // `runs`, the study's runs now, must hold every run stored for it, and its base settings must equal the stored
@@ -159,8 +162,8 @@ class ResultsStore {
   // For `shearstudy status`: every study with its run counts by status and its failures with reasons.
   std::vector<StudyStatus> study_status();
 
-  // The reads of the analyses (analyze, refine). `study`: the study of that name only; otherwise every study.
-  // Every registered study, by id.
+  // The reads of the analyses (analyze, refine), each of the study named by `study`, or of every study.
+  // The registered studies, by id.
   std::vector<StudyRow> studies(const std::optional<std::string>& study = std::nullopt);
   // The finished runs (done or not_converged) of the summary view, by study id and run id.
   std::vector<RunSummary> finished_runs(const std::optional<std::string>& study = std::nullopt);
@@ -180,10 +183,6 @@ class ResultsStore {
   // Empty while the file this store opened is still the one at its path; otherwise says that it was deleted
   // or replaced (what was written since went to a file no one can open) for the command to report.
   std::string lost_file_problem() const;
-
-  ~ResultsStore();
-  ResultsStore(const ResultsStore&) = delete;
-  ResultsStore& operator=(const ResultsStore&) = delete;
 
  private:
   void apply_schema();
