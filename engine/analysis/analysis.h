@@ -1,9 +1,8 @@
 // Analysis of a results database: where the P*(C) curves of different K* cross (the quasi-solid-liquid
 // transition C_t), the regime exponents d ln y / d ln K* per C, the sensitivity of the flow to each parameter
-// around the reference state, and the energy balance of every run. The numerical core (crossings, fits,
-// trends, shares) works on plain arrays and is tested on synthetic data; grid points are combined from the rows
-// the results store reads out (engine/store/rows.h). The `analyze` commands that print and record these are in
-// engine/cli/analyze_commands.h.
+// around the reference state, and the energy balance of every run. Numerics only, tested on synthetic data, over
+// plain arrays and the rows the results store reads out (engine/store/rows.h); the `analyze` commands that print
+// and record them are engine/cli/analyze_commands.h.
 #pragma once
 
 #include <array>

@@ -1,9 +1,8 @@
 // The SQLite results store: studies, runs, per-quantity results, downsampled time series and checkpoints.
-// schemas/results.sql is the only definition of the database (compiled in); ResultsStore applies it at open,
-// writes the rows a study session makes and reads out typed rows for the analyses (engine/store/rows.h). Every
-// SQL statement of shearstudy is in engine/store/: its sources are store.cpp (opening, what a file must be,
-// schema and migrations), runs.cpp (the rows of a study session), reads.cpp (the analyses' reads and their
-// record) and sqlite.cpp (the RAII layer over the C API, engine/store/sqlite.h).
+// schemas/results.sql is the only definition of the database (compiled in); ResultsStore applies it at open
+// (store.cpp), writes the rows of a study session (runs.cpp) and reads out typed rows for the analyses
+// (reads.cpp, engine/store/rows.h). Every SQL statement of shearstudy is in engine/store/, over the RAII layer
+// of engine/store/sqlite.h.
 #pragma once
 
 #include <array>
