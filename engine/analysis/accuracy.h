@@ -1,13 +1,12 @@
 // What accuracy costs: for every physical state of a study, how far the results of each numerical setting (n_dt,
 // box, target error, ...) lie from those of the most accurate setting tested, against what the setting cost
 // (particle-steps and wall time), and the cheapest setting shown to be within a tolerance. The core works on plain
-// points and is tested on synthetic data; `shearstudy analyze accuracy` reads the summary view, prints, records and
-// recommends.
+// points and is tested on synthetic data; `shearstudy analyze accuracy` (engine/cli/analyze_commands.h) prints,
+// records and recommends.
 #pragma once
 
 #include <array>
 #include <cstddef>
-#include <iosfwd>
 #include <optional>
 #include <span>
 #include <string>
@@ -15,7 +14,7 @@
 #include <vector>
 
 #include "engine/analysis/analysis.h"
-#include "engine/store/store.h"
+#include "engine/store/rows.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
@@ -37,6 +36,8 @@ struct NumericalSetting {
   bool nested = false;
 };
 const std::vector<NumericalSetting>& numerical_settings();
+// Whether a point parameter (by its point_parameters() name) is one of the numerical settings.
+bool is_numerical_setting(std::string_view name);
 
 // The quantities an accuracy is judged by: the elastic energy, both stresses and the dissipation rate.
 inline constexpr std::array kAccuracyQuantities = {Quantity::P, Quantity::sigma_xy, Quantity::sigma_yy,
@@ -72,8 +73,9 @@ struct AccuracyPoint {
   PointCost cost;
 };
 
-// The grid points of one study, or of every study (load_grid_points' order), each with its cost.
-std::vector<AccuracyPoint> load_accuracy_points(Database& db, const std::optional<std::string>& study = std::nullopt);
+// The grid points (grid_points()), in their order, each with the summed cost of its finished runs among `costs`
+// (ResultsStore::finished_run_costs).
+std::vector<AccuracyPoint> accuracy_points(std::span<const GridPoint> points, std::span<const RunCost> costs);
 
 // The deviation of x from the reference, absolute and relative to |x_ref|, with the combined error bar
 // sqrt(se^2 + se_ref^2) (independent runs) or sqrt(|se^2 - se_ref^2|) (nested runs, either may be the shorter),
@@ -148,12 +150,5 @@ struct SettingRecommendation {
 };
 std::vector<SettingRecommendation> recommend_settings(std::span<const AccuracyFamily> families,
                                                       std::span<const double> tolerances = kAccuracyTolerances);
-
-// `shearstudy analyze accuracy --db X [--study NAME] [--json]`: per study and state the tables and
-// recommendations above (or one JSON document, which tools/accuracy_plot.py turns into a figure), and one row per
-// study in `analyses` with kind 'accuracy' when the database's analyses table accepts that kind (a warning on
-// stderr otherwise). Exit status: 0 done, 1 a database or study that cannot be read. The database must exist.
-int analyze_accuracy_command(const AnalyzeOptions& options);
-int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace shearstudy

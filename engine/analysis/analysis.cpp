@@ -1,31 +1,19 @@
-// Analysis of a results database: crossings of the K* curves with joint resampling, power-law fits for the
-// regime exponents, trends of the sensitivity scans, and the energy balance of every run; then the three
-// `shearstudy analyze` commands that read the summary view, print and record the results. The choices behind
+// The analyses over grid points: power-law fits for the regime exponents, regime labels, trends of the
+// sensitivity scans, shares and the energy balance; the point parameters; finished runs combined into grid points;
+// the transition families (their crossings are in crossings.cpp) and the sensitivity series. The choices behind
 // each number are documented in analysis.h.
 #include "engine/analysis/analysis.h"
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
-#include <iostream>
 #include <map>
-#include <memory>
-#include <numbers>
 #include <numeric>
-#include <ostream>
+#include <stdexcept>
 #include <utility>
 
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/study/run_spec.h"
 #include "engine/study/study.h"
-#include "engine/study/study_text.h"
-#include "sim/random.h"
-
-#ifndef SHEARSTUDY_VERSION
-#define SHEARSTUDY_VERSION "unknown"
-#endif
 
 namespace shearstudy {
 
@@ -36,9 +24,16 @@ using nlohmann::json;
 constexpr double kNaN = kAnalysisNaN;
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
-// Grid values of one study come from the same JSON numbers and compare exactly; the tolerance only absorbs
-// values that went through arithmetic (e.g. a grid written as 0.1 * i by a script).
+}  // namespace
+
 bool same_value(double a, double b) { return a == b || std::abs(a - b) <= 1e-9 * std::max(std::abs(a), std::abs(b)); }
+
+bool same_values(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (!same_value(a[i], b[i])) return false;
+  return true;
+}
 
 double sample_stddev(std::span<const double> v) {
   if (v.size() < 2) return kNaN;
@@ -46,277 +41,6 @@ double sample_stddev(std::span<const double> v) {
   double s = 0.0;
   for (double x : v) s += (x - m) * (x - m);
   return std::sqrt(s / static_cast<double>(v.size() - 1));
-}
-
-// Standard normal deviates by the Box-Muller transform on Random's portable uniforms, so that a seed gives
-// the same resamples with every standard library (std::normal_distribution does not promise that).
-class Gaussian {
- public:
-  explicit Gaussian(std::uint64_t seed) : random_(seed) {}
-  double operator()() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    const double u1 = 1.0 - random_.uniform();  // (0, 1]: the logarithm stays finite
-    const double u2 = random_.uniform();
-    const double r = std::sqrt(-2.0 * std::log(u1));
-    spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
-    has_spare_ = true;
-    return r * std::cos(2.0 * std::numbers::pi * u2);
-  }
-
- private:
-  Random random_;
-  double spare_ = 0.0;
-  bool has_spare_ = false;
-};
-
-}  // namespace
-
-// ---------------------------------------------------------------------------------------------------------
-// Crossings
-
-std::vector<ZeroCrossing> zero_crossings(std::span<const double> x, std::span<const double> d) {
-  std::vector<ZeroCrossing> out;
-  const std::size_t n = std::min(x.size(), d.size());
-  for (std::size_t i = 0; i + 1 < n; ++i) {
-    const bool up = d[i] >= 0.0, up_next = d[i + 1] >= 0.0;
-    if (up == up_next) continue;
-    out.push_back({i, x[i] + (x[i + 1] - x[i]) * d[i] / (d[i] - d[i + 1])});
-  }
-  return out;
-}
-
-namespace {
-
-// The root in [x0, x1] of the polynomial through (xs, ds) (Lagrange form), given that it changes sign there
-// (it equals the linear interpolant's end values d0, d1). Bisection: robust, and 60 halvings reach round-off.
-double polynomial_root(std::span<const double> xs, std::span<const double> ds, double x0, double x1) {
-  auto value = [&](double x) {
-    double sum = 0.0;
-    for (std::size_t i = 0; i < xs.size(); ++i) {
-      double term = ds[i];
-      for (std::size_t j = 0; j < xs.size(); ++j)
-        if (j != i) term *= (x - xs[j]) / (xs[i] - xs[j]);
-      sum += term;
-    }
-    return sum;
-  };
-  double lo = x0, hi = x1;
-  const bool lo_up = value(lo) >= 0.0;
-  for (int it = 0; it < 60; ++it) {
-    const double mid = 0.5 * (lo + hi);
-    if ((value(mid) >= 0.0) == lo_up) lo = mid;
-    else hi = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
-// The transformed difference of two values: ln a - ln b, or a - b.
-double difference(double a, double b, bool logarithmic) { return logarithmic ? std::log(a) - std::log(b) : a - b; }
-
-}  // namespace
-
-TransitionEstimate estimate_transition(std::span<const Curve> curves, const CrossingOptions& options) {
-  // Finite points of each curve in increasing x; curves in increasing label.
-  struct Clean {
-    std::size_t index;
-    double label;
-    std::vector<CurvePoint> points;
-  };
-  std::vector<Clean> clean;
-  for (std::size_t k = 0; k < curves.size(); ++k) {
-    Clean c{k, curves[k].label, {}};
-    for (const CurvePoint& p : curves[k].points)
-      if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.err)) c.points.push_back(p);
-    std::sort(c.points.begin(), c.points.end(), [](const CurvePoint& a, const CurvePoint& b) { return a.x < b.x; });
-    clean.push_back(std::move(c));
-  }
-  std::stable_sort(clean.begin(), clean.end(), [](const Clean& a, const Clean& b) { return a.label < b.label; });
-
-  // Each pair on its common grid: the positions of the common points in either curve.
-  struct Pair {
-    std::size_t a, b;  // into clean
-    std::vector<std::size_t> ia, ib;
-    std::vector<double> x;
-  };
-  std::vector<Pair> pairs;
-  for (std::size_t a = 0; a < clean.size(); ++a)
-    for (std::size_t b = a + 1; b < clean.size(); ++b) {
-      Pair p{a, b, {}, {}, {}};
-      const auto& pa = clean[a].points;
-      const auto& pb = clean[b].points;
-      for (std::size_t i = 0, j = 0; i < pa.size() && j < pb.size();) {
-        if (same_value(pa[i].x, pb[j].x)) {
-          p.ia.push_back(i);
-          p.ib.push_back(j);
-          p.x.push_back(pa[i].x);
-          ++i, ++j;
-        } else if (pa[i].x < pb[j].x) {
-          ++i;
-        } else {
-          ++j;
-        }
-      }
-      if (p.x.size() >= 2) pairs.push_back(std::move(p));
-    }
-
-  // Whether the pair may be interpolated in logarithms over common points [first, last].
-  auto positive = [&](const Pair& p, std::size_t first, std::size_t last) {
-    for (std::size_t i = first; i <= last; ++i)
-      if (!(clean[p.a].points[p.ia[i]].y > 0.0) || !(clean[p.b].points[p.ib[i]].y > 0.0)) return false;
-    return true;
-  };
-  auto differences = [&](const Pair& p, bool logarithmic) {
-    std::vector<double> d(p.x.size());
-    for (std::size_t i = 0; i < d.size(); ++i)
-      d[i] = difference(clean[p.a].points[p.ia[i]].y, clean[p.b].points[p.ib[i]].y, logarithmic);
-    return d;
-  };
-
-  TransitionEstimate out;
-  std::vector<std::size_t> crossing_pair;
-  for (std::size_t q = 0; q < pairs.size(); ++q) {
-    const Pair& p = pairs[q];
-    // Sign changes do not depend on the transform (ln a - ln b and a - b have the same sign for a, b > 0).
-    const std::vector<double> d_linear = differences(p, false);
-    for (const ZeroCrossing& z : zero_crossings(p.x, d_linear)) {
-      const std::size_t i = z.interval;
-      const bool logarithmic = options.interpolation != Interpolation::linear && positive(p, i, i + 1);
-      const std::vector<double> d = logarithmic ? differences(p, true) : d_linear;
-      Crossing c;
-      c.curve_a = clean[p.a].index;
-      c.curve_b = clean[p.b].index;
-      c.label_a = clean[p.a].label;
-      c.label_b = clean[p.b].label;
-      c.x_low = p.x[i];
-      c.x_high = p.x[i + 1];
-      c.interval = i;
-      c.logarithmic = logarithmic;
-      const std::array<double, 2> xi = {p.x[i], p.x[i + 1]};
-      const std::array<double, 2> di = {d[i], d[i + 1]};
-      c.x = zero_crossings(xi, di).front().x;
-
-      if (options.model_error) {
-        // The stencil i-1 .. i+2 within the common grid, kept to points where the transform is defined.
-        std::size_t first = i > 0 ? i - 1 : i, last = std::min(i + 2, p.x.size() - 1);
-        while (logarithmic && first < i && !positive(p, first, i)) ++first;
-        while (logarithmic && last > i + 1 && !positive(p, i + 1, last)) --last;
-        std::vector<double> alternatives;
-        auto polynomial = [&](std::size_t from, std::size_t to) {
-          const std::span<const double> xs(p.x.data() + from, to - from + 1);
-          const std::span<const double> ds(d.data() + from, to - from + 1);
-          alternatives.push_back(polynomial_root(xs, ds, p.x[i], p.x[i + 1]));
-        };
-        if (last - first + 1 == 4) polynomial(first, last);
-        if (first < i) polynomial(first, i + 1);
-        if (last > i + 1) polynomial(i, last);
-        if (alternatives.empty() && logarithmic && options.interpolation == Interpolation::automatic) {
-          const std::array<double, 2> dl = {d_linear[i], d_linear[i + 1]};
-          alternatives.push_back(zero_crossings(xi, dl).front().x);
-        }
-        if (alternatives.empty()) {
-          c.x_err_model = (c.x_high - c.x_low) / std::sqrt(12.0);
-        } else {
-          for (double alternative : alternatives) c.x_err_model = std::max(c.x_err_model, std::abs(alternative - c.x));
-        }
-      }
-      out.crossings.push_back(c);
-      crossing_pair.push_back(q);
-    }
-  }
-  if (out.crossings.empty()) return out;
-
-  // Joint resampling: one draw of every point of every curve per resample, shared by all pairs. A draw that
-  // leaves a logarithmic crossing's values non-positive is interpolated linearly in that resample.
-  const std::size_t n_resamples = static_cast<std::size_t>(std::max(options.resamples, 0));
-  const std::size_t n_crossings = out.crossings.size();
-  std::vector<double> resampled(n_resamples * n_crossings, kNaN);  // [resample][crossing]
-  Gaussian gaussian(options.seed);
-  std::vector<std::vector<double>> draw(clean.size());
-  for (std::size_t r = 0; r < n_resamples; ++r) {
-    for (std::size_t k = 0; k < clean.size(); ++k) {
-      draw[k].resize(clean[k].points.size());
-      for (std::size_t i = 0; i < draw[k].size(); ++i)
-        draw[k][i] = clean[k].points[i].y + clean[k].points[i].err * gaussian();
-    }
-    for (std::size_t c = 0; c < n_crossings; ++c) {
-      const Pair& p = pairs[crossing_pair[c]];
-      const std::size_t i = out.crossings[c].interval;
-      const std::array<double, 4> y = {draw[p.a][p.ia[i]], draw[p.b][p.ib[i]], draw[p.a][p.ia[i + 1]],
-                                       draw[p.b][p.ib[i + 1]]};
-      const bool logarithmic = out.crossings[c].logarithmic && std::all_of(y.begin(), y.end(), [](double v) {
-                                 return v > 0.0;
-                               });
-      const std::array<double, 2> x = {p.x[i], p.x[i + 1]};
-      const std::array<double, 2> d = {difference(y[0], y[1], logarithmic), difference(y[2], y[3], logarithmic)};
-      const auto z = zero_crossings(x, d);
-      if (!z.empty()) resampled[r * n_crossings + c] = z.front().x;
-    }
-  }
-
-  std::vector<std::size_t> used;
-  for (std::size_t c = 0; c < n_crossings; ++c) {
-    std::vector<double> found;
-    for (std::size_t r = 0; r < n_resamples; ++r)
-      if (!std::isnan(resampled[r * n_crossings + c])) found.push_back(resampled[r * n_crossings + c]);
-    Crossing& crossing = out.crossings[c];
-    crossing.probability = n_resamples ? static_cast<double>(found.size()) / static_cast<double>(n_resamples) : 0.0;
-    crossing.x_err_statistical = sample_stddev(found);
-    crossing.x_err = std::hypot(crossing.x_err_statistical, crossing.x_err_model);
-    crossing.used = crossing.probability >= options.min_probability && std::isfinite(crossing.x_err);
-    if (crossing.used) used.push_back(c);
-  }
-  out.used = used.size();
-  if (used.empty()) return out;
-
-  std::vector<double> xs;
-  for (std::size_t c : used) xs.push_back(out.crossings[c].x);
-  out.spread = sample_stddev(xs);
-
-  std::vector<double> exact;
-  for (std::size_t c : used)
-    if (out.crossings[c].x_err == 0.0) exact.push_back(out.crossings[c].x);
-  if (!exact.empty()) {
-    out.C_t = std::accumulate(exact.begin(), exact.end(), 0.0) / static_cast<double>(exact.size());
-    out.C_t_err = out.C_t_err_statistical = out.C_t_err_model = out.C_t_err_independent = 0.0;
-    out.birge = kNaN;
-    return out;
-  }
-  double sum_w = 0.0, sum_wx = 0.0, sum_w_model = 0.0;
-  for (std::size_t c : used) {
-    const double w = 1.0 / (out.crossings[c].x_err * out.crossings[c].x_err);
-    sum_w += w;
-    sum_wx += w * out.crossings[c].x;
-    sum_w_model += w * out.crossings[c].x_err_model;
-  }
-  out.C_t = sum_wx / sum_w;
-  out.C_t_err_independent = 1.0 / std::sqrt(sum_w);
-  out.C_t_err_model = sum_w_model / sum_w;
-  std::vector<double> combined;
-  for (std::size_t r = 0; r < n_resamples; ++r) {
-    double den = 0.0, num = 0.0;
-    for (std::size_t c : used) {
-      const double x = resampled[r * n_crossings + c];
-      if (std::isnan(x)) continue;
-      const double w = 1.0 / (out.crossings[c].x_err * out.crossings[c].x_err);
-      den += w;
-      num += w * x;
-    }
-    if (den > 0.0) combined.push_back(num / den);
-  }
-  out.C_t_err_statistical = sample_stddev(combined);
-  if (used.size() >= 2) {
-    double chi2 = 0.0;
-    for (std::size_t c : used) {
-      const double r = out.crossings[c].x - out.C_t;
-      chi2 += r * r / (out.crossings[c].x_err * out.crossings[c].x_err);
-    }
-    out.birge = std::sqrt(chi2 / static_cast<double>(used.size() - 1));
-  }
-  out.C_t_err = std::hypot(out.C_t_err_statistical, out.C_t_err_model) * std::max(1.0, std::isfinite(out.birge) ? out.birge : 1.0);
-  return out;
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -499,7 +223,6 @@ struct ColumnAccess {
   const RunParameter* parameter;
   std::size_t side;
   double get(const RunSpec& run) const { return parameter_value(run, *parameter, side); }
-  void set(RunSpec& run, double value) const { set_parameter_value(run, *parameter, value, side); }
 };
 
 // The point columns of the runs table, in the order of the summary views.
@@ -552,6 +275,12 @@ const std::vector<PointParameter>& point_parameters() {
   return parameters;
 }
 
+const PointParameter& point_parameter(std::string_view name) {
+  for (const PointParameter& p : point_parameters())
+    if (p.name == name) return p;
+  throw std::logic_error("analysis: no point parameter " + std::string(name));
+}
+
 std::vector<double> parameter_values(const RunSpec& point, const PointParameter& parameter) {
   std::vector<double> values;
   for (std::string_view name : parameter.columns) values.push_back(column(name).get(point));
@@ -559,41 +288,25 @@ std::vector<double> parameter_values(const RunSpec& point, const PointParameter&
 }
 
 // ---------------------------------------------------------------------------------------------------------
-// Reading the database
+// Grid points
 
-std::vector<GridPoint> load_grid_points(Database& db, const std::optional<std::string>& study) {
-  std::string sql = "select study_id, study, status";
-  for (const ColumnAccess& c : point_columns()) sql += fmt::format(", {}", c.name);
-  for (const QuantityInfo& q : kQuantities) sql += fmt::format(", {0}, {0}_err", q.name);
-  sql += " from summary where status in ('done', 'not_converged')";
-  if (study) sql += " and study = ?";
-  sql += " order by study_id, run_id";
-  Statement statement = db.prepare(sql);
-  if (study) statement.bind(*study);
-
+std::vector<GridPoint> grid_points(std::span<const RunSummary> runs) {
   struct Accumulator {
     GridPoint point;
     std::array<std::vector<double>, kQuantityCount> means, errs;
   };
   std::map<std::pair<std::int64_t, std::vector<double>>, Accumulator> points;
-  const int first_column = 3;
-  const int first_quantity = first_column + static_cast<int>(point_columns().size());
-  while (statement.step()) {
-    RunSpec params;
-    for (std::size_t c = 0; c < point_columns().size(); ++c)
-      point_columns()[c].set(params, statement.column_double(first_column + static_cast<int>(c)));
-    const std::int64_t study_id = statement.column_int64(0);
-    Accumulator& acc = points[{study_id, point_key(params)}];
-    acc.point.study_id = study_id;
-    acc.point.study = statement.column_text(1);
-    acc.point.params = params;
+  for (const RunSummary& run : runs) {
+    Accumulator& acc = points[{run.study_id, point_key(run.params)}];
+    acc.point.study_id = run.study_id;
+    acc.point.study = run.study;
+    acc.point.params = run.params;
     acc.point.replicas += 1;
-    if (statement.column_text(2) == run_status::not_converged) acc.point.not_converged += 1;
+    if (run.status == run_status::not_converged) acc.point.not_converged += 1;
     for (std::size_t q = 0; q < kQuantityCount; ++q) {
-      const double mean = statement.column_double(first_quantity + 2 * static_cast<int>(q));
-      if (std::isnan(mean)) continue;
-      acc.means[q].push_back(mean);
-      acc.errs[q].push_back(statement.column_double(first_quantity + 2 * static_cast<int>(q) + 1));
+      if (std::isnan(run.mean[q])) continue;
+      acc.means[q].push_back(run.mean[q]);
+      acc.errs[q].push_back(run.err[q]);
     }
   }
 
@@ -783,473 +496,12 @@ SensitivityAnalysis analyze_sensitivity(std::span<const GridPoint> points, const
 // ---------------------------------------------------------------------------------------------------------
 // Balance
 
-std::vector<RunBalance> load_run_balances(Database& db, const std::optional<std::string>& study) {
-  std::string sql =
-      "select r.id, r.study_id, s.name, r.status, r.C, r.kstar, r.restitution, r.mu, r.replica, r.energy_balance, "
-      "r.energy_balance_err from runs r join studies s on s.id = r.study_id where r.energy_balance is not null";
-  if (study) sql += " and s.name = ?";
-  sql += " order by r.study_id, r.id";
-  Statement statement = db.prepare(sql);
-  if (study) statement.bind(*study);
+std::vector<RunBalance> run_balances(std::span<const RunEnergyBalance> runs) {
   std::vector<RunBalance> out;
-  while (statement.step()) {
-    RunBalance b;
-    b.run_id = statement.column_int64(0);
-    b.study_id = statement.column_int64(1);
-    b.study = statement.column_text(2);
-    b.status = statement.column_text(3);
-    b.C = statement.column_double(4);
-    b.kstar = statement.column_double(5);
-    b.restitution = statement.column_double(6);
-    b.mu = statement.column_double(7);
-    b.replica = static_cast<int>(statement.column_int64(8));
-    b.check = check_balance(statement.column_double(9), statement.column_double(10));
-    out.push_back(std::move(b));
-  }
+  for (const RunEnergyBalance& run : runs)
+    out.push_back({run.run_id, run.study_id, run.study, run.status, run.C, run.kstar, run.restitution, run.mu,
+                   run.replica, check_balance(run.balance, run.err)});
   return out;
-}
-
-// ---------------------------------------------------------------------------------------------------------
-// The commands
-
-namespace {
-
-struct StudyRow {
-  std::int64_t id = 0;
-  std::string name;
-  std::string base;
-};
-
-// The exit statuses of docs/exit-status.md.
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;  // a store failure mid-work
-constexpr int kExitUsage = 2;   // bad input, nothing done
-
-// An open store and the studies to analyse, or the exit status of a failure already reported.
-struct Session {
-  std::unique_ptr<ResultsStore> store;
-  std::vector<StudyRow> studies;
-  int status = kExitOk;
-  std::string command;
-  bool warned = false;  // that the analyses are not recorded
-};
-
-// The store is opened read-only: analysing never creates, migrates or converts a file; the analyses row is
-// written through ResultsStore::recorder().
-Session open_session(const AnalyzeOptions& options, std::string_view command, std::ostream& err) {
-  Session s;
-  s.command = std::string(command);
-  try {
-    s.store = std::make_unique<ResultsStore>(options.db_path, StoreOptions{.read_only = true});
-    Database& db = s.store->database();
-    Statement rows = db.prepare(std::string("select id, name, base from studies") +
-                                (options.study ? " where name = ?" : "") + " order by id");
-    if (options.study) rows.bind(*options.study);
-    while (rows.step()) s.studies.push_back({rows.column_int64(0), rows.column_text(1), rows.column_text(2)});
-    if (options.study && s.studies.empty()) {
-      std::string known;
-      Statement all = db.prepare("select name from studies order by id");
-      while (all.step()) known += (known.empty() ? "" : ", ") + all.column_text(0);
-      err << fmt::format("shearstudy analyze {}: no study \"{}\" in {} (studies: {})\n", command, *options.study,
-                         options.db_path, known.empty() ? "none" : known);
-      s.status = kExitUsage;
-      return s;
-    }
-  } catch (const std::exception& e) {
-    err << fmt::format("shearstudy analyze {}: {}\n", command, e.what());
-    s.status = kExitUsage;
-  }
-  return s;
-}
-
-// Records one analysis; a store that cannot take it (read-only, busy) gets a warning once, and the analysis
-// printed stands.
-void record(Session& s, std::ostream& err, std::string_view kind, std::int64_t study_id,
-            std::optional<std::string_view> quantity, double C_t, double C_t_err, const json& result) {
-  try {
-    record_analysis(s.store->recorder(), kind, study_id, quantity, C_t, C_t_err, result.dump());
-  } catch (const StoreError& e) {
-    if (!s.warned) err << fmt::format("shearstudy analyze {}: warning: not recorded in the analyses table ({})\n", s.command, e.what());
-    s.warned = true;
-  }
-}
-
-}  // namespace
-
-void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
-                     std::optional<std::string_view> quantity, double C_t, double C_t_err,
-                     const std::string& result_json) {
-  Transaction transaction(db);
-  Statement insert = db.prepare(
-      "insert into analyses (kind, study_id, quantity, C_t, C_t_err, result, code_version) "
-      "values (?, ?, ?, ?, ?, ?, ?)");
-  insert.bind(kind).bind(study_id);
-  if (quantity)
-    insert.bind(*quantity);
-  else
-    insert.bind(nullptr);
-  insert.bind(C_t).bind(C_t_err).bind(result_json).bind(SHEARSTUDY_VERSION).run();
-  transaction.commit();
-}
-
-namespace {
-
-
-std::string with_err(ValueError v) { return table_number(v.value) + "+-" + table_number(v.err, 2); }
-
-json fixed_parameters_json(const RunSpec& fixed) {
-  json j = json::object();
-  for (const PointParameter& p : point_parameters()) {
-    if (p.name == "C" || p.name == "kstar") continue;
-    const auto values = parameter_values(fixed, p);
-    if (p.name == "n_dt")
-      j["n_dt"] = static_cast<std::int64_t>(values[0]);
-    else if (values.size() == 1)
-      j[std::string(p.name)] = values[0];
-    else
-      j[std::string(p.name)] = values;
-  }
-  return j;
-}
-
-// "e = 0.7, mu = 0.5", then every other parameter that is not at its RunSpec default.
-std::string describe_fixed(const RunSpec& fixed) {
-  std::string out = fmt::format("e = {:g}, mu = {:g}", fixed.scene.restitution, fixed.scene.friction);
-  const RunSpec defaults = RunSpec{};
-  for (const PointParameter& p : point_parameters()) {
-    if (p.name == "C" || p.name == "kstar" || p.name == "restitution" || p.name == "mu") continue;
-    const auto v = parameter_values(fixed, p), d = parameter_values(defaults, p);
-    bool differs = false;
-    for (std::size_t i = 0; i < v.size(); ++i) differs |= !same_value(v[i], d[i]);
-    if (!differs) continue;
-    out += fmt::format(", {} = {:g}", p.name, v[0]);
-    for (std::size_t i = 1; i < v.size(); ++i) out += fmt::format("x{:g}", v[i]);
-  }
-  return out;
-}
-
-std::string list(std::span<const double> v) {
-  std::string out;
-  for (double x : v) out += (out.empty() ? "" : ", ") + fmt::format("{:g}", x);
-  return out;
-}
-
-}  // namespace
-
-json transition_family_json(const TransitionFamily& f) {
-  json j;
-  j["fixed"] = fixed_parameters_json(f.fixed);
-  j["kstar"] = f.kstars;
-  j["C"] = f.Cs;
-  j["points"] = f.points;
-  j["not_converged_runs"] = f.not_converged_runs;
-  j["curves"] = json::array();
-  for (const Curve& c : f.curves) {
-    json curve{{"kstar", c.label}, {"C", json::array()}, {"mean", json::array()}, {"err", json::array()}};
-    for (const CurvePoint& p : c.points) {
-      curve["C"].push_back(p.x);
-      curve["mean"].push_back(p.y);
-      curve["err"].push_back(p.err);
-    }
-    j["curves"].push_back(curve);
-  }
-  j["crossings"] = json::array();
-  for (const Crossing& c : f.transition.crossings)
-    j["crossings"].push_back({{"kstar_a", c.label_a},
-                              {"kstar_b", c.label_b},
-                              {"C", c.x},
-                              {"C_err", c.x_err},
-                              {"C_err_statistical", c.x_err_statistical},
-                              {"C_err_model", c.x_err_model},
-                              {"interpolation", c.logarithmic ? "log" : "linear"},
-                              {"probability", c.probability},
-                              {"interval", {c.x_low, c.x_high}},
-                              {"used", c.used}});
-  j["C_t"] = {{"value", f.transition.C_t},
-              {"err", f.transition.C_t_err},
-              {"err_statistical", f.transition.C_t_err_statistical},
-              {"err_model", f.transition.C_t_err_model},
-              {"birge", f.transition.birge},
-              {"err_independent", f.transition.C_t_err_independent},
-              {"spread", f.transition.spread},
-              {"crossings_used", f.transition.used}};
-  j["slopes"] = json::object();
-  for (const QuantitySlopes& s : f.slopes) {
-    json rows = json::array();
-    for (const RegimeSlope& r : s.per_C)
-      rows.push_back({{"C", r.C},
-                      {"exponent", r.fit.exponent},
-                      {"exponent_err", r.fit.exponent_err},
-                      {"chi2", r.fit.line.chi2},
-                      {"dof", r.fit.line.dof},
-                      {"birge", r.fit.line.birge},
-                      {"points", r.fit.line.points},
-                      {"regime", r.regime ? json(regime_name(*r.regime)) : json(nullptr)}});
-    j["slopes"][std::string(quantity_name(s.quantity))] = rows;
-  }
-  return j;
-}
-
-namespace {
-
-void print_transition_family(std::ostream& out, const TransitionFamily& f, Quantity q) {
-  const std::string_view name = quantity_name(q);
-  out << fmt::format("\n  family {}: {} points, K* = {}; C = {}\n", describe_fixed(f.fixed), f.points, list(f.kstars),
-                     list(f.Cs));
-  if (f.not_converged_runs > 0)
-    out << fmt::format("  {} of its runs stopped at max_strain before converging (their error bars are kept)\n",
-                       f.not_converged_runs);
-  const TransitionEstimate& t = f.transition;
-  if (t.crossings.empty()) {
-    out << fmt::format("  no crossings of {}(C) between the K* curves\n", name);
-  } else {
-    out << fmt::format("  crossings of {}(C), interpolated in ln {} where positive; err = statistical (+) model\n"
-                       "  {:>10} {:>10} {:>9} {:>9} {:>9} {:>9} {:>6}  {:<16} {:<6} {}\n",
-                       name, name, "K*_a", "K*_b", "C", "err", "stat", "model", "prob", "interval", "interp", "used");
-    for (const Crossing& c : t.crossings)
-      out << fmt::format("  {:>10g} {:>10g} {:>9.5f} {:>9} {:>9} {:>9} {:>6.3f}  {:<16} {:<6} {}\n", c.label_a,
-                         c.label_b, c.x, table_number(c.x_err, 3), table_number(c.x_err_statistical, 3), table_number(c.x_err_model, 3),
-                         c.probability, fmt::format("[{:g}, {:g}]", c.x_low, c.x_high),
-                         c.logarithmic ? "log" : "linear", c.used ? "yes" : "no");
-  }
-  if (t.used > 0) {
-    out << fmt::format("  C_t = {:.4f} +- {} (statistical {} from joint resampling, {} if the pairs were "
-                       "independent; interpolation model {}; scaled by the Birge ratio {} of the crossings about "
-                       "C_t when above 1); spread {} of {} crossings\n",
-                       t.C_t, table_number(t.C_t_err, 2), table_number(t.C_t_err_statistical, 2), table_number(t.C_t_err_independent, 2),
-                       table_number(t.C_t_err_model, 2), table_number(t.birge, 3), table_number(t.spread, 2), t.used);
-    if (t.birge > 2.0)
-      out << "  the crossings disagree beyond their errors: the curves do not cross at one C (the crossing drifts "
-             "with K*, or the error bars are too small); C_t is then a summary, not a point\n";
-  } else {
-    out << "  C_t: no crossing reproduced by enough resamples\n";
-  }
-
-  out << "  exponents d ln y / d ln K* per C (weighted least squares in logarithms; error scaled by the Birge "
-         "ratio when above 1)\n";
-  for (const QuantitySlopes& s : f.slopes) {
-    out << fmt::format("  {}\n  {:>8} {:>9} {:>8} {:>10}  {}\n", quantity_name(s.quantity), "C", "exponent", "err",
-                       "chi2/dof", "regime");
-    for (const RegimeSlope& r : s.per_C)
-      out << fmt::format("  {:>8g} {:>9.4f} {:>8} {:>10}  {}\n", r.C, r.fit.exponent, table_number(r.fit.exponent_err, 2),
-                         r.fit.line.dof > 0 ? fmt::format("{}/{}", table_number(r.fit.line.chi2, 3), r.fit.line.dof) : "-",
-                         r.regime ? regime_name(*r.regime) : "");
-  }
-}
-
-std::vector<GridPoint> points_of(std::span<const GridPoint> all, std::int64_t study_id) {
-  std::vector<GridPoint> out;
-  for (const GridPoint& p : all)
-    if (p.study_id == study_id) out.push_back(p);
-  return out;
-}
-
-// Whether any finished run of the points has a value of q (a quantity a study did not measure, such as
-// contact_time_number without "contact_time": true, is NULL in every run).
-bool measured(std::span<const GridPoint> points, Quantity q) {
-  return std::any_of(points.begin(), points.end(),
-                     [&](const GridPoint& p) { return !std::isnan(p.mean[static_cast<std::size_t>(q)]); });
-}
-
-std::string not_measured_text(const std::string& study, Quantity q) {
-  return fmt::format("study \"{}\" never measured {}: none of its finished runs has a value of it{}", study,
-                     quantity_name(q),
-                     q == Quantity::contact_time_number ? " (a study measures it with \"contact_time\": true)" : "");
-}
-
-}  // namespace
-
-int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
-  const auto quantity = quantity_from_name(options.quantity);
-  if (!quantity) {
-    std::string names;
-    for (const QuantityInfo& q : kQuantities) names += (names.empty() ? "" : ", ") + std::string(q.name);
-    err << fmt::format("shearstudy analyze transition: unknown quantity \"{}\" (known: {})\n", options.quantity, names);
-    return kExitUsage;
-  }
-  Session session = open_session(options, "transition", err);
-  if (session.status) return session.status;
-  try {
-    const CrossingOptions crossing_options;
-    const auto all = load_grid_points(session.store->database(), options.study);
-    // A quantity never measured has no crossings to find: that is bad input, not a result. Without --study,
-    // the studies that measured it are analysed and the others named.
-    std::vector<StudyRow> unmeasured;
-    for (const StudyRow& study : session.studies) {
-      const auto points = points_of(all, study.id);
-      if (!points.empty() && !measured(points, *quantity)) unmeasured.push_back(study);
-    }
-    if (!unmeasured.empty() && (options.study || unmeasured.size() == session.studies.size())) {
-      err << fmt::format("shearstudy analyze transition: {}\n", not_measured_text(unmeasured.front().name, *quantity));
-      return kExitUsage;
-    }
-    std::erase_if(session.studies, [&](const StudyRow& study) {
-      return std::any_of(unmeasured.begin(), unmeasured.end(), [&](const StudyRow& u) { return u.id == study.id; });
-    });
-    for (const StudyRow& study : unmeasured)
-      if (!options.json) out << fmt::format("{} (left out)\n\n", not_measured_text(study.name, *quantity));
-    json document{{"analysis", "transition"},
-                  {"quantity", options.quantity},
-                  {"resamples", crossing_options.resamples},
-                  {"seed", crossing_options.seed},
-                  {"min_probability", crossing_options.min_probability},
-                  {"studies", json::array()}};
-    for (const StudyRow& study : session.studies) {
-      const auto points = points_of(all, study.id);
-      const auto families = analyze_transition(points, *quantity, crossing_options);
-      json section{{"study", study.name}, {"study_id", study.id}, {"families", json::array()}};
-      for (const TransitionFamily& f : families) section["families"].push_back(transition_family_json(f));
-      if (!options.json) {
-        out << fmt::format("study \"{}\": transition of {} from {} grid points ({} joint resamples)\n", study.name,
-                           options.quantity, points.size(), crossing_options.resamples);
-        if (families.empty()) out << "  no family of points with two or more K* values\n";
-        for (const TransitionFamily& f : families) print_transition_family(out, f, *quantity);
-        out << "\n";
-      }
-      const double C_t = families.empty() ? kNaN : families.front().transition.C_t;
-      const double C_t_err = families.empty() ? kNaN : families.front().transition.C_t_err;
-      json row = section;
-      row["analysis"] = "transition";
-      row["quantity"] = options.quantity;
-      record(session, err, "transition", study.id, options.quantity, C_t, C_t_err, row);
-      document["studies"].push_back(std::move(section));
-    }
-    if (options.json) out << document.dump(2) << "\n";
-  } catch (const std::exception& e) {
-    err << fmt::format("shearstudy analyze transition: {}\n", e.what());
-    return kExitFailed;
-  }
-  return kExitOk;
-}
-
-int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
-  Session session = open_session(options, "sensitivity", err);
-  if (session.status) return session.status;
-  try {
-    const auto all = load_grid_points(session.store->database(), options.study);
-    json document{{"analysis", "sensitivity"}, {"studies", json::array()}};
-    for (const StudyRow& study : session.studies) {
-      const auto points = points_of(all, study.id);
-      const RunSpec reference = reference_point(study.base);
-      const SensitivityAnalysis analysis = analyze_sensitivity(points, reference);
-      json section{{"study", study.name},
-                   {"study_id", study.id},
-                   {"reference", fixed_parameters_json(reference)},
-                   {"reference_found", analysis.reference.has_value()},
-                   {"parameters", json::array()}};
-      section["reference"]["C"] = reference.scene.volume_fraction;
-      section["reference"]["kstar"] = reference.scene.kstar;
-      if (!options.json) {
-        out << fmt::format("study \"{}\": sensitivity around C = {:g}, K* = {:g}, {} (the study's base)\n", study.name,
-                           reference.scene.volume_fraction, reference.scene.kstar, describe_fixed(reference));
-        if (!analysis.reference) out << "  no finished run at the reference state\n";
-        else if (analysis.series.empty()) out << "  no parameter varied alone around the reference state\n";
-      }
-      const auto& indicators = sensitivity_indicators();
-      for (const SensitivitySeries& s : analysis.series) {
-        json p{{"parameter", s.parameter},
-               {"reference_value", s.reference_value},
-               {"values", s.values},
-               {"replicas", json::array()},
-               {"indicators", json::object()}};
-        for (std::size_t i : s.points) p["replicas"].push_back(points[i].replicas);
-        for (std::size_t k = 0; k < indicators.size(); ++k) {
-          json values = json::array(), errs = json::array();
-          for (const ValueError& v : s.indicators[k]) {
-            values.push_back(v.value);
-            errs.push_back(v.err);
-          }
-          p["indicators"][std::string(indicators[k].name)] = {
-              {"mean", values}, {"err", errs}, {"trend", trend_name(s.trends[k])}};
-        }
-        section["parameters"].push_back(std::move(p));
-        if (options.json) continue;
-        out << fmt::format("\n  {} (reference {:g})\n  {:<26}", s.parameter, s.reference_value, "indicator");
-        for (double v : s.values) out << fmt::format(" {:>17g}", v);
-        out << fmt::format("  {}\n", "trend");
-        for (std::size_t k = 0; k < indicators.size(); ++k) {
-          out << fmt::format("  {:<26}", indicators[k].name);
-          for (const ValueError& v : s.indicators[k]) out << fmt::format(" {:>17}", with_err(v));
-          out << fmt::format("  {}\n", trend_name(s.trends[k]));
-        }
-      }
-      if (!options.json) out << "\n";
-      json row = section;
-      row["analysis"] = "sensitivity";
-      record(session, err, "sensitivity", study.id, std::nullopt, kNaN, kNaN, row);
-      document["studies"].push_back(std::move(section));
-    }
-    if (options.json) out << document.dump(2) << "\n";
-  } catch (const std::exception& e) {
-    err << fmt::format("shearstudy analyze sensitivity: {}\n", e.what());
-    return kExitFailed;
-  }
-  return kExitOk;
-}
-
-int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
-  Session session = open_session(options, "balance", err);
-  if (session.status) return session.status;
-  try {
-    const auto all = load_run_balances(session.store->database(), options.study);
-    json document{{"analysis", "balance"}, {"sigmas", kBalanceSigmas}, {"studies", json::array()}};
-    for (const StudyRow& study : session.studies) {
-      json runs = json::array();
-      std::size_t checked = 0, not_closed = 0;
-      std::string table;
-      for (const RunBalance& b : all) {
-        if (b.study_id != study.id) continue;
-        ++checked;
-        if (!b.check.closed) ++not_closed;
-        runs.push_back({{"run_id", b.run_id},
-                        {"C", b.C},
-                        {"kstar", b.kstar},
-                        {"restitution", b.restitution},
-                        {"mu", b.mu},
-                        {"replica", b.replica},
-                        {"status", b.status},
-                        {"balance", b.check.balance},
-                        {"err", b.check.err},
-                        {"z", b.check.z},
-                        {"closed", b.check.closed}});
-        table += fmt::format("  {:>6} {:>6g} {:>9g} {:>6g} {:>6g} {:>4} {:<14} {:>11} {:>9} {:>7}  {}\n", b.run_id,
-                             b.C, b.kstar, b.restitution, b.mu, b.replica, b.status, table_number(b.check.balance, 3),
-                             table_number(b.check.err, 2), table_number(b.check.z, 3), b.check.closed ? "" : "NOT CLOSED");
-      }
-      json section{{"study", study.name}, {"study_id", study.id}, {"runs_checked", checked},
-                   {"not_closed", not_closed}, {"runs", runs}};
-      if (!options.json) {
-        out << fmt::format("study \"{}\": energy balance (W - Gamma) / W of {} finished runs; {} not closed within "
-                           "{:g} error bars\n",
-                           study.name, checked, not_closed, kBalanceSigmas);
-        if (checked > 0)
-          out << fmt::format("  {:>6} {:>6} {:>9} {:>6} {:>6} {:>4} {:<14} {:>11} {:>9} {:>7}\n", "run", "C", "K*",
-                             "e", "mu", "rep", "status", "balance", "err", "z")
-              << table;
-        out << "\n";
-      }
-      json row = section;
-      row["analysis"] = "balance";
-      row["sigmas"] = kBalanceSigmas;
-      record(session, err, "balance", study.id, std::nullopt, kNaN, kNaN, row);
-      document["studies"].push_back(std::move(section));
-    }
-    if (options.json) out << document.dump(2) << "\n";
-  } catch (const std::exception& e) {
-    err << fmt::format("shearstudy analyze balance: {}\n", e.what());
-    return kExitFailed;
-  }
-  return kExitOk;
-}
-
-int analyze_transition_command(const AnalyzeOptions& options) {
-  return analyze_transition_command(options, std::cout, std::cerr);
-}
-int analyze_sensitivity_command(const AnalyzeOptions& options) {
-  return analyze_sensitivity_command(options, std::cout, std::cerr);
-}
-int analyze_balance_command(const AnalyzeOptions& options) {
-  return analyze_balance_command(options, std::cout, std::cerr);
 }
 
 }  // namespace shearstudy

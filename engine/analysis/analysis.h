@@ -1,13 +1,13 @@
 // Analysis of a results database: where the P*(C) curves of different K* cross (the quasi-solid-liquid
 // transition C_t), the regime exponents d ln y / d ln K* per C, the sensitivity of the flow to each parameter
-// around the reference state, and the energy balance of every run. The numerical core (crossings, fits,
-// trends, shares) works on plain arrays and is tested on synthetic data; the commands read the `summary` view.
+// around the reference state, and the energy balance of every run. Numerics only, tested on synthetic data, over
+// plain arrays and the rows the results store reads out (engine/store/rows.h); the `analyze` commands that print
+// and record them are engine/cli/analyze_commands.h.
 #pragma once
 
 #include <array>
 #include <cstddef>
 #include <cstdint>
-#include <iosfwd>
 #include <limits>
 #include <optional>
 #include <span>
@@ -15,16 +15,21 @@
 #include <string_view>
 #include <vector>
 
-#include <nlohmann/json_fwd.hpp>
-
+#include "engine/store/rows.h"
 #include "engine/study/parameters.h"
-
-#include "engine/store/store.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
 
 inline constexpr double kAnalysisNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Grid values of one study come from the same JSON numbers and compare exactly; the tolerance (1e-9 relative) only
+// absorbs values that went through arithmetic (e.g. a grid written as 0.1 * i by a script).
+bool same_value(double a, double b);
+// Equal in length and, value by value, under same_value.
+bool same_values(const std::vector<double>& a, const std::vector<double>& b);
+// The sample standard deviation (n - 1 in the denominator); NaN for fewer than two values.
+double sample_stddev(std::span<const double> v);
 
 // ---------------------------------------------------------------------------------------------------------
 // Crossings of curves y_k(C), one curve per K*.
@@ -235,7 +240,7 @@ struct BalanceCheck {
 BalanceCheck check_balance(double balance, double err);
 
 // ---------------------------------------------------------------------------------------------------------
-// Reading the database
+// Grid points
 
 // The point columns of the runs table: every column of a grid point (the summary_replicas key), that is every
 // parameter of role Point in engine/study/parameters.h. box_a, box_b and box_c are one parameter, "box".
@@ -245,6 +250,8 @@ struct PointParameter {
   const RunParameter* parameter = nullptr;
 };
 const std::vector<PointParameter>& point_parameters();
+// The point parameter of that name; std::logic_error if there is none (for code that names one it knows).
+const PointParameter& point_parameter(std::string_view name);
 // The values of a parameter's columns for a point (one value; three for box).
 std::vector<double> parameter_values(const RunSpec& point, const PointParameter& parameter);
 
@@ -266,8 +273,9 @@ struct GridPoint {
   }
 };
 
-// The grid points of one study, or of every study, ordered by study id and then by point parameters.
-std::vector<GridPoint> load_grid_points(Database& db, const std::optional<std::string>& study = std::nullopt);
+// The grid points of the given finished runs (ResultsStore::finished_runs), ordered by study id and then by point
+// parameters.
+std::vector<GridPoint> grid_points(std::span<const RunSummary> runs);
 
 // ---------------------------------------------------------------------------------------------------------
 // Transition analysis of the grid points of one study.
@@ -305,8 +313,6 @@ std::vector<Quantity> slope_quantities(Quantity requested);
 // C x K* grid, whose C_t the analyses row carries). Exponents are fitted at every C with two or more K* points.
 std::vector<TransitionFamily> analyze_transition(std::span<const GridPoint> points, Quantity quantity,
                                                  const CrossingOptions& options = {});
-// One family as `analyze transition --json` prints it (the web page's /api/transition serves the same).
-nlohmann::json transition_family_json(const TransitionFamily& family);
 
 // ---------------------------------------------------------------------------------------------------------
 // Sensitivity around a reference point (the paper's Fig. 3).
@@ -354,34 +360,7 @@ struct RunBalance {
   int replica = 0;
   BalanceCheck check;
 };
-// Every run that has an energy_balance (finished runs), by study and run id.
-std::vector<RunBalance> load_run_balances(Database& db, const std::optional<std::string>& study = std::nullopt);
-
-// ---------------------------------------------------------------------------------------------------------
-// The commands behind `shearstudy analyze transition|sensitivity|balance`. Each prints a table (or one JSON
-// document with --json) and writes one row per analysed study into `analyses` (a warning on stderr when the
-// store cannot take it, e.g. a read-only file). The store is opened read-only: it must exist, and is never
-// created, migrated or converted. Exit status (docs/exit-status.md): 0 done (flagged runs included); 1 a
-// store failure mid-work; 2 bad input, nothing analysed: no store, not a results store, damaged, an unknown
-// study or quantity, a quantity the study never measured.
-struct AnalyzeOptions {
-  std::string db_path;
-  std::optional<std::string> study;
-  std::string quantity = "P";
-  bool json = false;
-};
-
-// One row of the analyses table, in its own transaction (every analyze command writes through this).
-void record_analysis(Database& db, std::string_view kind, std::int64_t study_id,
-                     std::optional<std::string_view> quantity, double C_t, double C_t_err,
-                     const std::string& result_json);
-
-int analyze_transition_command(const AnalyzeOptions& options);
-int analyze_sensitivity_command(const AnalyzeOptions& options);
-int analyze_balance_command(const AnalyzeOptions& options);
-// The same, writing to the given streams (for tests).
-int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
-int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
-int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err);
+// The balance check of every given run (ResultsStore::energy_balances), in their order.
+std::vector<RunBalance> run_balances(std::span<const RunEnergyBalance> runs);
 
 }  // namespace shearstudy

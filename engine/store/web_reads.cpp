@@ -1,6 +1,8 @@
 // The reads of the web status page; see web_reads.h.
 #include "engine/store/web_reads.h"
 
+#include "engine/store/sqlite.h"
+
 #include <cmath>
 #include <limits>
 #include <map>
@@ -84,8 +86,10 @@ std::vector<ParameterColumn> parameter_column_list() {
   return columns;
 }
 
-std::vector<StoredRun> read_runs(Database& db, std::optional<std::int64_t> study_id,
+std::vector<StoredRun> read_runs(ResultsStore& store, std::optional<std::int64_t> study_id,
                                  std::span<const Quantity> quantities) {
+  std::lock_guard lock(store.mutex_);
+  Database& db = *store.db_;
   const std::vector<ParameterColumn> columns = parameter_column_list();
   const std::string where = study_id ? "where r.study_id = ?" : "";
   auto select = db.prepare(select_runs(where));
@@ -96,7 +100,9 @@ std::vector<StoredRun> read_runs(Database& db, std::optional<std::int64_t> study
   return runs;
 }
 
-std::optional<StoredRun> read_run(Database& db, std::int64_t run_id, std::span<const Quantity> quantities) {
+std::optional<StoredRun> read_run(ResultsStore& store, std::int64_t run_id, std::span<const Quantity> quantities) {
+  std::lock_guard lock(store.mutex_);
+  Database& db = *store.db_;
   const std::vector<ParameterColumn> columns = parameter_column_list();
   auto select = db.prepare(select_runs("where r.id = ?"));
   select.bind(run_id);
@@ -106,7 +112,9 @@ std::optional<StoredRun> read_run(Database& db, std::int64_t run_id, std::span<c
   return std::move(runs.front());
 }
 
-StoredSeries read_samples(Database& db, std::int64_t run_id, std::span<const Quantity> quantities) {
+StoredSeries read_samples(ResultsStore& store, std::int64_t run_id, std::span<const Quantity> quantities) {
+  std::lock_guard lock(store.mutex_);
+  Database& db = *store.db_;
   std::string sql = "select strain";
   for (Quantity q : quantities) sql += fmt::format(", {}", quantity_name(q));
   sql += " from samples where run_id = ? order by sample_index";
@@ -122,7 +130,9 @@ StoredSeries read_samples(Database& db, std::int64_t run_id, std::span<const Qua
   return series;
 }
 
-std::int64_t data_version(Database& db) {
+std::int64_t data_version(ResultsStore& store) {
+  std::lock_guard lock(store.mutex_);
+  Database& db = *store.db_;
   auto select = db.prepare("pragma data_version");
   return select.step() ? select.column_int64(0) : 0;
 }

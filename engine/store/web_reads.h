@@ -44,19 +44,19 @@ struct StoredRun {
 };
 
 // The runs of one study (every study if none), by id, with the results of `quantities`.
-std::vector<StoredRun> read_runs(Database& db, std::optional<std::int64_t> study_id,
+std::vector<StoredRun> read_runs(ResultsStore& store, std::optional<std::int64_t> study_id,
                                  std::span<const Quantity> quantities);
-std::optional<StoredRun> read_run(Database& db, std::int64_t run_id, std::span<const Quantity> quantities);
+std::optional<StoredRun> read_run(ResultsStore& store, std::int64_t run_id, std::span<const Quantity> quantities);
 
 // A run's stored (downsampled) series: strain and one column per requested quantity, in sample order.
 struct StoredSeries {
   std::vector<double> strain;
   std::vector<std::vector<double>> values;  // [quantity][sample], NaN for NULL
 };
-StoredSeries read_samples(Database& db, std::int64_t run_id, std::span<const Quantity> quantities);
+StoredSeries read_samples(ResultsStore& store, std::int64_t run_id, std::span<const Quantity> quantities);
 
 // SQLite's pragma data_version: changes whenever another connection has committed to the file, so that a
 // reader can keep what it computed from the data until then.
-std::int64_t data_version(Database& db);
+std::int64_t data_version(ResultsStore& store);
 
 }  // namespace shearstudy

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/analysis/analysis.h"
+#include "engine/cli/analyze_commands.h"
 #include "engine/run/checkpoint.h"
 #include "engine/store/web_reads.h"
 #include "engine/study/study.h"
@@ -151,7 +152,7 @@ ApiResponse StatusApi::answer(std::string_view endpoint, const ApiQuery& query) 
     std::int64_t version = 0;
     if (!live_) {
       std::lock_guard lock(mutex_);
-      version = data_version(store_.database());
+      version = data_version(store_);
       const auto kept = answers_.find(key);
       if (kept != answers_.end() && kept->second.data_version == version) return {200, kept->second.body};
     }
@@ -189,7 +190,7 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
   {
     std::lock_guard lock(mutex_);
     studies = store_.study_status();
-    runs = read_runs(store_.database(), only, {});
+    runs = read_runs(store_, only, {});
   }
   if (only) std::erase_if(studies, [&](const StudyStatus& s) { return s.id != *only; });
   if (only && studies.empty()) return error(404, fmt::format("no study with id {}", *only));
@@ -257,7 +258,7 @@ ApiResponse StatusApi::runs(const ApiQuery& query) {
       if (std::none_of(studies.begin(), studies.end(), [&](const StudyStatus& s) { return s.id == *only; }))
         return error(404, fmt::format("no study with id {}", *only));
     }
-    runs = read_runs(store_.database(), only, key_quantities());
+    runs = read_runs(store_, only, key_quantities());
   }
   const std::vector<ParameterColumn> columns = parameter_column_list();
   json parameter_list = json::array();
@@ -286,9 +287,9 @@ ApiResponse StatusApi::run(const ApiQuery& query) {
   std::optional<Checkpoint> checkpoint;
   {
     std::lock_guard lock(mutex_);
-    run = read_run(store_.database(), *id, kSeriesQuantities);
+    run = read_run(store_, *id, kSeriesQuantities);
     if (!run) return error(404, fmt::format("no run with id {}", *id));
-    series = read_samples(store_.database(), *id, kSeriesQuantities);
+    series = read_samples(store_, *id, kSeriesQuantities);
     // A run that has not finished has no samples rows yet; its last checkpoint holds the samples so far.
     if (series.strain.empty() && !finished(*run)) checkpoint = store_.load_checkpoint(*id);
   }
@@ -336,10 +337,10 @@ ApiResponse StatusApi::transition(const ApiQuery& query) {
                                  [&](const StudyStatus& s) { return !wanted || s.id == *wanted; });
     if (it == studies.end()) return error(404, fmt::format("no study with id {}", *wanted));
     study = *it;
-    version = data_version(store_.database());
+    version = data_version(store_);
     const auto kept = transitions_.find({study.id, quantity_text});
     if (kept != transitions_.end() && kept->second.data_version == version) return {200, kept->second.body};
-    points = load_grid_points(store_.database(), study.name);
+    points = grid_points(store_.finished_runs(study.name));
   }
   // The resampling runs outside the lock: other requests go on meanwhile.
   const CrossingOptions options;
