@@ -122,12 +122,13 @@ fs::path fresh_directory(const std::string& name) {
 std::string bits(const std::string& cell) { return cell.substr(cell.find('#') + 1); }
 std::string bits_of(double value) { return fmt::format("{:016x}", std::bit_cast<std::uint64_t>(value)); }
 
-// Cells of one dumped row ("a | b | c | ").
+// Cells of one dumped row ("a | b | c").
 std::vector<std::string> cells(const std::string& row) {
   std::vector<std::string> out;
   std::size_t start = 0;
   for (std::size_t bar; (bar = row.find(" | ", start)) != std::string::npos; start = bar + 3)
     out.push_back(row.substr(start, bar - start));
+  out.push_back(row.substr(start));
   return out;
 }
 
