@@ -22,7 +22,7 @@
 #include "engine/cli/analyze_commands.h"
 #include "engine/store/store.h"
 #include "engine/study/study.h"
-#include "study_fixtures.h"
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {

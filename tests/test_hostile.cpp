@@ -20,7 +20,6 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "engine/analysis/refine.h"
 #include "engine/store/store.h"
 #include "engine/study/study.h"
 #include "engine/cli/commands.h"

@@ -25,17 +25,16 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
-#include "cli_process.h"
-#include "study_fixtures.h"
+#include "tests/test_support.h"
 
 namespace shearstudy {
 namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-using testing_cli::read_file;
-using testing_cli::run_binary;
-using testing_cli::write_file;
+using testing_support::read_file;
+using testing_support::run_binary;
+using testing_support::write_file;
 using testing_support::dump;
 
 // The binary started in the background, its output in files beside `cwd`; ended with SIGTERM when destroyed.
@@ -376,16 +375,16 @@ TEST(WebServeRefuses, FilesThatAreNotResultsStoresAndMissingOnes) {
     sqlite3_exec(db, "create table t (x); insert into t values (1);", nullptr, nullptr, nullptr);
     sqlite3_close(db);
   }
-  const auto before = testing_cli::directory_state(dir);
+  const auto before = testing_support::directory_state(dir);
   for (const std::string file : {"notes.txt", "other.sqlite", "missing.sqlite"}) {
     const auto result = run_binary({"serve", "--db", file, "--port", "0"}, dir);
     EXPECT_EQ(result.status, 2) << file << ": " << result.err;
-    const auto lines = testing_cli::lines_of(result.err);
+    const auto lines = testing_support::lines_of(result.err);
     ASSERT_EQ(lines.size(), 1u) << result.err;
     EXPECT_NE(lines[0].find(file), std::string::npos) << lines[0];
     EXPECT_EQ(result.out, "") << file;
   }
-  EXPECT_TRUE(testing_cli::changes(before, testing_cli::directory_state(dir)).empty());
+  EXPECT_TRUE(testing_support::changes(before, testing_support::directory_state(dir)).empty());
   const auto port = run_binary({"serve", "--db", "x.sqlite", "--port", "70000"}, dir);
   EXPECT_EQ(port.status, 2);
   EXPECT_NE(port.err.find("--port"), std::string::npos) << port.err;
@@ -460,11 +459,11 @@ TEST(WebRunServe, APortInUseRefusesTheRunBeforeAnythingIsWritten) {
   httplib::Server holder;
   const int port = holder.bind_to_any_port("127.0.0.1");
   ASSERT_GT(port, 0);
-  const auto before = testing_cli::directory_state(dir);
+  const auto before = testing_support::directory_state(dir);
   const auto result = run_binary({"run", "tiny.json", "--db", "t.sqlite", "--serve", std::to_string(port)}, dir);
   EXPECT_EQ(result.status, 2) << result.err;
   EXPECT_NE(result.err.find("--serve"), std::string::npos) << result.err;
-  EXPECT_TRUE(testing_cli::changes(before, testing_cli::directory_state(dir)).empty());
+  EXPECT_TRUE(testing_support::changes(before, testing_support::directory_state(dir)).empty());
   fs::remove_all(dir);
 }
 
