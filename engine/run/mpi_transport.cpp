@@ -37,6 +37,7 @@
 #include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/task_arena.h>
 
+#include "engine/cli/commands.h"  // run_study_command, for a launch of one rank
 #include "engine/run/clock.h"
 #include "engine/run/execute.h"
 #include "engine/run/session.h"
