@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/analysis/accuracy.h"
+#include "engine/analysis/analysis_json.h"
 #include "engine/cli/analyze_commands.h"
 #include "engine/cli/commands.h"  // unknown_build_problem
 #include "engine/store/store.h"
@@ -24,9 +25,6 @@ namespace {
 using nlohmann::json;
 
 constexpr double kNaN = kAnalysisNaN;
-
-// NaN as JSON null (nlohmann would write null for NaN anyway; this keeps the intent visible).
-json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 
 std::string percent(double x, int decimals = 2) {
   if (std::isnan(x)) return "-";
@@ -66,63 +64,6 @@ std::string describe_reference(const RunSpec& reference) {
     out += fmt::format("{}{} = {}", out.empty() ? "" : ", ", s.name, setting_text(reference, s));
   }
   return out;
-}
-
-json state_json(const RunSpec& columns, bool numerical) {
-  json j = json::object();
-  for (const PointParameter& p : point_parameters()) {
-    if (is_numerical_setting(p.name) != numerical) continue;
-    const auto v = parameter_values(columns, p);
-    if (p.name == "n_dt")
-      j["n_dt"] = static_cast<std::int64_t>(v.front());
-    else if (v.size() == 1)
-      j[std::string(p.name)] = v.front();
-    else
-      j[std::string(p.name)] = v;
-  }
-  return j;
-}
-
-json series_json(const AccuracySeries& s, std::span<const AccuracyPoint> points) {
-  json rows = json::array();
-  for (const AccuracyRow& r : s.rows) {
-    json deviations = json::object();
-    for (std::size_t q = 0; q < kAccuracyQuantityCount; ++q) {
-      const Deviation& d = r.deviations[q];
-      deviations[std::string(quantity_name(kAccuracyQuantities[q]))] = {
-          {"mean", number(r.measured[q].value)}, {"err", number(r.measured[q].err)},
-          {"deviation", number(d.value)},        {"deviation_err", number(d.err)},
-          {"relative", number(d.relative)},      {"relative_err", number(d.relative_err)},
-          {"bound", number(d.bound)}};
-    }
-    const RunSpec& params = points[r.point].point.params;
-    rows.push_back({{"value", r.value},
-                    {"values", parameter_values(params, point_parameter(s.setting))},
-                    {"reference", r.reference},
-                    {"replicas", r.replicas},
-                    {"not_converged", r.not_converged},
-                    {"wall_s", number(r.cost.wall_s)},
-                    {"strain", number(r.cost.strain)},
-                    {"particle_steps", number(r.cost.particle_steps)},
-                    {"bound", number(r.bound)},
-                    {"quantities", deviations}});
-  }
-  json recommendations = json::array();
-  for (const AccuracyRecommendation& rec : s.recommendations)
-    recommendations.push_back({{"tolerance", rec.tolerance},
-                               {"value", rec.row ? json(s.rows[*rec.row].value) : json(nullptr)},
-                               {"wall_s", rec.row ? number(s.rows[*rec.row].cost.wall_s) : json(nullptr)},
-                               {"particle_steps",
-                                rec.row ? number(s.rows[*rec.row].cost.particle_steps) : json(nullptr)},
-                               {"cost_fraction", number(rec.cost_fraction)},
-                               {"wall_fraction", number(rec.wall_fraction)}});
-  return {{"setting", s.setting},
-          {"larger_is_more_accurate", s.larger_is_more_accurate},
-          {"reference_value", s.reference_value},
-          {"cost_exponent", number(s.cost_fit.exponent)},
-          {"cost_exponent_err", number(s.cost_fit.exponent_err)},
-          {"rows", rows},
-          {"recommendations", recommendations}};
 }
 
 void print_series(std::ostream& out, const AccuracySeries& s, std::span<const AccuracyPoint> points) {
@@ -208,15 +149,7 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
     std::vector<double> tolerances(kAccuracyTolerances.begin(), kAccuracyTolerances.end());
     std::vector<std::string> quantity_names;
     for (Quantity q : kAccuracyQuantities) quantity_names.emplace_back(quantity_name(q));
-    json document{{"analysis", "accuracy"},
-                  {"quantities", quantity_names},
-                  {"sigmas", kAccuracySigmas},
-                  {"tolerances", tolerances},
-                  {"rule", "a setting is within tol when, for every quantity, |x - x_ref| / |x_ref| + sigmas * "
-                           "err / |x_ref| <= tol, and so is every more accurate setting tested, with err = sqrt(se^2 "
-                           "+ se_ref^2), or sqrt(|se^2 - se_ref^2|) for the settings that only change when a run "
-                           "stops (nested runs); the recommendation is the one with the fewest particle-steps"},
-                  {"studies", json::array()}};
+    json document = accuracy_document_json(tolerances);
     bool warned = false;
     for (const StudyRow& study : studies) {
       std::vector<AccuracyPoint> points;
@@ -225,8 +158,7 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
       const auto families = analyze_accuracy(points, tolerances);
       const auto recommendations = recommend_settings(families, tolerances);
 
-      json section{{"study", study.name}, {"study_id", study.id}, {"families", json::array()},
-                   {"recommendations", json::array()}};
+      const json section = accuracy_study_json(study, families, recommendations, points);
       std::size_t single = 0, without_reference = 0;
       if (!options.json)
         out << fmt::format("study \"{}\": deviations of {} from the most accurate setting of each state, against "
@@ -240,12 +172,6 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
                            "each summed over the point's runs (replicas); runs marked * reached max_strain first\n",
                            study.name, fmt::join(quantity_names, ", "), kAccuracySigmas);
       for (const AccuracyFamily& f : families) {
-        json family{{"state", state_json(f.state, false)},
-                    {"points", f.points},
-                    {"reference", f.reference ? state_json(f.state, true) : json(nullptr)},
-                    {"series", json::array()}};
-        for (const AccuracySeries& s : f.series) family["series"].push_back(series_json(s, points));
-        section["families"].push_back(std::move(family));
         if (!f.reference) {
           ++without_reference;
           continue;
@@ -259,12 +185,6 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
                            describe_reference(f.state));
         for (const AccuracySeries& s : f.series) print_series(out, s, points);
       }
-      for (const SettingRecommendation& r : recommendations)
-        section["recommendations"].push_back({{"setting", r.setting},
-                                              {"tolerance", r.tolerance},
-                                              {"value", r.value ? json(*r.value) : json(nullptr)},
-                                              {"families", r.families},
-                                              {"missing", r.missing}});
       if (!options.json) {
         if (single + without_reference > 0)
           out << fmt::format("\n  {} state(s) with no numerical setting varied, {} without a point most accurate in "
@@ -286,17 +206,14 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
         out << "\n";
       }
 
-      json row = section;
-      row["analysis"] = "accuracy";
-      row["sigmas"] = kAccuracySigmas;
-      row["quantities"] = quantity_names;
       try {
-        store.record_analysis("accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN, row.dump());
+        store.record_analysis("accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN,
+                              accuracy_record_json(section).dump());
       } catch (const StoreError& e) {
         if (!warned) err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({})\n", e.what());
         warned = true;
       }
-      document["studies"].push_back(std::move(section));
+      document["studies"].push_back(section);
     }
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {

@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/analysis/analysis.h"
+#include "engine/analysis/analysis_json.h"
 #include "engine/analysis/rheology.h"
 #include "engine/cli/commands.h"  // unknown_build_problem
 #include "engine/store/store.h"
@@ -85,21 +86,6 @@ void record(Session& s, std::ostream& err, std::string_view kind, std::int64_t s
 
 std::string with_err(ValueError v) { return table_number(v.value) + "+-" + table_number(v.err, 2); }
 
-json fixed_parameters_json(const RunSpec& fixed) {
-  json j = json::object();
-  for (const PointParameter& p : point_parameters()) {
-    if (p.name == "C" || p.name == "kstar") continue;
-    const auto values = parameter_values(fixed, p);
-    if (p.name == "n_dt")
-      j["n_dt"] = static_cast<std::int64_t>(values[0]);
-    else if (values.size() == 1)
-      j[std::string(p.name)] = values[0];
-    else
-      j[std::string(p.name)] = values;
-  }
-  return j;
-}
-
 // "e = 0.7, mu = 0.5", then every other parameter that is not at its RunSpec default.
 std::string describe_fixed(const RunSpec& fixed) {
   std::string out = fmt::format("e = {:g}, mu = {:g}", fixed.scene.restitution, fixed.scene.friction);
@@ -125,91 +111,6 @@ std::string list(std::span<const double> v) {
 }  // namespace
 
 std::string describe_family(const RunSpec& fixed) { return describe_fixed(fixed); }
-
-json transition_family_json(const TransitionFamily& f) {
-  json j;
-  j["fixed"] = fixed_parameters_json(f.fixed);
-  j["kstar"] = f.kstars;
-  j["C"] = f.Cs;
-  j["points"] = f.points;
-  j["not_converged_runs"] = f.not_converged_runs;
-  j["curves"] = json::array();
-  for (const Curve& c : f.curves) {
-    json curve{{"kstar", c.label}, {"C", json::array()}, {"mean", json::array()}, {"err", json::array()}};
-    for (const CurvePoint& p : c.points) {
-      curve["C"].push_back(p.x);
-      curve["mean"].push_back(p.y);
-      curve["err"].push_back(p.err);
-    }
-    j["curves"].push_back(curve);
-  }
-  j["crossings"] = json::array();
-  for (const Crossing& c : f.transition.crossings)
-    j["crossings"].push_back({{"kstar_a", c.label_a},
-                              {"kstar_b", c.label_b},
-                              {"C", c.x},
-                              {"C_err", c.x_err},
-                              {"C_err_statistical", c.x_err_statistical},
-                              {"C_err_model", c.x_err_model},
-                              {"interpolation", c.logarithmic ? "log" : "linear"},
-                              {"probability", c.probability},
-                              {"interval", {c.x_low, c.x_high}},
-                              {"used", c.used}});
-  j["C_t"] = {{"value", f.transition.C_t},
-              {"err", f.transition.C_t_err},
-              {"err_statistical", f.transition.C_t_err_statistical},
-              {"err_model", f.transition.C_t_err_model},
-              {"birge", f.transition.birge},
-              {"err_independent", f.transition.C_t_err_independent},
-              {"spread", f.transition.spread},
-              {"crossings_used", f.transition.used}};
-  j["slopes"] = json::object();
-  for (const QuantitySlopes& s : f.slopes) {
-    json rows = json::array();
-    for (const RegimeSlope& r : s.per_C)
-      rows.push_back({{"C", r.C},
-                      {"exponent", r.fit.exponent},
-                      {"exponent_err", r.fit.exponent_err},
-                      {"chi2", r.fit.line.chi2},
-                      {"dof", r.fit.line.dof},
-                      {"birge", r.fit.line.birge},
-                      {"points", r.fit.line.points},
-                      {"regime", r.regime ? json(regime_name(*r.regime)) : json(nullptr)}});
-    j["slopes"][std::string(quantity_name(s.quantity))] = rows;
-  }
-  return j;
-}
-
-json sensitivity_study_json(const StudyRow& study, const RunSpec& reference, const SensitivityAnalysis& analysis,
-                            std::span<const GridPoint> points) {
-  json section{{"study", study.name},
-               {"study_id", study.id},
-               {"reference", fixed_parameters_json(reference)},
-               {"reference_found", analysis.reference.has_value()},
-               {"parameters", json::array()}};
-  section["reference"]["C"] = reference.scene.volume_fraction;
-  section["reference"]["kstar"] = reference.scene.kstar;
-  const auto& indicators = sensitivity_indicators();
-  for (const SensitivitySeries& s : analysis.series) {
-    json p{{"parameter", s.parameter},
-           {"reference_value", s.reference_value},
-           {"values", s.values},
-           {"replicas", json::array()},
-           {"indicators", json::object()}};
-    for (std::size_t i : s.points) p["replicas"].push_back(points[i].replicas);
-    for (std::size_t k = 0; k < indicators.size(); ++k) {
-      json values = json::array(), errs = json::array();
-      for (const ValueError& v : s.indicators[k]) {
-        values.push_back(v.value);
-        errs.push_back(v.err);
-      }
-      p["indicators"][std::string(indicators[k].name)] = {
-          {"mean", values}, {"err", errs}, {"trend", trend_name(s.trends[k])}};
-    }
-    section["parameters"].push_back(std::move(p));
-  }
-  return section;
-}
 
 namespace {
 
@@ -309,17 +210,11 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
     });
     for (const StudyRow& study : unmeasured)
       if (!options.json) out << fmt::format("{} (left out)\n\n", not_measured_text(study.name, *quantity));
-    json document{{"analysis", "transition"},
-                  {"quantity", options.quantity},
-                  {"resamples", crossing_options.resamples},
-                  {"seed", crossing_options.seed},
-                  {"min_probability", crossing_options.min_probability},
-                  {"studies", json::array()}};
+    json document = transition_document_json(options.quantity, crossing_options);
     for (const StudyRow& study : session.studies) {
       const auto points = points_of(all, study.id);
       const auto families = analyze_transition(points, *quantity, crossing_options);
-      json section{{"study", study.name}, {"study_id", study.id}, {"families", json::array()}};
-      for (const TransitionFamily& f : families) section["families"].push_back(transition_family_json(f));
+      json section = transition_study_json(study, families);
       if (!options.json) {
         out << fmt::format("study \"{}\": transition of {} from {} grid points ({} joint resamples)\n", study.name,
                            options.quantity, points.size(), crossing_options.resamples);
@@ -329,10 +224,8 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
       }
       const double C_t = families.empty() ? kNaN : families.front().transition.C_t;
       const double C_t_err = families.empty() ? kNaN : families.front().transition.C_t_err;
-      json row = section;
-      row["analysis"] = "transition";
-      row["quantity"] = options.quantity;
-      record(session, err, "transition", study.id, options.quantity, C_t, C_t_err, row);
+      record(session, err, "transition", study.id, options.quantity, C_t, C_t_err,
+             transition_record_json(section, options.quantity));
       document["studies"].push_back(std::move(section));
     }
     if (options.json) out << document.dump(2) << "\n";
@@ -348,7 +241,7 @@ int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out
   if (session.status) return session.status;
   try {
     const auto all = grid_points(session.store->finished_runs(options.study, options.build));
-    json document{{"analysis", "sensitivity"}, {"studies", json::array()}};
+    json document = sensitivity_document_json();
     for (const StudyRow& study : session.studies) {
       const auto points = points_of(all, study.id);
       const RunSpec reference = reference_point(study.base);
@@ -372,9 +265,7 @@ int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out
         }
       }
       if (!options.json) out << "\n";
-      json row = section;
-      row["analysis"] = "sensitivity";
-      record(session, err, "sensitivity", study.id, std::nullopt, kNaN, kNaN, row);
+      record(session, err, "sensitivity", study.id, std::nullopt, kNaN, kNaN, sensitivity_record_json(section));
       document["studies"].push_back(std::move(section));
     }
     if (options.json) out << document.dump(2) << "\n";
@@ -390,7 +281,7 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
   if (session.status) return session.status;
   try {
     const std::vector<RunEnergyBalance> all = session.store->energy_balances(options.study, options.build);
-    json document{{"analysis", "balance"}, {"sigmas", kBalanceSigmas}, {"studies", json::array()}};
+    json document = balance_document_json();
     for (const StudyRow& study : session.studies) {
       json runs = json::array();
       std::size_t checked = 0, not_closed = 0;
@@ -401,23 +292,12 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
         ++checked;
         if (!check.closed) ++not_closed;
         const SceneParams& scene = b.params.scene;
-        runs.push_back({{"run_id", b.run_id},
-                        {"C", scene.volume_fraction},
-                        {"kstar", scene.kstar},
-                        {"restitution", scene.restitution},
-                        {"mu", scene.friction},
-                        {"replica", b.params.replica},
-                        {"status", b.status},
-                        {"balance", check.balance},
-                        {"err", check.err},
-                        {"z", check.z},
-                        {"closed", check.closed}});
+        runs.push_back(balance_run_json(b, check));
         table += fmt::format("  {:>6} {:>6g} {:>9g} {:>6g} {:>6g} {:>4} {:<14} {:>11} {:>9} {:>7}  {}\n", b.run_id,
                              scene.volume_fraction, scene.kstar, scene.restitution, scene.friction, b.params.replica, b.status, table_number(check.balance, 3),
                              table_number(check.err, 2), table_number(check.z, 3), check.closed ? "" : "NOT CLOSED");
       }
-      json section{{"study", study.name}, {"study_id", study.id}, {"runs_checked", checked},
-                   {"not_closed", not_closed}, {"runs", runs}};
+      const json section = balance_study_json(study, checked, not_closed, runs);
       if (!options.json) {
         out << fmt::format("study \"{}\": energy balance (W - Gamma) / W of {} finished runs; {} not closed within "
                            "{:g} error bars\n",
@@ -428,11 +308,8 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
               << table;
         out << "\n";
       }
-      json row = section;
-      row["analysis"] = "balance";
-      row["sigmas"] = kBalanceSigmas;
-      record(session, err, "balance", study.id, std::nullopt, kNaN, kNaN, row);
-      document["studies"].push_back(std::move(section));
+      record(session, err, "balance", study.id, std::nullopt, kNaN, kNaN, balance_record_json(section));
+      document["studies"].push_back(section);
     }
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
@@ -443,53 +320,6 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
 }
 
 namespace {
-
-json value_json(ValueError v) { return {{"value", v.value}, {"err", v.err}}; }
-
-json rheology_family_json(const RheologyFamily& f) {
-  json j;
-  j["fixed"] = fixed_parameters_json(f.fixed);
-  j["points"] = json::array();
-  for (const RheologyPoint& p : f.points)
-    j["points"].push_back({{"C", p.C},
-                           {"kstar", p.kstar},
-                           {"replicas", p.replicas},
-                           {"I", value_json(p.I)},
-                           {"mu_eff", value_json(p.mu_eff)},
-                           {"coordination", value_json(p.coordination)},
-                           {"sigma_yy", value_json(p.sigma_yy)},
-                           {"sigma_xy", value_json(p.sigma_xy)},
-                           {"regime", regime_name(p.regime)}});
-  j["rigid_points"] = f.rigid_points;
-  j["quasi_static_points"] = f.quasi_static_points;
-  const MuOfIFit& m = f.mu_fit;
-  j["mu_fit"] = {{"model", "mu_eff = mu_s + (mu_2 - mu_s) / (1 + I_0 / I)"},
-                 {"mu_s", {{"value", m.mu_s}, {"err", m.mu_s_err}}},
-                 {"mu_2", {{"value", m.mu_2}, {"err", m.mu_2_err}}},
-                 {"I_0", {{"value", m.I_0}, {"err", m.I_0_err}}},
-                 {"chi2", m.chi2},
-                 {"dof", m.dof},
-                 {"birge", m.birge},
-                 {"points", m.points},
-                 {"weighted", m.weighted},
-                 {"problem", m.problem.empty() ? json(nullptr) : json(m.problem)}};
-  const COfIFit& c = f.C_fit;
-  j["C_fit"] = {{"model", "C = C_max - a I"},
-                {"C_max", {{"value", c.C_max}, {"err", c.C_max_err}}},
-                {"a", {{"value", c.a}, {"err", c.a_err}}},
-                {"chi2", c.chi2},
-                {"dof", c.dof},
-                {"birge", c.birge},
-                {"points", c.points},
-                {"weighted", c.weighted},
-                {"problem", c.problem.empty() ? json(nullptr) : json(c.problem)}};
-  j["C_t"] = {{"value", f.C_t}, {"err", f.C_t_err}, {"quantity", "P"}};
-  j["coordination_at_C_t"] = {{"kstar", f.coordination_kstar},
-                              {"value", f.coordination_at_C_t.value},
-                              {"err", f.coordination_at_C_t.err},
-                              {"problem", f.coordination_problem.empty() ? json(nullptr) : json(f.coordination_problem)}};
-  return j;
-}
 
 void print_rheology_family(std::ostream& out, const RheologyFamily& f) {
   out << fmt::format("\n  family {}: {} points, {} rigid (sigma_xy and sigma_yy independent of K*), {} quasi-static\n",
@@ -531,24 +361,18 @@ int analyze_rheology_command(const AnalyzeOptions& options, std::ostream& out, s
   try {
     const CrossingOptions crossing_options;
     const auto all = grid_points(session.store->finished_runs(options.study));
-    json document{{"analysis", "rheology"},
-                  {"inertial_number", "I = gammadot D / sqrt(sigma_yy / rho) = 1 / sqrt(sigma_yy*)"},
-                  {"rigid", "sigma_xy and sigma_yy exponents against K* both labelled inertial (analyze transition)"},
-                  {"studies", json::array()}};
+    json document = rheology_document_json();
     for (const StudyRow& study : session.studies) {
       const auto points = points_of(all, study.id);
       const auto families = analyze_rheology(points, crossing_options);
-      json section{{"study", study.name}, {"study_id", study.id}, {"families", json::array()}};
-      for (const RheologyFamily& f : families) section["families"].push_back(rheology_family_json(f));
+      json section = rheology_study_json(study, families);
       if (!options.json) {
         out << fmt::format("study \"{}\": rheology of {} grid points\n", study.name, points.size());
         if (families.empty()) out << "  no family of points with two or more K* values\n";
         for (const RheologyFamily& f : families) print_rheology_family(out, f);
         out << "\n";
       }
-      json row = section;
-      row["analysis"] = "rheology";
-      record(session, err, "rheology", study.id, std::nullopt, kNaN, kNaN, row);
+      record(session, err, "rheology", study.id, std::nullopt, kNaN, kNaN, rheology_record_json(section));
       document["studies"].push_back(std::move(section));
     }
     if (options.json) out << document.dump(2) << "\n";

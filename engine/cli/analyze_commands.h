@@ -7,10 +7,7 @@
 #include <cstdint>
 #include <iosfwd>
 #include <optional>
-#include <span>
 #include <string>
-
-#include <nlohmann/json_fwd.hpp>
 
 #include "engine/analysis/analysis.h"
 
@@ -32,13 +29,6 @@ struct AnalyzeOptions {
 // A family's fixed parameters as `analyze transition` names them: "e = 0.7, mu = 0.5", then every other one not at
 // its default (refine's lines use the same).
 std::string describe_family(const RunSpec& fixed);
-
-// One family of `analyze transition --json` (the web page's /api/transition serves the same).
-nlohmann::json transition_family_json(const TransitionFamily& family);
-// One study of `analyze sensitivity --json`: the analysis of its `points` around `reference` (the web page's
-// /api/sensitivity serves the same).
-nlohmann::json sensitivity_study_json(const StudyRow& study, const RunSpec& reference,
-                                      const SensitivityAnalysis& analysis, std::span<const GridPoint> points);
 
 int analyze_transition_command(const AnalyzeOptions& options);
 int analyze_sensitivity_command(const AnalyzeOptions& options);

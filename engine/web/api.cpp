@@ -11,7 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/analysis/analysis.h"
-#include "engine/cli/analyze_commands.h"
+#include "engine/analysis/analysis_json.h"
 #include "engine/run/checkpoint.h"
 #include "engine/store/web_reads.h"
 #include "engine/study/study.h"
