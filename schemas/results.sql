@@ -5,7 +5,7 @@
 -- exists, views dropped and recreated) and must not contain begin/commit: the caller owns the transaction.
 -- WAL mode and foreign keys are connection settings, set by the code at open, not here.
 --
--- Units: every physical number is dimensionless as in shared/physics.md (D = rho = gammadot = 1), except
+-- Units: every physical number is dimensionless as in docs/physics.md (D = rho = gammadot = 1), except
 -- density, diameter and shear_rate (SI, kept for reference) and the wall times (seconds).
 -- Timestamps are UTC ISO 8601 text, e.g. 2024-05-01T12:00:00.000Z.
 --

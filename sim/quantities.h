@@ -1,5 +1,5 @@
 // The measured quantities: one name each, used from the kernel to the SQL column.
-// All are dimensionless as in ../shared/physics.md: stresses and energies per volume in units of
+// All are dimensionless as in docs/physics.md: stresses and energies per volume in units of
 // rho D^2 gammadot^2, rates (W, Gamma) in rho D^2 gammadot^3. Normal stresses are positive in compression,
 // shear stresses are the Cauchy shear stress sigma_ab = -(1/V) sum r_a f_b - (1/V) sum m u'_a u'_b (a != b),
 // with a the branch-vector (plane-normal) index and b the force index: W = gammadot * sigma_yx exactly.
