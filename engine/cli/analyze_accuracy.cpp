@@ -14,6 +14,7 @@
 #include "engine/analysis/analysis_json.h"
 #include "engine/cli/analyze_commands.h"
 #include "engine/cli/commands.h"  // unknown_build_problem
+#include "engine/run/exit_status.h"
 #include "engine/store/store.h"
 #include "engine/study/run_spec.h"
 #include "engine/study/study_text.h"
@@ -127,12 +128,12 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
     opened.emplace(options.db_path, StoreOptions{.read_only = true});
   } catch (const StoreError& e) {
     err << fmt::format("shearstudy analyze accuracy: {}\n", e.what());
-    return 2;
+    return exit_status::usage;
   }
   ResultsStore& store = *opened;
   if (const auto problem = unknown_build_problem(store, options.build)) {
     err << fmt::format("shearstudy analyze accuracy: {}\n", *problem);
-    return 2;
+    return exit_status::usage;
   }
   try {
     const std::vector<StudyRow> studies = store.studies(options.study);
@@ -141,7 +142,7 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
       for (const StudyRow& study : store.studies()) known += (known.empty() ? "" : ", ") + study.name;
       err << fmt::format("shearstudy analyze accuracy: no study \"{}\" in {} (studies: {})\n", *options.study,
                          options.db_path, known.empty() ? "none" : known);
-      return 2;
+      return exit_status::usage;
     }
 
     const auto all = accuracy_points(grid_points(store.finished_runs(options.study, options.build)),
@@ -218,9 +219,9 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze accuracy: {}\n", e.what());
-    return 1;
+    return exit_status::failures;
   }
-  return 0;
+  return exit_status::ok;
 }
 
 int analyze_accuracy_command(const AnalyzeOptions& options) {

@@ -18,6 +18,7 @@
 #include "engine/analysis/analysis_json.h"
 #include "engine/analysis/rheology.h"
 #include "engine/cli/commands.h"  // unknown_build_problem
+#include "engine/run/exit_status.h"
 #include "engine/store/store.h"
 #include "engine/study/run_spec.h"
 #include "engine/study/study_text.h"
@@ -30,16 +31,11 @@ using nlohmann::json;
 
 constexpr double kNaN = kAnalysisNaN;
 
-// The exit statuses of docs/exit-status.md.
-constexpr int kExitOk = 0;
-constexpr int kExitFailed = 1;  // a store failure mid-work
-constexpr int kExitUsage = 2;   // bad input, nothing done
-
 // An open store and the studies to analyse, or the exit status of a failure already reported.
 struct Session {
   std::unique_ptr<ResultsStore> store;
   std::vector<StudyRow> studies;
-  int status = kExitOk;
+  int status = exit_status::ok;
   std::string command;
   bool warned = false;  // that the analyses are not recorded
 };
@@ -53,7 +49,7 @@ Session open_session(const AnalyzeOptions& options, std::string_view command, st
     s.store = std::make_unique<ResultsStore>(options.db_path, StoreOptions{.read_only = true});
     if (const auto problem = unknown_build_problem(*s.store, options.build)) {
       err << fmt::format("shearstudy analyze {}: {}\n", command, *problem);
-      s.status = kExitUsage;
+      s.status = exit_status::usage;
       return s;
     }
     s.studies = s.store->studies(options.study);
@@ -62,12 +58,12 @@ Session open_session(const AnalyzeOptions& options, std::string_view command, st
       for (const StudyRow& study : s.store->studies()) known += (known.empty() ? "" : ", ") + study.name;
       err << fmt::format("shearstudy analyze {}: no study \"{}\" in {} (studies: {})\n", command, *options.study,
                          options.db_path, known.empty() ? "none" : known);
-      s.status = kExitUsage;
+      s.status = exit_status::usage;
       return s;
     }
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze {}: {}\n", command, e.what());
-    s.status = kExitUsage;
+    s.status = exit_status::usage;
   }
   return s;
 }
@@ -187,7 +183,7 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
     std::string names;
     for (const QuantityInfo& q : kQuantities) names += (names.empty() ? "" : ", ") + std::string(q.name);
     err << fmt::format("shearstudy analyze transition: unknown quantity \"{}\" (known: {})\n", options.quantity, names);
-    return kExitUsage;
+    return exit_status::usage;
   }
   Session session = open_session(options, "transition", err);
   if (session.status) return session.status;
@@ -203,7 +199,7 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
     }
     if (!unmeasured.empty() && (options.study || unmeasured.size() == session.studies.size())) {
       err << fmt::format("shearstudy analyze transition: {}\n", not_measured_text(unmeasured.front().name, *quantity));
-      return kExitUsage;
+      return exit_status::usage;
     }
     std::erase_if(session.studies, [&](const StudyRow& study) {
       return std::any_of(unmeasured.begin(), unmeasured.end(), [&](const StudyRow& u) { return u.id == study.id; });
@@ -231,9 +227,9 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze transition: {}\n", e.what());
-    return kExitFailed;
+    return exit_status::failures;
   }
-  return kExitOk;
+  return exit_status::ok;
 }
 
 int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
@@ -271,9 +267,9 @@ int analyze_sensitivity_command(const AnalyzeOptions& options, std::ostream& out
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze sensitivity: {}\n", e.what());
-    return kExitFailed;
+    return exit_status::failures;
   }
-  return kExitOk;
+  return exit_status::ok;
 }
 
 int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
@@ -314,9 +310,9 @@ int analyze_balance_command(const AnalyzeOptions& options, std::ostream& out, st
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze balance: {}\n", e.what());
-    return kExitFailed;
+    return exit_status::failures;
   }
-  return kExitOk;
+  return exit_status::ok;
 }
 
 namespace {
@@ -378,9 +374,9 @@ int analyze_rheology_command(const AnalyzeOptions& options, std::ostream& out, s
     if (options.json) out << document.dump(2) << "\n";
   } catch (const std::exception& e) {
     err << fmt::format("shearstudy analyze rheology: {}\n", e.what());
-    return kExitFailed;
+    return exit_status::failures;
   }
-  return kExitOk;
+  return exit_status::ok;
 }
 
 int analyze_rheology_command(const AnalyzeOptions& options) {

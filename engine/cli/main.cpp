@@ -20,6 +20,7 @@
 #include "engine/cli/merge_command.h"
 #include "engine/cli/refine_command.h"
 #include "engine/cli/snapshot.h"
+#include "engine/run/exit_status.h"
 #include "engine/run/run_simulation.h"
 #ifdef SHEARSTUDY_WITH_MPI
 #include "engine/run/mpi_transport.h"
@@ -180,7 +181,7 @@ int simulate_command(SimulateOptions o) {
   const RunOutcome out = run_simulation(spec, control);
   if (out.end == RunEnd::failed) {
     std::fprintf(stderr, "shearstudy simulate: %s\n", out.error.c_str());
-    return 1;
+    return exit_status::failures;
   }
   const auto& estimates = out.assessment.estimates;
   const double ledger_remainder =
@@ -203,7 +204,7 @@ int simulate_command(SimulateOptions o) {
       j["results"][std::string(kQuantities[q].name)] = {
           {"mean", estimates[q].mean}, {"stderr", estimates[q].standard_error}, {"n_eff", estimates[q].n_eff}};
     std::cout << j.dump(2) << "\n";
-    return 0;
+    return exit_status::ok;
   }
   fmt::print("shearstudy simulate: {}\n", describe_run(spec));
   fmt::print("N = {}, packing: C = {:.6f}, largest overlap {:.3g} D{}\n", out.particles,
@@ -218,7 +219,7 @@ int simulate_command(SimulateOptions o) {
   for (std::size_t q = 0; q < kQuantityCount; ++q)
     fmt::print("{:<18} {:>12.5g} {:>11.3g} {:>8.1f}\n", kQuantities[q].name, estimates[q].mean,
                estimates[q].standard_error, estimates[q].n_eff);
-  return 0;
+  return exit_status::ok;
 }
 
 // The parameter table as JSON (for tools/ scripts and the schema checks) or as a table for a person.
@@ -250,14 +251,14 @@ int parameters_command(bool as_json) {
   }
   if (as_json) {
     std::cout << rows.dump(2) << "\n";
-    return 0;
+    return exit_status::ok;
   }
   fmt::print("{:<22} {:<8} {:<8} {:<12} {}\n", "key", "kind", "gridded", "default", "meaning (units)");
   for (const nlohmann::json& row : rows)
     fmt::print("{:<22} {:<8} {:<8} {:<12} {}{}\n", row["key"].get<std::string>(), row["kind"].get<std::string>(),
                row["gridded"].get<bool>() ? "yes" : "no", row["default"].dump(), row["meaning"].get<std::string>(),
                row["units"] == "" || row["units"] == "1" ? "" : " (" + row["units"].get<std::string>() + ")");
-  return 0;
+  return exit_status::ok;
 }
 
 }  // namespace
@@ -407,7 +408,7 @@ int main(int argc, char** argv) {
     }
     if (!known) {
       std::fprintf(stderr, "shearstudy: unknown command '%s' (commands: %s)\n", argv[1], commands.c_str());
-      return 2;
+      return exit_status::usage;
     }
   }
   try {
@@ -419,12 +420,12 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     std::string message = e.what();
     std::fprintf(stderr, "shearstudy: %s\n", message.c_str());
-    return 2;
+    return exit_status::usage;
   }
   // A bad parameter flag: one line naming it, exit status 2, as CLI11's own errors above.
   auto refused = [](const std::string& message) {
     std::fprintf(stderr, "shearstudy: %s\n", message.c_str());
-    return 2;
+    return exit_status::usage;
   };
   if (simulate->parsed()) {
     if (strain > 0.0) sim_options.strain = strain;
@@ -471,5 +472,5 @@ int main(int argc, char** argv) {
     if (rheology->parsed()) return analyze_rheology_command(analyze_options);
     if (accuracy->parsed()) return analyze_accuracy_command(analyze_options);
   }
-  return 2;
+  return exit_status::usage;
 }

@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/cli/analyze_commands.h"
+#include "engine/run/exit_status.h"
 #include "engine/store/store.h"
 #include "engine/store/writer_lock.h"
 #include "engine/study/study.h"
@@ -30,11 +31,6 @@ namespace shearstudy {
 namespace {
 
 using nlohmann::json;
-
-constexpr int kExitMet = 0;
-constexpr int kExitNotMet = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitInterrupted = 130;
 
 // The study's stored file, its replica count, and the grid keys of one of the family's runs.
 struct StudyFile {
@@ -237,12 +233,12 @@ int refine_command(const RefineOptions& options) { return refine_command(options
 int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
   if (const std::string message = bad_option(options); !message.empty()) {
     fmt::print(stderr, "shearstudy refine: {}\n", message);
-    return kExitUsage;
+    return exit_status::usage;
   }
   const auto quantity = quantity_from_name(options.quantity);
   if (!quantity) {
     fmt::print(stderr, "shearstudy refine: unknown quantity \"{}\" for --quantity\n", options.quantity);
-    return kExitUsage;
+    return exit_status::usage;
   }
   const std::string study_out = options.study_out.value_or(default_study_out(options));
   int budget = options.budget_runs;
@@ -261,18 +257,18 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
       opened.emplace(options.db_path, StoreOptions{.read_only = true});
     } catch (const StoreError& e) {
       fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return kExitUsage;
+      return exit_status::usage;
     }
     try {
       ResultsStore& store = *opened;
       study = stored_study(store, options.study);
       if (!study) {
         fmt::print(stderr, "shearstudy refine: no study \"{}\" in {}\n", options.study, options.db_path);
-        return kExitUsage;
+        return exit_status::usage;
       }
       if (const std::string problem = study_out_problem(study_out, options.db_path, study->spec); !problem.empty()) {
         fmt::print(stderr, "shearstudy refine: {}\n", problem);
-        return kExitUsage;
+        return exit_status::usage;
       }
       const auto all = grid_points(store.finished_runs(options.study));
       if (!all.empty() && std::all_of(all.begin(), all.end(), [&](const GridPoint& p) {
@@ -281,13 +277,13 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
         fmt::print(stderr, "shearstudy refine: study \"{}\" never measured {}: none of its finished runs has a value "
                    "of it, so its curves have no crossing to refine toward\n",
                    options.study, options.quantity);
-        return kExitUsage;
+        return exit_status::usage;
       }
       families = analyze_transition(all, *quantity);
       if (families.empty()) {
         fmt::print(stderr, "shearstudy refine: study \"{}\" has no C x K* grid with two or more K* values\n",
                    options.study);
-        return kExitUsage;
+        return exit_status::usage;
       }
       if (round == 1 && std::none_of(families.begin(), families.end(), [](const TransitionFamily& f) {
             return std::isfinite(f.transition.C_t) && f.transition.used > 0;
@@ -297,7 +293,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
                    "famil{} (no crossing of its K* curves is reproduced by enough resamples): widen its C range or "
                    "lengthen its runs first\n",
                    options.study, options.quantity, families.size(), families.size() == 1 ? "y" : "ies");
-        return kExitUsage;
+        return exit_status::usage;
       }
       plan = plan_refinement_round(families, options, budget, study->replicas, round <= options.max_rounds);
       fmt::print("refine \"{}\" round {}: {} famil{}, {} runs of the budget left; target {:g}\n", options.study, round,
@@ -315,14 +311,14 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
         if (!grid) {
           fmt::print(stderr, "shearstudy refine: no run of study \"{}\" belongs to its family {}\n", options.study,
                      describe_family(f.fixed));
-          return kExitUsage;
+          return exit_status::usage;
         }
         grids.push_back(*grid);
         new_runs += static_cast<int>(r.points.size()) * r.runs_per_point;
       }
     } catch (const std::exception& e) {
       fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return kExitNotMet;
+      return exit_status::failures;
     }
 
     if (grids.empty()) {
@@ -333,7 +329,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
       const bool any_met = std::any_of(plan.begin(), plan.end(), [](const FamilyRound& r) {
         return r.state == FamilyState::met;
       });
-      return every_C_t_met && any_met && !failures ? kExitMet : kExitNotMet;
+      return every_C_t_met && any_met && !failures ? exit_status::ok : exit_status::failures;
     }
 
     json grown = study->spec;
@@ -344,7 +340,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
       write_atomically(study_out, grown.dump(2) + "\n");
     } catch (const std::exception& e) {
       fmt::print(stderr, "shearstudy refine: {}\n", e.what());
-      return round == 1 ? kExitUsage : kExitNotMet;
+      return round == 1 ? exit_status::usage : exit_status::failures;
     }
     budget -= new_runs;
     fmt::print("  running {} new runs of {} famil{} in one study session (study file {})\n", new_runs, grids.size(),
@@ -357,9 +353,9 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
     run.yes = true;
     run.quiet = options.quiet;
     const int status = run_study_command(run, hooks);
-    if (status == kExitInterrupted) return kExitInterrupted;
-    if (status == kExitUsage) return kExitUsage;
-    failures = failures || status != 0;
+    if (status == exit_status::interrupted) return exit_status::interrupted;
+    if (status == exit_status::usage) return exit_status::usage;
+    failures = failures || status != exit_status::ok;
   }
 }
 

@@ -21,6 +21,8 @@
 
 #include <fmt/format.h>
 
+#include "engine/run/exit_status.h"
+
 extern char** environ;
 
 #ifndef SHEARSTUDY_SOURCE_DIR
@@ -395,7 +397,7 @@ SnapshotFiles write_snapshot(const Simulation& sim, const std::string& prefix, i
 int snapshot_command(const SnapshotOptions& o) {
   auto bad = [](const std::string& why) {
     std::fprintf(stderr, "shearstudy snapshot: %s\n", why.c_str());
-    return 2;
+    return exit_status::usage;
   };
   if (!std::isfinite(o.strain) || o.strain < 0) return bad("--strain must be a finite number >= 0");
   if (o.count < 1) return bad("--count must be at least 1");
@@ -442,9 +444,9 @@ int snapshot_command(const SnapshotOptions& o) {
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "shearstudy snapshot: %s\n", e.what());
-    return 1;
+    return exit_status::failures;
   }
-  return 0;
+  return exit_status::ok;
 }
 
 }  // namespace shearstudy

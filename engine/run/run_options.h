@@ -1,5 +1,5 @@
-// What a study run is given: the options of `shearstudy run`, the hooks tests replace, and the exit statuses
-// every command returns (docs/exit-status.md). The session (session.h), both transports and the CLI share them.
+// What a study run is given: the options of `shearstudy run` and the hooks tests replace, with the exit statuses
+// every command returns (exit_status.h). The session (session.h), both transports and the CLI share them.
 #pragma once
 
 #include <atomic>
@@ -7,20 +7,12 @@
 #include <optional>
 #include <string>
 
+#include "engine/run/exit_status.h"
 #include "engine/run/run_simulation.h"
 #include "engine/store/rows.h"
 #include "engine/study/run_spec.h"
 
 namespace shearstudy {
-
-// The exit statuses of the study commands.
-namespace exit_status {
-inline constexpr int ok = 0;            // every run finished (done or not_converged)
-inline constexpr int failures = 1;      // some run failed, or the store failed mid-study
-inline constexpr int usage = 2;         // nothing was run: invalid study, too large without --yes, changed base,
-                                        // unusable store
-inline constexpr int interrupted = 130; // stopped by a signal; the same command continues the study
-}  // namespace exit_status
 
 struct RunCommandOptions {
   std::string study_path;
