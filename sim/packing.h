@@ -6,16 +6,28 @@
 // mechanically relaxed (force-balanced) packing whose overlaps carry load, and reports them.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
 #include <stdexcept>
 
 #include "sim/particles.h"
 #include "sim/scene.h"
-#include "sim/simulation.h"
 
 namespace shearstudy {
 
 class PackingError : public std::runtime_error {
   using std::runtime_error::runtime_error;
+};
+
+// What the packing builder did before shear started.
+struct PackingReport {
+  std::size_t particles = 0;
+  double volume_fraction = 0.0;  // reached, sum of particle volumes / box volume
+  double max_overlap = 0.0;      // largest overlap when shear starts, in mean diameters
+  double mean_overlap = 0.0;     // over contacts
+  double coordination = 0.0;     // Z of the relaxed packing
+  bool jammed = false;           // the relaxed packing kept overlaps that carry load (above jamming)
+  std::int64_t iterations = 0;   // relaxation iterations
 };
 
 struct PackingResult {

@@ -12,6 +12,7 @@
 #include "sim/contact.h"
 #include "sim/lees_edwards.h"
 #include "sim/neighbor_list.h"
+#include "sim/packing.h"
 #include "sim/particles.h"
 #include "sim/quantities.h"
 #include "sim/scene.h"
@@ -26,17 +27,6 @@ struct EnergyLedger {
   double dissipated_collision = 0.0;  // integral of Gamma_c dt (trapezoidal)
   double dissipated_friction = 0.0;   // sum of mu F_n^e |slip| per step
   double dissipated() const { return dissipated_collision + dissipated_friction; }
-};
-
-// What the packing builder did before shear started.
-struct PackingReport {
-  std::size_t particles = 0;
-  double volume_fraction = 0.0;  // reached, sum of particle volumes / box volume
-  double max_overlap = 0.0;      // largest overlap when shear starts, in mean diameters
-  double mean_overlap = 0.0;     // over contacts
-  double coordination = 0.0;     // Z of the relaxed packing
-  bool jammed = false;           // the relaxed packing kept overlaps that carry load (above jamming)
-  std::int64_t iterations = 0;   // relaxation iterations
 };
 
 // Which contact-law instantiation a scene needs; decided once per run (see with_contact_model).
