@@ -8,20 +8,11 @@
 #include <string>
 #include <string_view>
 
+#include "engine/study/run_record.h"  // run_status
 #include "engine/study/run_spec.h"
 #include "sim/quantities.h"
 
 namespace shearstudy {
-
-// The run statuses: the CHECK constraint of runs.status in schemas/results.sql.
-namespace run_status {
-inline constexpr std::string_view pending = "pending";
-inline constexpr std::string_view running = "running";
-inline constexpr std::string_view interrupted = "interrupted";
-inline constexpr std::string_view done = "done";
-inline constexpr std::string_view not_converged = "not_converged";
-inline constexpr std::string_view failed = "failed";
-}  // namespace run_status
 
 // Which slice of its study a database holds (`run --shard I/N`; schemas/results.sql, table shards).
 struct StudyShard {

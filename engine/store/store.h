@@ -21,6 +21,7 @@
 #include <sys/types.h>
 
 #include "engine/store/rows.h"
+#include "engine/study/run_record.h"  // FinishedRun, QuantityResult
 #include "engine/study/run_spec.h"
 #include "sim/quantities.h"
 
@@ -36,35 +37,11 @@ class Database;  // engine/store/sqlite.h
 struct StoredRun;     // engine/store/web_reads.h
 struct StoredSeries;  // engine/store/web_reads.h
 
-// Steady-state statistics of one quantity of one run.
-struct QuantityResult {
-  double mean = 0;
-  double standard_error = 0;
-  double n_eff = 0;   // effectively independent samples
-  double stddev = 0;  // standard deviation of the samples
-};
-
 // The time series kept per run: more samples are thinned by downsample() before they are stored.
 inline constexpr std::size_t kMaxSamplesPerRun = 1000;
 
 // At most max_rows samples, evenly spaced in index, keeping the first and the last.
 std::vector<Sample> downsample(std::span<const Sample> samples, std::size_t max_rows);
-
-// Everything a finished run stores, written in one transaction by store_finished_run().
-struct FinishedRun {
-  std::int64_t run_id = 0;
-  std::string status{run_status::done};  // done, or not_converged when max_strain came first
-  double steady_state_start_strain = 0;
-  double total_strain = 0;
-  std::int64_t steps = 0;
-  std::int64_t particle_count = 0;  // N
-  double wall_packing_s = 0;
-  double wall_shearing_s = 0;
-  double energy_balance = 0;
-  double energy_balance_err = 0;
-  std::array<QuantityResult, kQuantityCount> quantities{};  // kQuantities order
-  std::vector<Sample> samples;                               // thinned to kMaxSamplesPerRun if longer
-};
 
 struct Checkpoint {
   double strain = 0;

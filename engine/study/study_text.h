@@ -7,7 +7,7 @@
 #include <string_view>
 #include <vector>
 
-#include "engine/store/store.h"
+#include "engine/study/run_record.h"
 #include "engine/study/study.h"
 
 namespace shearstudy {
