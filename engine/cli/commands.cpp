@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/cli/run_page.h"
 #include "engine/run/clock.h"
 #include "engine/run/flow_graph.h"
 #include "engine/run/session.h"
@@ -20,8 +21,6 @@
 #include "engine/store/store.h"
 #include "engine/study/study.h"
 #include "engine/study/study_text.h"
-#include "engine/web/server.h"
-#include "engine/web/study_page.h"
 
 namespace shearstudy {
 
@@ -56,26 +55,12 @@ int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hoo
   const std::string executor = fmt::format("{} thread{}", threads, threads == 1 ? "" : "s");
   StudySession session(options, stop);
   // --serve: the address is bound before anything is written, so that a port in use refuses the run. Declared
-  // after the session: the server, which reads the session's progress, stops first.
-  std::optional<StatusServer> server;
-  if (options.serve_port) {
-    try {
-      server.emplace(options.serve_bind, *options.serve_port);
-    } catch (const WebError& error) {
-      fmt::print(stderr, "shearstudy: --serve: {}\n", error.what());
-      return exit_status::usage;
-    }
-  }
+  // after the session: the page, which reads the session's progress, stops first.
+  RunPage page(options);
+  if (const std::optional<int> refused = page.bind()) return *refused;
   if (const std::optional<int> refused = session.prepare(progress_mode_of_stderr(options.quiet), executor))
     return *refused;
-  if (server) {
-    try {
-      serve_study_session(*server, session, [threads] { return threads; }, stop, options.db_path);
-    } catch (const StoreError& error) {
-      fmt::print(stderr, "shearstudy: --serve: {}\n", error.what());
-      return exit_status::failures;
-    }
-  }
+  if (const std::optional<int> refused = page.start(session, [threads] { return threads; }, stop)) return *refused;
   try {
     const auto start = std::chrono::steady_clock::now();
     if (session.has_jobs()) run_in_flow_graph(session, threads, simulate, stop);

@@ -26,6 +26,15 @@ int run_study_command(const RunCommandOptions& options);
 
 int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hooks);
 
+#ifdef SHEARSTUDY_WITH_MPI
+// The `run` command of a build with MPI (mpi_launch.cpp). Started by an MPI launcher with more than one process, it
+// runs the study across them (engine/run/mpi_transport.h: run_study_across_ranks, with rank 0's --serve page bound
+// here); not started by a launcher, or in a job of one process, it is run_study_command(options). Started by srun
+// as one of several tasks but without an MPI launch environment (srun without --mpi=pmix), it refuses with exit
+// status 2, since each task would otherwise run the whole study.
+int run_study_command_mpi(const RunCommandOptions& options);
+#endif
+
 // Prints "NAME: R runs (P points x K replicas), estimated cost C particle-steps (...)" and returns 0, or prints
 // every error, one per line, to stderr and returns 2.
 int validate_study_command(const std::string& path);

@@ -22,9 +22,6 @@
 #include "engine/cli/snapshot.h"
 #include "engine/run/exit_status.h"
 #include "engine/run/run_simulation.h"
-#ifdef SHEARSTUDY_WITH_MPI
-#include "engine/run/mpi_transport.h"
-#endif
 #include "engine/study/study.h"
 #include "engine/web/server.h"
 #include "sim/packing.h"

@@ -5,8 +5,8 @@
 // with the session's next job and applies every event that comes back. Messages are the wire forms of
 // mpi_wire.cpp sent as MessagePack under one tag, so that MPI keeps those between two ranks in order (a run's
 // start, its checkpoints, its end), and sent without blocking, so that two ranks never wait on each other's
-// large sends. Under --serve rank 0 also serves the study's page (engine/web/study_page.h), and every rank sends
-// its running runs' progress to rank 0 once a second for it.
+// large sends. Under --serve rank 0 also serves the study's page through the hooks the command line gives
+// (CoordinatorPage), and every rank sends its running runs' progress to rank 0 once a second for it.
 #ifdef SHEARSTUDY_WITH_MPI
 
 #include "engine/run/mpi_transport.h"
@@ -39,13 +39,10 @@
 #include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/task_arena.h>
 
-#include "engine/cli/commands.h"  // run_study_command, for a launch of one rank
 #include "engine/run/clock.h"
 #include "engine/run/execute.h"
 #include "engine/run/session.h"
 #include "engine/run/signals.h"
-#include "engine/web/server.h"      // --serve: rank 0 serves the page, as run_study_command does
-#include "engine/web/study_page.h"
 
 namespace shearstudy {
 
@@ -296,8 +293,10 @@ int run_worker(const RunCommandOptions& options, std::atomic<bool>& stop, Channe
 
 class Coordinator {
  public:
-  Coordinator(const RunCommandOptions& options, std::atomic<bool>& stop, Channel& channel, int world_size)
+  Coordinator(const RunCommandOptions& options, const CoordinatorPage& page, std::atomic<bool>& stop, Channel& channel,
+              int world_size)
       : options_(options),
+        page_(page),
         stop_(stop),
         channel_(channel),
         world_size_(world_size),
@@ -306,14 +305,14 @@ class Coordinator {
 
   int execute() {
     // The ranks are served even when the study cannot run: they are then told there is no work.
-    std::optional<StatusServer> page;
-    std::optional<int> refused = bind_page(page);
+    // --serve: the address is bound before anything is written, so that a port in use refuses the run.
+    std::optional<int> refused = page_.bind ? page_.bind() : std::nullopt;
     if (!refused)
       refused = session_.prepare(options_.quiet ? ProgressMode::quiet : ProgressMode::lines,
                                  fmt::format("{} MPI ranks", world_size_));
-    if (!refused && page) refused = start_page(*page);
+    if (!refused && page_.start) refused = page_.start(session_, [this] { return threads_in_all_.load(); }, stop_);
     if (!refused) {
-      engine_.emplace(simulation_threads(options_), stop_, page.has_value());
+      engine_.emplace(simulation_threads(options_), stop_, options_.serve_port.has_value());
       rank_threads_[kCoordinator] = engine_->threads();
       threads_in_all_.store(engine_->threads());
     }
@@ -321,7 +320,7 @@ class Coordinator {
     serve();
     const double wall = seconds_since(start);
     engine_.reset();
-    page.reset();  // the page reads the session's progress: it stops before the session summarizes and closes
+    if (page_.stop) page_.stop();  // the page reads the session's progress: it stops before the session summarizes
     int threads = 0;
     for (int t : rank_threads_) threads += t;
     const int status =
@@ -337,28 +336,6 @@ class Coordinator {
   }
 
  private:
-  // --serve: the address is bound before anything is written, so that a port in use refuses the run.
-  std::optional<int> bind_page(std::optional<StatusServer>& page) {
-    if (!options_.serve_port) return std::nullopt;
-    try {
-      page.emplace(options_.serve_bind, *options_.serve_port);
-    } catch (const WebError& error) {
-      fmt::print(stderr, "shearstudy: --serve: {}\n", error.what());
-      return exit_status::usage;
-    }
-    return std::nullopt;
-  }
-
-  std::optional<int> start_page(StatusServer& page) {
-    try {
-      serve_study_session(page, session_, [this] { return threads_in_all_.load(); }, stop_, options_.db_path);
-    } catch (const StoreError& error) {
-      fmt::print(stderr, "shearstudy: --serve: {}\n", error.what());
-      return exit_status::failures;
-    }
-    return std::nullopt;
-  }
-
   // Hands out runs and applies what comes back until every rank has said bye and rank 0's own runs have ended.
   void serve() {
     int ranks_left = world_size_ - 1;
@@ -416,6 +393,7 @@ class Coordinator {
   }
 
   const RunCommandOptions& options_;
+  const CoordinatorPage& page_;
   std::atomic<bool>& stop_;
   Channel& channel_;
   const int world_size_;
@@ -425,39 +403,11 @@ class Coordinator {
   std::optional<RankEngine> engine_;  // rank 0's own simulations; declared last: its runs end before the store
 };
 
-// ---------------------------------------------------------------------------------------------------------
-// Launch environments.
-
-bool started_by_mpi_launcher() {
-  // OpenMPI's mpirun, PMIx launchers (srun --mpi=pmix, prterun), PMI-1/2 launchers (srun --mpi=pmi2, Hydra).
-  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
-    if (std::getenv(name)) return true;
-  return false;
-}
-
-// The number of tasks srun started for this job step (1 if srun did not start this process).
-long slurm_step_tasks() {
-  const char* text = std::getenv("SLURM_STEP_NUM_TASKS");
-  return text ? std::max(1L, std::strtol(text, nullptr, 10)) : 1;
-}
-
-int refuse_tasks_without_mpi(long tasks) {
-  fmt::print(stderr,
-             "shearstudy: started by srun as one of {} tasks without an MPI launch environment, so each task would "
-             "run the whole study: launch with `srun --mpi=pmix` (see `srun --mpi=list`), or with one task\n",
-             tasks);
-  return exit_status::usage;
-}
-
 }  // namespace
 
 // -----------------------------------------------------------------------------------------------------------
 
-int run_study_command_mpi(const RunCommandOptions& options) {
-  if (!started_by_mpi_launcher()) {
-    if (const long tasks = slurm_step_tasks(); tasks > 1) return refuse_tasks_without_mpi(tasks);
-    return run_study_command(options);
-  }
+std::optional<int> run_study_across_ranks(const RunCommandOptions& options, const CoordinatorPage& page) {
   int provided = 0;
   MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
   int world_size = 1, rank = 0;
@@ -465,8 +415,7 @@ int run_study_command_mpi(const RunCommandOptions& options) {
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   if (world_size == 1) {
     MPI_Finalize();
-    if (const long tasks = slurm_step_tasks(); tasks > 1) return refuse_tasks_without_mpi(tasks);
-    return run_study_command(options);
+    return std::nullopt;
   }
   if (provided < MPI_THREAD_FUNNELED) {
     if (rank == kCoordinator)
@@ -479,7 +428,7 @@ int run_study_command_mpi(const RunCommandOptions& options) {
     StopSignals signals(StopSignalSet::mpi_rank);
     try {
       Channel channel;
-      status = rank == kCoordinator ? Coordinator(options, signals.stop_requested(), channel, world_size).execute()
+      status = rank == kCoordinator ? Coordinator(options, page, signals.stop_requested(), channel, world_size).execute()
                                     : run_worker(options, signals.stop_requested(), channel);
     } catch (const std::exception& error) {
       // Nothing sensible is left to do on this rank; the others cannot finish without it. What finished is in

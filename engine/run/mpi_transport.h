@@ -5,6 +5,10 @@
 // -DSHEARSTUDY_MPI=ON (CMake then defines SHEARSTUDY_WITH_MPI); this header needs no MPI to be included.
 #pragma once
 
+#include <atomic>
+#include <functional>
+#include <optional>
+
 #include <nlohmann/json.hpp>
 
 #include "engine/run/run_options.h"
@@ -13,19 +17,32 @@
 
 namespace shearstudy {
 
-// The `run` command of a build with MPI. Started by an MPI launcher with more than one process, it runs the
-// study across them: rank 0 does what run_study_command does (validation, the --yes limit, the writer lock,
-// registering the study and its runs, recovering runs a killed job left running, most expensive first,
-// progress lines and the summary) and hands each rank a pending or interrupted run, with its checkpoint, as
-// the rank has a thread free; every rank returns rank 0's exit status. SIGINT, SIGTERM and SIGUSR1 on any rank
-// stop the whole study as SIGINT stops one process (mpirun forwards SIGUSR1 and gives the ranks time to
-// checkpoint; after SIGINT or SIGTERM it kills them within a second: the rerun then resumes from the last
-// periodic checkpoints). Results are bitwise those of one process, and a study started either way resumes
-// either way. With --serve, rank 0 serves the study's page as run_study_command does (its stop button stops
-// every rank, as SIGINT does), and the ranks send it their running runs' progress. Not started by a launcher, or in a job of one process: run_study_command(options). Started by
-// srun as one of several tasks but without an MPI launch environment (srun without --mpi=pmix), it refuses
-// with exit status 2, since each task would otherwise run the whole study.
-int run_study_command_mpi(const RunCommandOptions& options);
+class StudySession;
+
+// Rank 0's page under --serve, which the command line binds (engine/cli/run_page.h); engine/run sees only these
+// hooks. Each may be empty (no --serve).
+struct CoordinatorPage {
+  // Binds the address before anything is written: the exit status of a refusal (a port in use), or none.
+  std::function<std::optional<int>()> bind;
+  // Serves the session after its prepare(); `threads` says how many simulation threads the ranks have in all.
+  std::function<std::optional<int>(StudySession& session, std::function<int()> threads, std::atomic<bool>& stop)>
+      start;
+  // Stops serving, before the session summarizes and closes.
+  std::function<void()> stop;
+};
+
+// `shearstudy run` across the processes of an MPI job that a launcher started (the launch decision is
+// run_study_command_mpi's, engine/cli/commands.h): rank 0 does what run_study_command does (validation, the --yes
+// limit, the writer lock, registering the study and its runs, recovering runs a killed job left running, most
+// expensive first, progress lines and the summary) and hands each rank a pending or interrupted run, with its
+// checkpoint, as the rank has a thread free; every rank returns rank 0's exit status. SIGINT, SIGTERM and SIGUSR1
+// on any rank stop the whole study as SIGINT stops one process (mpirun forwards SIGUSR1 and gives the ranks time
+// to checkpoint; after SIGINT or SIGTERM it kills them within a second: the rerun then resumes from the last
+// periodic checkpoints). Results are bitwise those of one process, and a study started either way resumes either
+// way. With --serve, rank 0 serves the study's page through `page` (its stop button stops every rank, as SIGINT
+// does), and the ranks send it their running runs' progress. A job of one process: MPI is finalised and the
+// result is none, for the caller to run the study in this process.
+std::optional<int> run_study_across_ranks(const RunCommandOptions& options, const CoordinatorPage& page);
 
 // The wire forms of a job, a run event and a finished run, as they travel between ranks (inside MessagePack,
 // which keeps every bit of a double, NaN and infinities included): X_from_wire(X_to_wire(x)) equals x bitwise.
