@@ -1,7 +1,7 @@
 // The `shearstudy analyze transition|sensitivity|balance|rheology|accuracy` commands: each reads the results store,
 // runs the analysis of engine/analysis/ on its rows, prints a table (or one JSON document with --json) and writes
-// one row per analysed study into `analyses`. analyze_commands.cpp holds the first four, analyze_accuracy.cpp
-// the last.
+// one row per analysed study into `analyses`. Each command has its file (analyze_transition.cpp, ...,
+// analyze_accuracy.cpp); what they share is analyze_session.h.
 #pragma once
 
 #include <cstdint>
