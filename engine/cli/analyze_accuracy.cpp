@@ -12,8 +12,7 @@
 
 #include "engine/analysis/accuracy.h"
 #include "engine/analysis/analysis_json.h"
-#include "engine/cli/analyze_commands.h"
-#include "engine/cli/commands.h"  // unknown_build_problem
+#include "engine/cli/analyze_session.h"
 #include "engine/run/exit_status.h"
 #include "engine/store/store.h"
 #include "engine/study/run_spec.h"
@@ -123,35 +122,17 @@ void print_series(std::ostream& out, const AccuracySeries& s, std::span<const Ac
 }  // namespace
 
 int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, std::ostream& err) {
-  std::optional<ResultsStore> opened;
+  analyze_support::Session session = analyze_support::open_session(options, "accuracy", err);
+  if (session.status) return session.status;
+  ResultsStore& store = *session.store;
+  const std::vector<StudyRow>& studies = session.studies;
   try {
-    opened.emplace(options.db_path, StoreOptions{.read_only = true});
-  } catch (const StoreError& e) {
-    err << fmt::format("shearstudy analyze accuracy: {}\n", e.what());
-    return exit_status::usage;
-  }
-  ResultsStore& store = *opened;
-  if (const auto problem = unknown_build_problem(store, options.build)) {
-    err << fmt::format("shearstudy analyze accuracy: {}\n", *problem);
-    return exit_status::usage;
-  }
-  try {
-    const std::vector<StudyRow> studies = store.studies(options.study);
-    if (options.study && studies.empty()) {
-      std::string known;
-      for (const StudyRow& study : store.studies()) known += (known.empty() ? "" : ", ") + study.name;
-      err << fmt::format("shearstudy analyze accuracy: no study \"{}\" in {} (studies: {})\n", *options.study,
-                         options.db_path, known.empty() ? "none" : known);
-      return exit_status::usage;
-    }
-
     const auto all = accuracy_points(grid_points(store.finished_runs(options.study, options.build)),
                                      store.finished_run_costs(options.study, options.build));
     std::vector<double> tolerances(kAccuracyTolerances.begin(), kAccuracyTolerances.end());
     std::vector<std::string> quantity_names;
     for (Quantity q : kAccuracyQuantities) quantity_names.emplace_back(quantity_name(q));
     json document = accuracy_document_json(tolerances);
-    bool warned = false;
     for (const StudyRow& study : studies) {
       std::vector<AccuracyPoint> points;
       for (const AccuracyPoint& p : all)
@@ -207,13 +188,8 @@ int analyze_accuracy_command(const AnalyzeOptions& options, std::ostream& out, s
         out << "\n";
       }
 
-      try {
-        store.record_analysis("accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN,
-                              accuracy_record_json(section).dump());
-      } catch (const StoreError& e) {
-        if (!warned) err << fmt::format("shearstudy analyze accuracy: warning: not recorded in the analyses table ({})\n", e.what());
-        warned = true;
-      }
+      analyze_support::record(session, err, "accuracy", study.id, std::nullopt, kAnalysisNaN, kAnalysisNaN,
+                              accuracy_record_json(section));
       document["studies"].push_back(section);
     }
     if (options.json) out << document.dump(2) << "\n";
