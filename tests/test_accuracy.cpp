@@ -148,15 +148,6 @@ double measured_value(const SyntheticRun& s, Quantity q) {
 
 class AccuracyDatabase : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static int counter = 0;
-    dir_ = fs::temp_directory_path() /
-           ("shearstudy_accuracy_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   std::string db_path() const { return (dir_ / "results.sqlite").string(); }
 
   void build() {
@@ -222,7 +213,8 @@ class AccuracyDatabase : public ::testing::Test {
     return o;
   }
 
-  fs::path dir_;
+  testing_support::TemporaryDirectory directory_{"accuracy"};
+  fs::path dir_ = directory_.path();
   std::vector<AccuracyPoint> points_;
 };
 

@@ -466,15 +466,6 @@ std::array<double, kQuantityCount> synthetic_quantities(const RunSpec& spec) {
 
 class AnalysisDatabase : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static int counter = 0;
-    dir_ = fs::temp_directory_path() /
-           ("shearstudy_analysis_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   std::string db_path() const { return (dir_ / "results.sqlite").string(); }
 
   // Writes the synthetic study.
@@ -575,7 +566,8 @@ class AnalysisDatabase : public ::testing::Test {
 
   std::int64_t count(const std::string& sql) { return testing_support::count(db_path(), sql); }
 
-  fs::path dir_;
+  testing_support::TemporaryDirectory directory_{"analysis"};
+  fs::path dir_ = directory_.path();
   std::int64_t flagged_run_ = 0;
   std::int64_t reference_run_ = 0;
   std::pair<double, double> replica_gamma_;

@@ -200,14 +200,6 @@ struct StandIn {
 
 class Refine : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static int counter = 0;
-    dir_ = fs::temp_directory_path() / ("shearstudy_refine_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   std::string db() const { return (dir_ / "results.sqlite").string(); }
 
   // Runs the coarse study: C = 0.40, 0.50, 0.60, 0.65 at K* = 1e2, 1e4, 1e6, at each given friction (the base's
@@ -290,7 +282,8 @@ class Refine : public ::testing::Test {
     return out;
   }
 
-  fs::path dir_;
+  testing_support::TemporaryDirectory directory_{"refine"};
+  fs::path dir_ = directory_.path();
 };
 
 TEST_F(Refine, NarrowsTheCrossingUntilTheTargetAndStoresOrdinaryRuns) {

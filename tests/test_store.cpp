@@ -5,6 +5,7 @@
 #include "engine/store/store.h"
 #include "engine/store/sqlite.h"
 #include "engine/study/parameters.h"
+#include "tests/test_support.h"
 
 #include <gtest/gtest.h>
 #include <fmt/format.h>
@@ -31,18 +32,10 @@ namespace fs = std::filesystem;
 
 class ResultsStoreTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static int counter = 0;
-    dir_ = fs::temp_directory_path() /
-           ("shearstudy_store_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   std::string db_path() const { return (dir_ / "results.sqlite").string(); }
 
-  fs::path dir_;
+  testing_support::TemporaryDirectory directory_{"store"};
+  fs::path dir_ = directory_.path();
 };
 
 std::string lower(std::string text) {

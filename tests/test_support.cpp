@@ -113,6 +113,10 @@ ChildProcess::ChildProcess(const std::vector<std::string>& argv, ChildSetup setu
     ::dup2(in, STDIN_FILENO);
     ::dup2(out, STDOUT_FILENO);
     ::dup2(err, STDERR_FILENO);
+    // SIGPIPE as a user's shell leaves it: a test runner may ignore it, and the child would inherit that.
+    struct sigaction default_action {};
+    default_action.sa_handler = SIG_DFL;
+    ::sigaction(SIGPIPE, &default_action, nullptr);
     if (limits.address_space != RLIM_INFINITY) {
       const struct rlimit limit {limits.address_space, limits.address_space};
       if (::setrlimit(RLIMIT_AS, &limit) != 0) ::_exit(126);

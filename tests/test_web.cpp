@@ -41,54 +41,21 @@ using testing_support::dump;
 class BackgroundProcess {
  public:
   BackgroundProcess(const std::vector<std::string>& args, const fs::path& cwd)
-      : out_(cwd.string() + ".bg.stdout"), err_(cwd.string() + ".bg.stderr") {
-    std::vector<std::string> argv_text{SHEARSTUDY_BINARY};
-    argv_text.insert(argv_text.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (std::string& arg : argv_text) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    pid_ = ::fork();
-    if (pid_ < 0) throw std::runtime_error("fork failed");
-    if (pid_ == 0) {
-      const int in = ::open("/dev/null", O_RDONLY);
-      const int out = ::open(out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      const int err = ::open(err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (in < 0 || out < 0 || err < 0 || ::chdir(cwd.c_str()) != 0) ::_exit(126);
-      ::dup2(in, STDIN_FILENO);
-      ::dup2(out, STDOUT_FILENO);
-      ::dup2(err, STDERR_FILENO);
-      // SIGPIPE as a user's shell leaves it: a test runner may ignore it, and the child would inherit that.
-      struct sigaction default_action {};
-      default_action.sa_handler = SIG_DFL;
-      ::sigaction(SIGPIPE, &default_action, nullptr);
-      ::alarm(600);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-  }
+      : child_(command(args), {.cwd = cwd,
+                               .out = cwd.string() + ".bg.stdout",
+                               .err = cwd.string() + ".bg.stderr",
+                               .limits = {.alarm_s = 600}}) {}
   ~BackgroundProcess() {
-    if (running()) {
-      ::kill(pid_, SIGTERM);
-      wait();
+    if (child_.running()) {
+      child_.signal(SIGTERM);
+      child_.wait();
     }
   }
-  bool running() {
-    if (status_) return false;
-    int wait_status = 0;
-    if (::waitpid(pid_, &wait_status, WNOHANG) == pid_) status_ = testing_support::exit_status_of(wait_status);
-    return !status_;
-  }
-  int wait() {
-    if (!status_) {
-      int wait_status = 0;
-      ::waitpid(pid_, &wait_status, 0);
-      status_ = testing_support::exit_status_of(wait_status);
-    }
-    return *status_;
-  }
-  void signal(int s) { ::kill(pid_, s); }
-  std::string out() const { return read_file(out_); }
-  std::string err() const { return read_file(err_); }
+  bool running() { return child_.running(); }
+  int wait() { return child_.wait(); }
+  void signal(int s) { child_.signal(s); }
+  std::string out() const { return child_.out(); }
+  std::string err() const { return child_.err(); }
 
   // The port of the first "http://HOST:PORT/" the process prints, waiting up to `seconds` for it.
   int wait_for_port(double seconds = 60) {
@@ -104,17 +71,15 @@ class BackgroundProcess {
   }
 
  private:
-  fs::path out_, err_;
-  pid_t pid_ = -1;
-  std::optional<int> status_;
+  static std::vector<std::string> command(const std::vector<std::string>& args) {
+    std::vector<std::string> argv{SHEARSTUDY_BINARY};
+    argv.insert(argv.end(), args.begin(), args.end());
+    return argv;
+  }
+  testing_support::ChildProcess child_;
 };
 
-fs::path fresh_directory(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / fmt::format("shearstudy_web_{}_{}", name, ::getpid());
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+using testing_support::TemporaryDirectory;
 
 
 // The stored text of a real as dump() prints it, "value#bits": the bits.
@@ -143,7 +108,8 @@ json get_json(httplib::Client& client, const std::string& path, int expected_sta
 class WebServe : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = fresh_directory("serve");
+    directory_ = new TemporaryDirectory("web_serve");
+    dir_ = directory_->path();
     write_file(dir_ / "tiny.json",
                testing_support::tiny_study("tiny", json::array({0.5, 0.6}), json::array({1e3, 1e4})).dump());
     const auto made = run_binary({"run", "tiny.json", "--db", "web.sqlite", "--threads", "2", "--quiet"}, dir_);
@@ -154,7 +120,7 @@ class WebServe : public ::testing::Test {
   }
   static void TearDownTestSuite() {
     delete server_;
-    fs::remove_all(dir_);
+    delete directory_;
   }
   httplib::Client client() {
     httplib::Client c("127.0.0.1", port_);
@@ -162,6 +128,7 @@ class WebServe : public ::testing::Test {
     return c;
   }
 
+  static inline TemporaryDirectory* directory_ = nullptr;
   static inline fs::path dir_;
   static inline std::string db_;
   static inline BackgroundProcess* server_ = nullptr;
@@ -246,7 +213,8 @@ TEST_F(WebServe, RunSeriesAreTheStoredSamples) {
 
 TEST_F(WebServe, TransitionIsWhatAnalyzeTransitionFinds) {
   // analyze records its result in the database: on a copy, so that the served one stays as it was.
-  const fs::path copy_dir = fresh_directory("analyze");
+  const TemporaryDirectory copy_dir_holder("web_analyze");
+  const fs::path& copy_dir = copy_dir_holder.path();
   fs::copy_file(db_, copy_dir / "web.sqlite");
   const auto analyzed = run_binary({"analyze", "transition", "--db", "web.sqlite", "--json"}, copy_dir);
   ASSERT_EQ(analyzed.status, 0) << analyzed.err;
@@ -272,7 +240,8 @@ TEST_F(WebServe, TransitionIsWhatAnalyzeTransitionFinds) {
 }
 
 TEST_F(WebServe, SensitivityIsWhatAnalyzeSensitivityFinds) {
-  const fs::path copy_dir = fresh_directory("analyze_sensitivity");
+  const TemporaryDirectory copy_dir_holder("web_analyze_sensitivity");
+  const fs::path& copy_dir = copy_dir_holder.path();
   fs::copy_file(db_, copy_dir / "web.sqlite");
   const auto analyzed = run_binary({"analyze", "sensitivity", "--db", "web.sqlite", "--json"}, copy_dir);
   ASSERT_EQ(analyzed.status, 0) << analyzed.err;
@@ -395,7 +364,8 @@ TEST_F(WebServe, ClientsThatHangUpMidResponseDoNotStopIt) {
 }
 
 TEST(WebServeRefuses, FilesThatAreNotResultsStoresAndMissingOnes) {
-  const fs::path dir = fresh_directory("refuse");
+  const TemporaryDirectory dir_holder("web_refuse");
+  const fs::path& dir = dir_holder.path();
   write_file(dir / "notes.txt", "not a database\n");
   {
     sqlite3* db = nullptr;
@@ -429,7 +399,8 @@ json slow_study(const std::string& name) {
 }
 
 TEST(WebRunServe, ShowsRunningRunsAndStopsOnlyWithThePrintedToken) {
-  const fs::path dir = fresh_directory("run_serve");
+  const TemporaryDirectory dir_holder("web_run_serve");
+  const fs::path& dir = dir_holder.path();
   write_file(dir / "slow.json", slow_study("slow").dump());
   BackgroundProcess run({"run", "slow.json", "--db", "slow.sqlite", "--threads", "1", "--serve", "0"}, dir);
   const int port = run.wait_for_port();
@@ -482,7 +453,8 @@ TEST(WebRunServe, ShowsRunningRunsAndStopsOnlyWithThePrintedToken) {
 }
 
 TEST(WebRunServe, APortInUseRefusesTheRunBeforeAnythingIsWritten) {
-  const fs::path dir = fresh_directory("port_in_use");
+  const TemporaryDirectory dir_holder("web_port_in_use");
+  const fs::path& dir = dir_holder.path();
   write_file(dir / "tiny.json", testing_support::tiny_study("tiny", json::array({0.5}), json::array({1e3})).dump());
   httplib::Server holder;
   const int port = holder.bind_to_any_port("127.0.0.1");
@@ -496,7 +468,8 @@ TEST(WebRunServe, APortInUseRefusesTheRunBeforeAnythingIsWritten) {
 }
 
 TEST(WebRunServe, ServingChangesNoResult) {
-  const fs::path dir = fresh_directory("bitwise");
+  const TemporaryDirectory dir_holder("web_bitwise");
+  const fs::path& dir = dir_holder.path();
   write_file(dir / "tiny.json",
              testing_support::tiny_study("tiny", json::array({0.5, 0.6}), json::array({1e3, 1e4})).dump());
   const auto plain = run_binary({"run", "tiny.json", "--db", "plain.sqlite", "--threads", "2", "--quiet"}, dir);
