@@ -718,15 +718,14 @@ bool tools_python_has_matplotlib() {
   return std::system(SHEARSTUDY_PYTHON " -c 'import matplotlib' >/dev/null 2>&1") == 0;
 }
 
-TEST_F(AnalysisDatabase, FigureCommandWritesNonEmptyPngs) {
+TEST_F(AnalysisDatabase, FigureCommandWritesNonEmptyPngsAndMarksTheAnalysisCrossings) {
   if (!tools_python_has_matplotlib())
     GTEST_SKIP() << SHEARSTUDY_PYTHON " has no matplotlib (Debian: python3-matplotlib)";
   build();
-  // The figures mark C_t from the recorded transition analysis.
-  run_json(analyze_transition_command);
-  const fs::path out = dir_ / "figures";
+  const fs::path out = dir_ / "figures", marks = dir_ / "marks.json";
   const std::string command = SHEARSTUDY_SOURCE_DIR "/tools/figures.py --db " + db_path() + " --out " +
-                              out.string() + " > " + (dir_ / "log").string() + " 2>&1";
+                              out.string() + " --shearstudy " SHEARSTUDY_BINARY " --marks " + marks.string() +
+                              " > " + (dir_ / "log").string() + " 2>&1";
   const int status = std::system(command.c_str());
   std::ifstream log(dir_ / "log");
   const std::string text{std::istreambuf_iterator<char>(log), std::istreambuf_iterator<char>()};
@@ -741,6 +740,20 @@ TEST_F(AnalysisDatabase, FigureCommandWritesNonEmptyPngs) {
     file.read(magic, 8);
     EXPECT_EQ(std::string(magic + 1, 3), "PNG") << name;
   }
+  // Fig. 5 marks exactly the crossings the transition analysis finds in the family it draws, no others.
+  std::ifstream marks_file(marks);
+  const json drawn = json::parse(marks_file);
+  ASSERT_EQ(drawn["fig5_crossings"].size(), 1u) << drawn.dump();
+  const json& mark = drawn["fig5_crossings"][0];
+  const json analysis = run_json(analyze_transition_command, "synthetic");
+  const json* family = nullptr;
+  for (const json& f : analysis["studies"][0]["families"])
+    if (f["fixed"] == mark["fixed"]) family = &f;
+  ASSERT_NE(family, nullptr) << mark.dump();
+  std::vector<double> expected;
+  for (const json& c : (*family)["crossings"]) expected.push_back(c["C"].get<double>());
+  ASSERT_FALSE(expected.empty());
+  EXPECT_EQ(mark["crossings"].get<std::vector<double>>(), expected);
 }
 
 }  // namespace

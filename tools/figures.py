@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """The paper's figures as PNG files, made from a shearstudy results database.
 
-    tools/figures.py --db results.sqlite --out figures [--study NAME] [--run ID] [--dpi 130]
+    tools/figures.py --db results.sqlite --out figures [--study NAME] [--run ID] [--shearstudy PATH]
+                     [--marks MARKS.json] [--dpi 130]
     tools/figures.py rheology --db results.sqlite --study NAME --out figures [--shearstudy PATH]
                      [--jamming docs/data/jamming-fractions.csv] [--dpi 130]
 
@@ -14,8 +15,8 @@ For every study (or the one named), writes into --out:
                                     the reference state (the study's base)
   <study>_fig4_stress_vs_kstar.png  paper Fig. 4: sigma_xy*, sigma_yy* against K* for each C (log-log)
   <study>_fig5_elastic_energy.png   paper Fig. 5: P*, P_n*, P_s* against K* for each C and against C for each K*,
-                                    the crossings of the P*(C) curves marked, and C_t +- its error from the latest
-                                    `shearstudy analyze transition` row of the analyses table when there is one
+                                    the crossings of the P*(C) curves marked (ticks at the top of the panel),
+                                    and C_t +- its error
 With `rheology`, writes for the study (numbers from `shearstudy analyze rheology --json`, which also carries each
 family's C_t of P from the transition analysis; figures.py runs that command, which records its row in the analyses
 table as every analyze command does, and recomputes nothing):
@@ -26,8 +27,12 @@ table as every analyze command does, and recomputes nothing):
   <study>_rheology_mu_of_I.png      mu_eff(I) and C(I) of each family at e = 0.7 (one colour per mu): rigid points
                                     filled, the others open, and the fits mu_s + (mu_2 - mu_s)/(1 + I_0/I) and
                                     C_max - a I over the rigid points
-Error bars are standard errors; replicas of a grid point are combined as engine/analysis/analysis.h does (mean of the
-replica means; error the larger of s / sqrt(n) and sqrt(sum stderr^2) / n). Reads the database only.
+Every derived number drawn (grid-point means and errors, the sensitivity series, crossings, C_t, fits) is the
+analysis' own: figures.py runs `shearstudy analyze sensitivity|transition|rheology --json` (which record their rows in
+the analyses table, as every analyze command does) and recomputes nothing; Fig. 1 draws one run's stored samples and
+steady means. Error bars are standard errors. With --marks, the crossings Fig. 5 marked are written to a new JSON
+file (per study: the family's fixed parameters and the C of each mark), so that a test can check them against the
+analysis.
 Needs matplotlib (Debian: python3-matplotlib). A figure without data is skipped with a note on stderr.
 Never writes over a file it did not write: an existing PNG is replaced only if its Software text is figures.py's
 mark, never through a symbolic link; otherwise nothing is written and the exit status is 2.
@@ -71,9 +76,8 @@ def load_parameters(db):
             PARAMETERS.append((name, [name]))
 
 
-INDICATORS = [("Gamma", "Gamma", None), ("W", "W", None), ("E", "E", None), ("sigma_yy", "sigma_yy", None),
-              ("Gamma_f/Gamma", "Gamma_f", "Gamma_c"), ("T_r/T", "T_r", "T_t"), ("P_s/P", "P_s", "P_n"),
-              ("sigma_yy_contact/sigma_yy", "sigma_yy_contact", "sigma_yy_kinetic")]
+# The indicators of `analyze sensitivity` (sensitivity_indicators() in engine/analysis), one row of Fig. 3 each.
+INDICATORS = ["Gamma", "W", "E", "sigma_yy", "Gamma_f/Gamma", "T_r/T", "P_s/P", "sigma_yy_contact/sigma_yy"]
 LABELS = {"Gamma": r"$\Gamma^*$", "W": r"$W^*$", "E": r"$E^*$", "sigma_yy": r"$\sigma_{yy}^*$",
           "sigma_xy": r"$\sigma_{xy}^*$", "P": r"$P^*$", "P_n": r"$P_n^*$", "P_s": r"$P_s^*$",
           "Gamma_f/Gamma": r"$\Gamma_f/\Gamma$", "T_r/T": r"$T_r/T$", "P_s/P": r"$P_s/P$",
@@ -83,68 +87,6 @@ LABELS = {"Gamma": r"$\Gamma^*$", "W": r"$W^*$", "E": r"$E^*$", "sigma_yy": r"$\
 
 def same(a, b):
     return a == b or abs(a - b) <= 1e-9 * max(abs(a), abs(b))
-
-
-def same_except(p, q, skip):
-    return all(same(p[c], q[c]) for c in POINT_COLUMNS if c not in skip)
-
-
-class GridPoint:
-    """The finished runs of one point combined, as grid_points() in engine/analysis/analysis.cpp."""
-
-    def __init__(self, params):
-        self.params = params
-        self.runs = []  # dict quantity -> (mean, stderr)
-        self.mean, self.err = {}, {}
-
-    def finish(self, quantities):
-        for q in quantities:
-            pairs = [(r[q][0], r[q][1]) for r in self.runs if r[q][0] is not None]
-            if not pairs:
-                self.mean[q] = self.err[q] = math.nan
-                continue
-            n = len(pairs)
-            m = sum(p[0] for p in pairs) / n
-            self.mean[q] = m
-            errs = [p[1] for p in pairs]
-            if n == 1:
-                self.err[q] = errs[0] if errs[0] is not None else math.nan
-                continue
-            between = math.sqrt(sum((p[0] - m) ** 2 for p in pairs) / (n - 1)) / math.sqrt(n)
-            within = math.sqrt(sum(e * e for e in errs)) / n if all(e is not None for e in errs) else math.nan
-            self.err[q] = max(between, within) if not math.isnan(within) else between
-
-    def value(self, q):
-        return self.mean.get(q, math.nan), self.err.get(q, math.nan)
-
-    def indicator(self, part, rest):
-        if rest is None:
-            return self.value(part)
-        (p, ep), (r, er) = self.value(part), self.value(rest)
-        total = p + r
-        if total == 0:
-            return math.nan, math.nan
-        return p / total, math.sqrt(r * r * ep * ep + p * p * er * er) / total ** 2
-
-
-def quantity_names(db):
-    return [row[0] for row in db.execute("select name from quantities order by position")]
-
-
-def load_points(db, study_id, quantities):
-    columns = ", ".join(POINT_COLUMNS + [f"{q}, {q}_err" for q in quantities])
-    rows = db.execute(f"select {columns} from summary where status in ('done', 'not_converged') and study_id = ? "
-                      "order by run_id", (study_id,)).fetchall()
-    points = {}
-    for row in rows:
-        params = dict(zip(POINT_COLUMNS, row[:len(POINT_COLUMNS)]))
-        key = tuple(params[c] for c in POINT_COLUMNS)
-        point = points.setdefault(key, GridPoint(params))
-        values = row[len(POINT_COLUMNS):]
-        point.runs.append({q: (values[2 * i], values[2 * i + 1]) for i, q in enumerate(quantities)})
-    for point in points.values():
-        point.finish(quantities)
-    return [points[k] for k in sorted(points)]
 
 
 def reference_of(base_text):
@@ -163,18 +105,6 @@ def reference_of(base_text):
     if isinstance(box, list) and len(box) == 3:
         reference["box_a"], reference["box_b"], reference["box_c"] = (float(b) for b in box)
     return reference
-
-
-def main_family(points, reference):
-    """The points that share every parameter but C and K* with the reference; else the largest such family."""
-    skip = ("C", "kstar")
-    family = [p for p in points if same_except(p.params, reference, skip)]
-    if len({p.params["kstar"] for p in family}) >= 2:
-        return family
-    groups = {}
-    for p in points:
-        groups.setdefault(tuple(p.params[c] for c in POINT_COLUMNS if c not in skip), []).append(p)
-    return max(groups.values(), key=len) if groups else []
 
 
 def errorbar(ax, x, y, e, **kwargs):
@@ -298,44 +228,31 @@ def figure1(plt, db, study_id, run_id, reference, out):
     return None
 
 
-def sensitivity_series(points, reference):
-    ref = next((p for p in points if same_except(p.params, reference, ())), None)
-    if ref is None:
-        return None, []
-    out = []
-    for name, columns in PARAMETERS:
-        members = [ref] + [p for p in points if p is not ref and same_except(p.params, reference, columns)]
-        if len(members) < 2:
-            continue
-        members.sort(key=lambda p: p.params[columns[0]])
-        out.append((name, columns[0], members))
-    return ref, out
-
-
-def figure3(plt, points, reference, out):
-    ref, series = sensitivity_series(points, reference)
-    if ref is None:
+def figure3(plt, sensitivity, out):
+    """The sensitivity series of `analyze sensitivity --json` (one study's section)."""
+    if not sensitivity["reference_found"]:
         return "no finished run at the reference state"
+    series = sensitivity["parameters"]
     if not series:
         return "no parameter varied alone around the reference state"
     rows, cols = len(INDICATORS), len(series)
     fig, axes = plt.subplots(rows, cols, figsize=(2.8 * cols + 0.6, 1.7 * rows + 0.6), squeeze=False)
-    for j, (name, column, members) in enumerate(series):
-        x = [p.params[column] for p in members]
-        for i, (indicator, part, rest) in enumerate(INDICATORS):
+    for j, s in enumerate(series):
+        x = s["values"]
+        for i, indicator in enumerate(INDICATORS):
             ax = axes[i][j]
-            values = [p.indicator(part, rest) for p in members]
-            errorbar(ax, x, [v[0] for v in values], [v[1] for v in values], color="C0")
-            ax.axvline(reference[column], color="grey", linestyle=":", linewidth=0.8)
+            values = s["indicators"][indicator]
+            errorbar(ax, x, values["mean"], values["err"], color="C0")
+            ax.axvline(s["reference_value"], color="grey", linestyle=":", linewidth=0.8)
             if x and min(x) > 0 and max(x) > 10 * min(x):
                 ax.set_xscale("log")
-            ys = [v[0] for v in values if not math.isnan(v[0])]
+            ys = [v for v in values["mean"] if v is not None and not math.isnan(v)]
             if ys and min(ys) > 0 and max(ys) > 100 * min(ys):
                 ax.set_yscale("log")
             if j == 0:
                 ax.set_ylabel(LABELS.get(indicator, indicator), fontsize=8)
             if i == rows - 1:
-                ax.set_xlabel(LABELS.get(name, name), fontsize=9)
+                ax.set_xlabel(LABELS.get(s["parameter"], s["parameter"]), fontsize=9)
             ax.tick_params(labelsize=7)
     fig.suptitle("sensitivity around the reference state (dotted line)", fontsize=9)
     # Fixed margins: tight_layout measures every tick label of the many panels, and costs seconds.
@@ -345,98 +262,67 @@ def figure3(plt, points, reference, out):
     return None
 
 
-def by_value(points, column):
-    values = sorted({p.params[column] for p in points})
-    return values, {v: sorted([p for p in points if same(p.params[column], v)],
-                              key=lambda p: p.params["kstar" if column == "C" else "C"]) for v in values}
+def against_kstar(family):
+    """A family's curves y(C), one per K*, regrouped as one series y(K*) per C: [(C, [(K*, mean, err)])]."""
+    at_C = {C: [] for C in family["C"]}
+    for curve in family["curves"]:
+        for C, mean, err in zip(curve["C"], curve["mean"], curve["err"]):
+            at_C[C].append((curve["kstar"], mean, err))
+    return [(C, sorted(at_C[C])) for C in family["C"] if at_C[C]]
 
 
-def figure4(plt, family, out):
-    if len({p.params["kstar"] for p in family}) < 2:
+def plot_against_kstar(ax, family, q, fontsize):
+    for n, (C, points) in enumerate(against_kstar(family)):
+        errorbar(ax, [p[0] for p in points], [p[1] for p in points], [p[2] for p in points], color=f"C{n % 10}",
+                 label=f"C = {C:g}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("$K^*$")
+    ax.set_ylabel(LABELS[q])
+    ax.legend(fontsize=fontsize)
+
+
+def figure4(plt, families, out):
+    """sigma_xy and sigma_yy of the family against K*, from `analyze transition --quantity Q --json`."""
+    if not families.get("sigma_xy") or not families.get("sigma_yy"):
         return "no C with two or more K* values"
-    Cs, at_C = by_value(family, "C")
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, q in zip(axes, ["sigma_xy", "sigma_yy"]):
-        for n, C in enumerate(Cs):
-            ps = at_C[C]
-            errorbar(ax, [p.params["kstar"] for p in ps], [p.value(q)[0] for p in ps], [p.value(q)[1] for p in ps],
-                     color=f"C{n % 10}", label=f"C = {C:g}")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("$K^*$")
-        ax.set_ylabel(LABELS[q])
-        ax.legend(fontsize=7)
+        plot_against_kstar(ax, families[q], q, 7)
     fig.suptitle("stresses against stiffness: slope 0 inertial (liquid-like), slope 1 quasi-static (solid-like)",
                  fontsize=9)
     save(fig, out)
     return None
 
 
-def measured_crossings(family, q="P"):
-    """Where the P*(C) curves of each pair of K* change sign against each other (linear interpolation)."""
-    kstars, at_k = by_value(family, "kstar")
-    out = []
-    for i, ka in enumerate(kstars):
-        for kb in kstars[i + 1:]:
-            b = {p.params["C"]: p.value(q)[0] for p in at_k[kb]}
-            pairs = [(p.params["C"], p.value(q)[0] - b[c]) for p in at_k[ka] for c in b if same(c, p.params["C"])]
-            pairs = [(c, d) for c, d in pairs if not math.isnan(d)]
-            for (c0, d0), (c1, d1) in zip(pairs, pairs[1:]):
-                if (d0 >= 0) != (d1 >= 0):
-                    C = c0 + (c1 - c0) * d0 / (d0 - d1)
-                    ya = next(p.value(q)[0] for p in at_k[ka] if same(p.params["C"], c0))
-                    yb = next(p.value(q)[0] for p in at_k[ka] if same(p.params["C"], c1))
-                    out.append((C, ya + (yb - ya) * (C - c0) / (c1 - c0)))
-    return out
-
-
-def recorded_transition(db, study_id):
-    """C_t and its error from the latest transition analysis of P, if the analyses table has one."""
-    try:
-        row = db.execute("select C_t, C_t_err from analyses where kind = 'transition' and quantity = 'P' and "
-                         "study_id = ? order by id desc limit 1", (study_id,)).fetchone()
-    except sqlite3.OperationalError:  # no analyses table
-        return None
-    return row if row and row[0] is not None else None
-
-
-def figure5(plt, db, study_id, family, out):
-    if len({p.params["kstar"] for p in family}) < 2:
+def figure5(plt, families, out, marks):
+    """P, P_n and P_s of the family against K* and C, from `analyze transition --quantity Q --json`, with the
+    analysis' crossings of the P*(C) curves and its C_t. Appends the C of every crossing it marks to marks."""
+    if not all(families.get(q) for q in ("P", "P_n", "P_s")):
         return "no C with two or more K* values"
-    Cs, at_C = by_value(family, "C")
-    kstars, at_k = by_value(family, "kstar")
-    crossings = measured_crossings(family)
-    transition = recorded_transition(db, study_id)
+    crossings = [c["C"] for c in families["P"]["crossings"] if c["C"] is not None]
+    C_t, C_t_err = families["P"]["C_t"]["value"], families["P"]["C_t"]["err"]
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
     for j, q in enumerate(["P", "P_n", "P_s"]):
-        ax = axes[0][j]
-        for n, C in enumerate(Cs):
-            ps = at_C[C]
-            errorbar(ax, [p.params["kstar"] for p in ps], [p.value(q)[0] for p in ps], [p.value(q)[1] for p in ps],
-                     color=f"C{n % 10}", label=f"C = {C:g}")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("$K^*$")
-        ax.set_ylabel(LABELS[q])
-        ax.legend(fontsize=6)
+        plot_against_kstar(axes[0][j], families[q], q, 6)
         ax = axes[1][j]
-        for n, k in enumerate(kstars):
-            ps = at_k[k]
-            errorbar(ax, [p.params["C"] for p in ps], [p.value(q)[0] for p in ps], [p.value(q)[1] for p in ps],
-                     color=f"C{n % 10}", label=f"K* = {k:g}")
+        for n, curve in enumerate(families[q]["curves"]):
+            errorbar(ax, curve["C"], curve["mean"], curve["err"], color=f"C{n % 10}", label=f"K* = {curve['kstar']:g}")
         if q == "P" and crossings:
-            ax.plot([c[0] for c in crossings], [c[1] for c in crossings], "kx", markersize=7, label="crossings")
-        if transition:
-            C_t, err = transition
+            # At the crossing's C, along the top of the panel: the analysis gives where the curves cross, not a value.
+            ax.plot(crossings, [1.0] * len(crossings), "kv", markersize=6, transform=ax.get_xaxis_transform(),
+                    clip_on=False, label="crossings")
+            marks.extend(crossings)
+        if C_t is not None:
             ax.axvline(C_t, color="k", linestyle="--", linewidth=0.9, label=f"$C_t$ = {C_t:.3f}")
-            if err is not None:
-                ax.axvspan(C_t - err, C_t + err, color="k", alpha=0.12)
+            if C_t_err is not None:
+                ax.axvspan(C_t - C_t_err, C_t + C_t_err, color="k", alpha=0.12)
         ax.set_yscale("log")
         ax.set_xlabel("$C$")
         ax.set_ylabel(LABELS[q])
         ax.legend(fontsize=6)
-    note = "crossings of the P*(C) curves marked x"
-    if transition:
+    note = "crossings of the P*(C) curves marked at the top"
+    if C_t is not None:
         note += "; dashed: C_t from `shearstudy analyze transition`, band: +- its error"
     fig.suptitle("elastic energy against stiffness (top) and concentration (bottom); " + note, fontsize=9)
     save(fig, out)
@@ -505,10 +391,12 @@ def shearstudy_binary(option):
     return built if os.access(built, os.X_OK) else "shearstudy"
 
 
-def analyze_json(binary, db, study):
-    """The families of `shearstudy analyze rheology --json` for the study."""
+def analyze_json(binary, db, kind, study, quantity=None):
+    """The study's section of `shearstudy analyze KIND --json` (None when the study has no finished run)."""
     import subprocess
-    command = [binary, "analyze", "rheology", "--db", db, "--study", study, "--json"]
+    command = [binary, "analyze", kind, "--db", db, "--study", study, "--json"]
+    if quantity:
+        command += ["--quantity", quantity]
     try:
         done = subprocess.run(command, capture_output=True, text=True)
     except OSError as error:
@@ -516,7 +404,18 @@ def analyze_json(binary, db, study):
     if done.returncode != 0:
         raise BadInput(f"figures: {' '.join(command)} exited {done.returncode}: {done.stderr.strip()}")
     document = json.loads(done.stdout)
-    return document["studies"][0]["families"] if document["studies"] else []
+    return document["studies"][0] if document["studies"] else None
+
+
+def same_fixed(a, b):
+    return a.keys() == b.keys() and all(a[k] == b[k] for k in a)
+
+
+def study_family(transition, reference_fixed):
+    """The family of a transition section whose fixed parameters are the reference's, else the first (the analysis
+    orders the families by decreasing point count), or None."""
+    families = transition["families"] if transition else []
+    return next((f for f in families if same_fixed(f["fixed"], reference_fixed)), families[0] if families else None)
 
 
 def number(x):
@@ -655,7 +554,8 @@ def rheology_main(argv):
         return 2
     try:
         jamming = read_jamming_fractions(args.jamming)
-        families = analyze_json(shearstudy_binary(args.shearstudy), args.db, args.study)
+        section = analyze_json(shearstudy_binary(args.shearstudy), args.db, "rheology", args.study)
+        families = section["families"] if section else []
     except BadInput as error:
         print(error, file=sys.stderr)
         return 2
@@ -688,12 +588,17 @@ def main(argv=None):
     parser.add_argument("--out", required=True, help="directory for the PNG files (created if missing)")
     parser.add_argument("--study", help="only this study (default: every study in the database)")
     parser.add_argument("--run", type=int, help="run id for Fig. 1 (default: the study's reference run)")
+    parser.add_argument("--shearstudy", help="the shearstudy binary (default: $SHEARSTUDY, build/shearstudy, PATH)")
+    parser.add_argument("--marks", help="write the crossings Fig. 5 marks to this new JSON file")
     parser.add_argument("--dpi", type=int, default=DPI, help=f"resolution of the PNG files (default {DPI})")
     args = parser.parse_args(argv)
     DPI = args.dpi
     if not os.path.isfile(args.db):
         print(f"figures: no database \"{args.db}\"", file=sys.stderr)
         return 1
+    if args.marks and os.path.lexists(args.marks):
+        print(f"figures: --marks: {args.marks} exists: figures.py writes its marks only to a new file", file=sys.stderr)
+        return 2
     need("matplotlib", "python3-matplotlib").use("Agg")
     import matplotlib.pyplot as plt
     db = sqlite3.connect(f"file:{urllib.parse.quote(os.path.abspath(args.db))}?mode=ro", uri=True)
@@ -725,16 +630,26 @@ def main(argv=None):
         print("\n".join(problems), file=sys.stderr)
         return 2
     os.makedirs(args.out, exist_ok=True)
-    quantities = quantity_names(db)
+    binary = shearstudy_binary(args.shearstudy)
+    marks = []
     for study_id, name, base in studies:
-        points = load_points(db, study_id, quantities)
         reference = reference_of(base)
-        family = main_family(points, reference)
+        try:
+            sensitivity = analyze_json(binary, args.db, "sensitivity", name)
+            reference_fixed = {k: v for k, v in sensitivity["reference"].items() if k not in ("C", "kstar")}
+            families = {q: study_family(analyze_json(binary, args.db, "transition", name, q), reference_fixed)
+                        for q in ("sigma_xy", "sigma_yy", "P", "P_n", "P_s")}
+        except BadInput as error:
+            print(error, file=sys.stderr)
+            return 2
+        study_marks = []
+        if families["P"]:
+            marks.append({"study": name, "fixed": families["P"]["fixed"], "crossings": study_marks})
         run = args.run if run_study == study_id else None
         jobs = {"fig1_time_series": lambda path: figure1(plt, db, study_id, run, reference, path),
-                "fig3_sensitivity": lambda path: figure3(plt, points, reference, path),
-                "fig4_stress_vs_kstar": lambda path: figure4(plt, family, path),
-                "fig5_elastic_energy": lambda path: figure5(plt, db, study_id, family, path)}
+                "fig3_sensitivity": lambda path: figure3(plt, sensitivity, path),
+                "fig4_stress_vs_kstar": lambda path: figure4(plt, families, path),
+                "fig5_elastic_energy": lambda path: figure5(plt, families, path, study_marks)}
         for suffix in FIGURES:
             try:
                 skipped = jobs[suffix](figure_path(args.out, name, suffix))
@@ -744,6 +659,9 @@ def main(argv=None):
             plt.close("all")
             if skipped:
                 print(f"figures: study \"{name}\": {suffix} skipped: {skipped}", file=sys.stderr)
+    if args.marks:
+        with open(args.marks, "x") as file:
+            json.dump({"fig5_crossings": marks}, file, indent=2)
     return 0
 
 
