@@ -36,8 +36,8 @@ struct Asset {
 #include "web_assets.inc"
 
 // Threads that answer requests. httplib gives each connection a thread while it is kept alive, so 100 clients
-// at once queue behind 16 threads (p99 0.5-0.7 s in bench/web-load.py) and not behind 64 (p99 0.1-0.2 s).
-// Threads that wait for a request take no CPU from the simulations.
+// at once queue behind 16 threads and not behind 64 (docs/performance.md, "The web status page"). Threads that
+// wait for a request take no CPU from the simulations.
 constexpr std::size_t kServerThreads = 64;
 
 std::string random_token() {
