@@ -448,19 +448,16 @@ TEST(HardCases, AtTheMinimumStepsPerContactRestitutionAndLedgerHold) {
   EXPECT_LT(drift, 0.05);
 }
 
-// Strongly damped scenes at the minimum n_dt. These failed at n_dt = 10 and set the minimum at 20:
-// 1. The phase-mean head-on restitution at e = 0.1 was 0.084 at n_dt = 10, 16% below e (0.7% at n_dt = 50).
+// Strongly damped scenes at the minimum n_dt, which they set (docs/model.md, "The stability thresholds"):
+// 1. The phase-mean head-on restitution at e = 0.1.
 TEST(HardCases, StronglyDampedCollisionKeepsItsRestitutionAtTheMinimumSteps) {
   const RestitutionOverPhases r = head_on_restitution(0.1, kMinStepsPerContact);
   EXPECT_NEAR(r.mean, 0.1, 0.05 * 0.1);
 }
 
-// 2. A dense strongly damped flow (C = 0.6, e = 0.1, mu = 0, K* = 1e4) at n_dt = 10 booked a collision
-//    dissipation ~130 times the work input (E(t) stays bounded): the dashpot's predicted velocity
+// 2. A dense strongly damped flow (C = 0.6, e = 0.1, mu = 0, K* = 1e4): the dashpot's predicted velocity
 //    u(t + dt/2) + (dt/2) a(t) carries an unstable mode, alternating from step to step, once the damping rate
-//    summed over a particle's contacts times dt exceeds about 1 (rms(predicted u - u) is 1.6 against rms u = 1.1;
-//    0.01 at n_dt = 14 and 50). Measured remainder / work input: 130 at n_dt = 10, 18 at 12, 0.08 at 14, 0.03 at
-//    20, 0.004 at 50.
+//    summed over a particle's contacts times dt exceeds about 1; the ledger then opens.
 TEST(HardCases, DenseStronglyDampedSceneKeepsItsLedgerAtTheMinimumSteps) {
   SceneParams scene = reference_scene_at(kMinStepsPerContact);
   scene.restitution = 0.1;
