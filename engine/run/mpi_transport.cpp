@@ -41,6 +41,8 @@
 
 #include "engine/run/clock.h"
 #include "engine/run/execute.h"
+#include "engine/run/mpi_channel.h"
+#include "engine/run/rank_engine.h"
 #include "engine/run/session.h"
 #include "engine/run/signals.h"
 
@@ -49,10 +51,10 @@ namespace shearstudy {
 namespace {
 
 using json = nlohmann::json;
+using mpi::Channel;
+using mpi::RankEngine;
 
 constexpr int kCoordinator = 0;
-// One tag for every message: MPI orders messages between two ranks only within a tag.
-constexpr int kTag = 1;
 // How long a main thread waits for its flow graph's events before it looks at MPI again: nothing next to a
 // run's length, and long enough that polling costs no measurable CPU.
 constexpr auto kPollInterval = std::chrono::milliseconds(2);
@@ -69,164 +71,6 @@ constexpr std::string_view request = "request", stop_request = "stop_request", b
                            no_more_work = "no_more_work", stop = "stop", final_status = "final",
                            progress = "progress";
 }  // namespace kind
-
-// ---------------------------------------------------------------------------------------------------------
-// MPI: nonblocking sends whose buffers live until they complete, and receives of whatever has arrived.
-
-class Channel {
- public:
-  Channel() = default;
-  Channel(const Channel&) = delete;
-  Channel& operator=(const Channel&) = delete;
-
-  void send(int to, const json& message) {
-    Outgoing& out = pending_.emplace_back();
-    out.bytes = json::to_msgpack(message);
-    if (out.bytes.size() > static_cast<std::size_t>(INT_MAX)) {
-      pending_.pop_back();
-      throw std::length_error(fmt::format("a '{}' message of {} bytes is larger than one MPI message may be",
-                                          message.value("k", std::string()), out.bytes.size()));
-    }
-    MPI_Isend(out.bytes.data(), static_cast<int>(out.bytes.size()), MPI_BYTE, to, kTag, MPI_COMM_WORLD,
-              &out.request);
-    progress();
-  }
-
-  // The next message that has arrived, with its sender; nothing if none has.
-  std::optional<std::pair<int, json>> receive() {
-    int arrived = 0;
-    MPI_Status status;
-    MPI_Iprobe(MPI_ANY_SOURCE, kTag, MPI_COMM_WORLD, &arrived, &status);
-    if (!arrived) return std::nullopt;
-    int count = 0;
-    MPI_Get_count(&status, MPI_BYTE, &count);
-    std::vector<std::uint8_t> bytes(static_cast<std::size_t>(count));
-    // Only this thread receives, so the probed message is the one received.
-    MPI_Recv(bytes.data(), count, MPI_BYTE, status.MPI_SOURCE, kTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
-    return std::make_pair(status.MPI_SOURCE, json::from_msgpack(bytes));
-  }
-
-  // Frees the buffers of sends that have completed.
-  void progress() {
-    for (auto it = pending_.begin(); it != pending_.end();) {
-      int done = 0;
-      MPI_Test(&it->request, &done, MPI_STATUS_IGNORE);
-      it = done ? pending_.erase(it) : std::next(it);
-    }
-  }
-
-  // Waits for every send: call when the receivers are known to receive them.
-  void flush() {
-    for (Outgoing& out : pending_) MPI_Wait(&out.request, MPI_STATUS_IGNORE);
-    pending_.clear();
-  }
-
- private:
-  struct Outgoing {
-    std::vector<std::uint8_t> bytes;
-    MPI_Request request = MPI_REQUEST_NULL;
-  };
-  std::list<Outgoing> pending_;  // a list: a buffer must not move while MPI reads it
-};
-
-// ---------------------------------------------------------------------------------------------------------
-// A rank's flow graph.
-
-// The simulations of one rank. Jobs are put in by the main thread, never more than `threads` at once; the
-// events the runs report collect in the outbox, which the main thread empties with take(). With
-// `report_progress`, the latest progress of each running run is kept for take_progress().
-class RankEngine {
- public:
-  // A running run's strain and steady_state_progress(), by run index.
-  using RunProgressMap = std::map<std::size_t, std::pair<double, double>>;
-
-  RankEngine(int threads, std::atomic<bool>& stop, bool report_progress)
-      : threads_(threads),
-        stop_(stop),
-        // threads simulations and the outbox, all on TBB workers: the main thread stays outside the arena.
-        parallelism_(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads) + 2),
-        arena_(threads + 1, 0) {
-    namespace flow = tbb::flow;
-    // Built inside the arena, the graph runs its tasks there, whichever thread puts a job in.
-    arena_.execute([this, report_progress] {
-      graph_.emplace();
-      outbox_.emplace(*graph_, flow::serial, [this](const RunEvent& event) {
-        {
-          std::lock_guard lock(mutex_);
-          events_.push_back(event);
-        }
-        arrived_.notify_one();
-        return flow::continue_msg();
-      });
-      RunProgress progress;
-      if (report_progress)
-        progress = [this](std::size_t index, double strain, double steady) {
-          std::lock_guard lock(mutex_);
-          progress_[index] = {strain, steady};
-        };
-      simulations_.emplace(*graph_, static_cast<std::size_t>(threads_), [this, progress](const RunJob& job) {
-        const SimulateRun simulate = [](const RunSpec& s, const RunControl& c) { return run_simulation(s, c); };
-        return execute_run(job, simulate, stop_, [this](RunEvent event) { outbox_->try_put(std::move(event)); },
-                           progress);
-      });
-      flow::make_edge(*simulations_, *outbox_);
-    });
-  }
-  ~RankEngine() { wait(); }
-  RankEngine(const RankEngine&) = delete;
-  RankEngine& operator=(const RankEngine&) = delete;
-
-  int threads() const { return threads_; }
-  int free_threads() const { return threads_ - in_flight_; }
-  bool idle() const { return in_flight_ == 0; }
-
-  void submit(RunJob job) {
-    ++in_flight_;
-    simulations_->try_put(std::move(job));
-  }
-
-  // Every event the runs have reported, waiting up to `timeout` for the first. A run's events come in the
-  // order it reported them, its end last.
-  std::vector<RunEvent> take(std::chrono::milliseconds timeout) {
-    std::vector<RunEvent> out;
-    {
-      std::unique_lock lock(mutex_);
-      arrived_.wait_for(lock, timeout, [this] { return !events_.empty(); });
-      out.assign(std::make_move_iterator(events_.begin()), std::make_move_iterator(events_.end()));
-      events_.clear();
-      // A run's progress is reported before its end: once the end is taken, none of it is left to send.
-      for (const RunEvent& event : out)
-        if (is_run_end(event)) progress_.erase(run_index(event));
-    }
-    for (const RunEvent& event : out)
-      if (is_run_end(event)) --in_flight_;
-    return out;
-  }
-
-  // The progress reported since the last call, of runs whose end has not been taken.
-  RunProgressMap take_progress() {
-    std::lock_guard lock(mutex_);
-    return std::exchange(progress_, {});
-  }
-
-  void wait() {
-    if (graph_) graph_->wait_for_all();
-  }
-
- private:
-  const int threads_;
-  std::atomic<bool>& stop_;
-  int in_flight_ = 0;  // jobs put in whose end has not been taken; main thread only
-  std::mutex mutex_;
-  std::condition_variable arrived_;
-  std::deque<RunEvent> events_;
-  RunProgressMap progress_;
-  tbb::global_control parallelism_;
-  tbb::task_arena arena_;
-  std::optional<tbb::flow::graph> graph_;
-  std::optional<tbb::flow::function_node<RunEvent, tbb::flow::continue_msg>> outbox_;
-  std::optional<tbb::flow::function_node<RunJob, RunEvent>> simulations_;
-};
 
 // ---------------------------------------------------------------------------------------------------------
 // Ranks other than 0: ask for a run per free thread, run them, send every event back, until told to finish.
