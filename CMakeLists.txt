@@ -202,7 +202,7 @@ endif()
 # UndefinedBehaviorSanitizer, on a library of the engine files they reach built with coverage for them (the
 # rest of the engine need not compile with clang). Build only those targets:
 #   CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSHEARSTUDY_FUZZ=ON
-#   cmake --build build-fuzz -j2 --target fuzz_study fuzz_checkpoint fuzz_checkpoint_seeds
+#   cmake --build build-fuzz -j2 --target fuzz_study fuzz_checkpoint fuzz_checkpoint_seeds fuzz_http
 if(SHEARSTUDY_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "SHEARSTUDY_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
@@ -225,4 +225,10 @@ if(SHEARSTUDY_FUZZ)
   # Writes the checkpoint target's seed corpus: a real checkpoint of tests/fuzz/fuzz_spec.h's run.
   add_executable(fuzz_checkpoint_seeds tests/fuzz/fuzz_checkpoint_seeds.cpp)
   target_link_libraries(fuzz_checkpoint_seeds PRIVATE shearstudy_fuzz_engine)
+  # The web server's request handling over the whole engine (the store and analyses StatusApi reads), built by
+  # clang with the same instrumentation: cmake --build build-fuzz -j2 --target fuzz_http.
+  add_executable(fuzz_http tests/fuzz/fuzz_http.cpp)
+  target_link_libraries(fuzz_http PRIVATE shearstudy_engine)
+  target_compile_options(fuzz_http PRIVATE ${SHEARSTUDY_WARNINGS} -fsanitize=fuzzer)
+  target_link_options(fuzz_http PRIVATE -fsanitize=fuzzer)
 endif()

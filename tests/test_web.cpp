@@ -375,8 +375,8 @@ TEST_F(WebServe, ClientsThatHangUpMidResponseDoNotStopIt) {
     address.sin_port = htons(static_cast<std::uint16_t>(port_));
     address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     ASSERT_EQ(::connect(s, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
-    const std::string request = i % 2 ? "GET /chart.js HTTP/1.1\r\nHost: x\r\n\r\n"
-                                      : "GET /api/runs?study=1 HTTP/1.1\r\nHost: x\r\n\r\n";
+    const std::string host = fmt::format("Host: 127.0.0.1:{}\r\n\r\n", port_);
+    const std::string request = (i % 2 ? "GET /chart.js HTTP/1.1\r\n" : "GET /api/runs?study=1 HTTP/1.1\r\n") + host;
     ASSERT_EQ(::send(s, request.data(), request.size(), 0), static_cast<ssize_t>(request.size()));
     if (i % 4 < 2) {
       ::close(s);

@@ -124,6 +124,12 @@ CLI::Validator study_name() {
       "NAME");
 }
 
+// --bind: an address to listen on (engine/web/server.h says what it refuses).
+CLI::Validator bind_address() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string { return bind_address_problem(text).value_or(""); }, "ADDRESS");
+}
+
 CLI::Validator non_empty_path() {
   return CLI::Validator(
       [](std::string& text) -> std::string { return text.empty() ? "expected a file name, got an empty one" : ""; },
@@ -294,9 +300,14 @@ int main(int argc, char** argv) {
   int run_serve_port = 8080;
   CLI::Option* run_serve =
       run->add_option("--serve", run_serve_port,
-                      "serve the study's web page on 127.0.0.1:PORT while it runs (default 8080)")
+                      "serve the study's web page on 127.0.0.1:PORT (or --bind's address) while it runs "
+                      "(default 8080)")
           ->expected(0, 1)
           ->check(integer_in(0, 65535));
+  run->add_option("--bind", run_options.serve_bind,
+                  "address --serve listens on (default 127.0.0.1: this machine only)")
+      ->check(bind_address())
+      ->needs(run_serve);
 
   ServeOptions serve_options;
   CLI::App* serve = app.add_subcommand("serve", "serve a results database's web page: runs, time series, transition");
@@ -305,7 +316,8 @@ int main(int argc, char** argv) {
       ->check(non_empty_path());
   serve->add_option("--port", serve_options.port, "TCP port (default 8080; 0: any free port)")
       ->check(integer_in(0, 65535));
-  serve->add_option("--bind", serve_options.bind, "address to listen on (default 127.0.0.1: this machine only)");
+  serve->add_option("--bind", serve_options.bind, "address to listen on (default 127.0.0.1: this machine only)")
+      ->check(bind_address());
 
   std::string validate_path;
   CLI::App* validate = app.add_subcommand("validate", "check a study file: number of runs and estimated cost");

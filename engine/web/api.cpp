@@ -37,7 +37,12 @@ const std::vector<Quantity>& key_quantities() {
 constexpr std::array kSeriesQuantities = {Quantity::sigma_xy, Quantity::sigma_yy, Quantity::P,           Quantity::E,
                                           Quantity::W,        Quantity::Gamma,    Quantity::coordination};
 
-ApiResponse error(int status, const std::string& message) { return {status, json{{"error", message}}.dump()}; }
+// The text of an answer. Queries and stored text may hold bytes that are not UTF-8: written as U+FFFD.
+std::string body_text(const json& document) {
+  return document.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+ApiResponse error(int status, const std::string& message) { return api_error(status, message); }
 
 // Every parameter must be one the endpoint takes, and given once.
 std::optional<std::string> query_problem(const ApiQuery& query, std::initializer_list<std::string_view> allowed) {
@@ -138,6 +143,10 @@ json run_json(const StoredRun& run, std::span<const ParameterColumn> columns, st
 }
 
 }  // namespace
+
+ApiResponse api_error(int status, std::string_view message) {
+  return {status, body_text(json{{"error", std::string(message)}})};
+}
 
 StatusApi::StatusApi(const std::string& db_path, LiveSource live)
     : store_(db_path, {.busy_timeout = std::chrono::seconds(5), .read_only = true}), live_(std::move(live)) {}
@@ -240,7 +249,7 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
                         {"throughput", throughput},
                         {"eta_s", throughput > 0 ? json(live->left_particle_steps / throughput) : json(nullptr)}};
   }
-  return {200, document.dump()};
+  return {200, body_text(document)};
 }
 
 ApiResponse StatusApi::runs(const ApiQuery& query) {
@@ -273,7 +282,7 @@ ApiResponse StatusApi::runs(const ApiQuery& query) {
   for (Quantity q : key_quantities()) quantity_list.push_back(quantity_name(q));
   json list = json::array();
   for (const StoredRun& r : runs) list.push_back(run_json(r, columns, key_quantities(), live_run(live, r.id)));
-  return {200, json{{"parameters", parameter_list}, {"quantities", quantity_list}, {"runs", list}}.dump()};
+  return {200, body_text(json{{"parameters", parameter_list}, {"quantities", quantity_list}, {"runs", list}})};
 }
 
 ApiResponse StatusApi::run(const ApiQuery& query) {
@@ -314,7 +323,7 @@ ApiResponse StatusApi::run(const ApiQuery& query) {
   const std::vector<ParameterColumn> columns = parameter_column_list();
   json document{{"run", run_json(*run, columns, kSeriesQuantities, live_run(live, run->id))},
                 {"series", {{"source", source}, {"strain", series.strain}, {"values", values}}}};
-  return {200, document.dump()};
+  return {200, body_text(document)};
 }
 
 ApiResponse StatusApi::transition(const ApiQuery& query) {
@@ -343,13 +352,12 @@ ApiResponse StatusApi::transition(const ApiQuery& query) {
   json families = json::array();
   for (const TransitionFamily& f : analyze_transition(points, *quantity, options))
     families.push_back(transition_family_json(f));
-  const std::string body = json{{"study_id", study.id},
-                                {"study", study.name},
-                                {"quantity", quantity_text},
-                                {"points", points.size()},
-                                {"resamples", options.resamples},
-                                {"families", families}}
-                               .dump();
+  const std::string body = body_text(json{{"study_id", study.id},
+                                          {"study", study.name},
+                                          {"quantity", quantity_text},
+                                          {"points", points.size()},
+                                          {"resamples", options.resamples},
+                                          {"families", families}});
   std::lock_guard lock(mutex_);
   analyses_[{study.id, kept_as}] = {version, body};
   return {200, body};
@@ -374,7 +382,7 @@ ApiResponse StatusApi::sensitivity(const ApiQuery& query) {
   }
   const RunSpec reference = reference_point(study.base);
   const std::string body =
-      sensitivity_study_json(study, reference, analyze_sensitivity(points, reference), points).dump();
+      body_text(sensitivity_study_json(study, reference, analyze_sensitivity(points, reference), points));
   std::lock_guard lock(mutex_);
   analyses_[{study.id, "sensitivity"}] = {version, body};
   return {200, body};

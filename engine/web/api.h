@@ -41,6 +41,10 @@ struct ApiResponse {
   std::string body;
 };
 
+// {"error": MESSAGE} with `status`. A message may quote a request's bytes, which need not be UTF-8: those are
+// written as U+FFFD, as is any stored text that is not UTF-8 in an answer (nlohmann::json's dump throws on them).
+ApiResponse api_error(int status, std::string_view message);
+
 class StatusApi {
  public:
   // Opens the database read-only (StoreOptions::read_only); throws StoreError naming the file when it is
@@ -48,7 +52,7 @@ class StatusApi {
   explicit StatusApi(const std::string& db_path, LiveSource live = {});
 
   // `endpoint` is the path after "/api/". Unknown endpoints are 404, unknown or repeated parameters and bad
-  // values 400, a study or run that does not exist 404. Thread-safe.
+  // values 400 (whatever their bytes), a study or run that does not exist 404, a failing store 503. Thread-safe.
   ApiResponse answer(std::string_view endpoint, const ApiQuery& query);
 
  private:
