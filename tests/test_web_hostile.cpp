@@ -206,18 +206,26 @@ TEST_F(WebHostileServe, BytesThatAreNotUtf8InTheQueryGetA400NotA503) {
 }
 
 TEST_F(WebHostileServe, HeadersAndBodiesOfAnyBytesGetAnAnswer) {
-  const std::string host = fmt::format("Host: 127.0.0.1:{}\r\n", port_);
   // Headers the server does not read, of any bytes: the page is served.
   const RawAnswer odd_header = http_exchange(port_, get("/api/study", port_, "X-Thing: \xff\xfe\x01\r\nCookie: \xc3\r\n"));
   EXPECT_EQ(odd_header.status, 200) << odd_header.body;
+  // A request of `method` and `target` with `headers` (after the Host) and `body`.
+  const auto request_of = [this](const char* method, const std::string& target, const std::string& headers,
+                                 const std::string& body) {
+    return fmt::format("{} {} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\n{}\r\n{}", method, target, port_, headers, body);
+  };
   for (const std::string& request : {
-           // a Range that cannot be one, a body longer than the server takes, bodies that cannot be read
-           "GET / HTTP/1.1\r\n" + host + "Range: bytes=\xff-\r\n\r\n",
-           "POST /api/stop HTTP/1.1\r\n" + host + "Content-Length: 100000\r\n\r\n" + std::string(100000, '\xff'),
-           "POST /api/stop HTTP/1.1\r\n" + host + "Transfer-Encoding: chunked\r\n\r\nzz\r\n\xff\r\n0\r\n\r\n",
-           "POST /api/stop HTTP/1.1\r\n" + host + "Content-Type: multipart/form-data\r\nContent-Length: 3\r\n\r\n\xff\xff\xff",
-           "POST /api/stop HTTP/1.1\r\n" + host + "Content-Type: application/x-www-form-urlencoded\r\n"
-               "Content-Length: 6\r\n\r\n%ff=%c3",
+           // a request line too long, a Range that cannot be one, a body longer than the server takes, bodies
+           // that cannot be read
+           get(fmt::format("/{}", std::string(9000, '\xff')), port_),
+           request_of("GET", "/", "Range: bytes=\xff-\r\n", ""),
+           request_of("POST", "/api/stop", "Content-Length: 100000\r\n", std::string(100000, '\xff')),
+           request_of("POST", "/api/stop", "Transfer-Encoding: chunked\r\n", "zz\r\n\xff\r\n0\r\n\r\n"),
+           request_of("PUT", "/%ff", "Transfer-Encoding: chunked\r\n", "zz\r\n\xff\r\n0\r\n\r\n"),
+           request_of("POST", "/\xff", "Content-Length: 5000\r\n", std::string(5000, '\xfe')),
+           request_of("POST", "/api/stop", "Content-Type: multipart/form-data\r\nContent-Length: 3\r\n", "\xff\xff\xff"),
+           request_of("POST", "/api/stop", "Content-Type: application/x-www-form-urlencoded\r\nContent-Length: 6\r\n",
+                      "%ff=%c3"),
        }) {
     const RawAnswer answer = http_exchange(port_, request);
     EXPECT_TRUE(json_error(answer)) << testing::PrintToString(request.substr(0, 200));

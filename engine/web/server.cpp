@@ -296,8 +296,10 @@ void add_status_routes(httplib::Server& http, const StatusRoutes& routes) {
   http.set_error_handler([](const httplib::Request& request, httplib::Response& response) {
     if (!response.body.empty()) return;
     try {
-      const std::string what = response.status == 404
-                                   ? fmt::format("no page {}", clipped(request.path))
+      const std::string what =
+          response.status == 404 ? fmt::format("no page {}", clipped(request.path))
+          : response.status == 414 ? std::string("the request line is too long")
+          : request.method.empty() ? std::string("not an HTTP request")
                                    : fmt::format("{} {}: not served", clipped(request.method, 16), clipped(request.path));
       send_error(response, response.status, what);
     } catch (...) {
