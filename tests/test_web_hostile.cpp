@@ -219,6 +219,10 @@ TEST_F(WebHostileServe, HeadersAndBodiesOfAnyBytesGetAnAnswer) {
            // that cannot be read
            get(fmt::format("/{}", std::string(9000, '\xff')), port_),
            request_of("GET", "/", "Range: bytes=\xff-\r\n", ""),
+           // ranges of errors: the whole JSON error, not a cut of it
+           request_of("GET", "/%ff", "Range: bytes=0-3\r\n", ""),
+           request_of("GET", "/api/run?id=%ff", "Range: bytes=2-5\r\n", ""),
+           request_of("GET", "/api/run?id=x", "Range: bytes=0-1,4-6\r\n", ""),
            request_of("POST", "/api/stop", "Content-Length: 100000\r\n", std::string(100000, '\xff')),
            request_of("POST", "/api/stop", "Transfer-Encoding: chunked\r\n", "zz\r\n\xff\r\n0\r\n\r\n"),
            request_of("PUT", "/%ff", "Transfer-Encoding: chunked\r\n", "zz\r\n\xff\r\n0\r\n\r\n"),

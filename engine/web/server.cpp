@@ -233,6 +233,9 @@ void add_status_routes(httplib::Server& http, const StatusRoutes& routes) {
   // Before any route, and before a body is read.
   http.set_pre_routing_handler([bind = routes.bind, port = routes.port](const httplib::Request& request,
                                                                         httplib::Response& response) {
+    // A Range header is ignored (the whole answer is sent, as RFC 9110 allows): httplib would cut any answer to
+    // it, a JSON error into bytes that are not JSON. The request is httplib's own non-const object.
+    const_cast<httplib::Request&>(request).ranges.clear();
     const std::optional<std::string> problem = host_problem(request, bind, port);
     if (!problem) return httplib::Server::HandlerResponse::Unhandled;
     send_error(response, request.get_header_value_count("Host") == 1 ? 403 : 400, *problem);
@@ -293,8 +296,10 @@ void add_status_routes(httplib::Server& http, const StatusRoutes& routes) {
   http.Delete(R"(/.*)", not_served);
   // Anything else that reaches no handler (an unknown path, another method, a request httplib could not parse):
   // a short JSON message. Runs outside httplib's guard of the handlers, so it must not throw.
-  http.set_error_handler([](const httplib::Request& request, httplib::Response& response) {
-    if (!response.body.empty()) return;
+  // Unhandled: httplib then applies no Range to the message.
+  http.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request& request,
+                                                                 httplib::Response& response) {
+    if (!response.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
     try {
       const std::string what =
           response.status == 404 ? fmt::format("no page {}", clipped(request.path))
@@ -305,7 +310,8 @@ void add_status_routes(httplib::Server& http, const StatusRoutes& routes) {
     } catch (...) {
       send_error(response, response.status, "not served");
     }
-  });
+    return httplib::Server::HandlerResponse::Unhandled;
+  }));
   // What a handler throws ends that request with a 500, never the process.
   http.set_exception_handler([](const httplib::Request& request, httplib::Response& response,
                                 std::exception_ptr thrown) {
