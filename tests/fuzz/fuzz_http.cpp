@@ -71,7 +71,9 @@ class FuzzedServer : public httplib::Server {
 void check_answer(const httplib::Request& request, const httplib::Response& response) {
   const std::string what = request.method.substr(0, 20) + " " + request.path.substr(0, 200);
   if (response.status >= 500) finding("a 5xx answer to " + what, response.body);
-  if (response.status >= 400 && !response.body.empty()) {
+  // A client that accepts gzip may get the body compressed (Content-Encoding): the same answer without that
+  // request header is the one checked.
+  if (response.status >= 400 && !response.body.empty() && !response.has_header("Content-Encoding")) {
     const nlohmann::json parsed = nlohmann::json::parse(response.body, nullptr, false);
     if (!parsed.is_object() || !parsed.contains("error") || !parsed["error"].is_string())
       finding("an error that is not {\"error\": ...} to " + what, response.body);
