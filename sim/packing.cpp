@@ -153,6 +153,12 @@ RelaxResult relax_fire(Particles& p, NeighborList& list, const LeesEdwardsBox& b
 
 }  // namespace
 
+double particles_at_full_volume(const SceneParams& scene) {
+  const double volume = scene.box[0] * scene.box[1] * scene.box[2];
+  const double mean_particle_volume = std::numbers::pi / 6.0 * mean_cube_diameter(scene.polydispersity);
+  return volume / mean_particle_volume;
+}
+
 std::size_t particle_count(const SceneParams& scene) {
   const double volume = scene.box[0] * scene.box[1] * scene.box[2];
   const double mean_particle_volume = std::numbers::pi / 6.0 * mean_cube_diameter(scene.polydispersity);

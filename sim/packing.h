@@ -32,7 +32,10 @@ inline constexpr double kMaxRelaxedOverlap = 0.05;
 // springs the relaxed positions do not depend on the stiffness). Throws PackingError for an unreachable C.
 PackingResult build_packing(const SceneParams& scene);
 
-// Number of particles at volume fraction C for a box and diameter distribution.
+// Number of particles at volume fraction C for a box and diameter distribution: C times
+// particles_at_full_volume, rounded.
 std::size_t particle_count(const SceneParams& scene);
+// Box volume / mean particle volume: the particle count per unit of C (unrounded).
+double particles_at_full_volume(const SceneParams& scene);
 
 }  // namespace shearstudy

@@ -118,7 +118,7 @@ std::optional<std::string> unknown_build_problem(ResultsStore& store, std::optio
     known += fmt::format("{}{}", known.empty() ? "" : ", ", b.id);
   }
   return fmt::format("--build: no build {} in {} (builds: {}; `shearstudy status --db {}` names them)", *build,
-                     store.path(), known.empty() ? "none" : known, store.path());
+                     store.path(), known.empty() ? "none" : known, shell_word(store.path()));
 }
 
 int status_command(const std::string& db_path, std::optional<std::int64_t> build) {

@@ -2,14 +2,18 @@
 // Bad arguments give one line naming the flag and exit status 2; every command keeps the exit statuses of
 // docs/exit-status.md, which kExitStatusHelp repeats under --help.
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
+#include <csignal>
 #include <deque>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <iostream>
 #include <limits>
 #include <string>
+#include <system_error>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -156,11 +160,12 @@ CLI::Validator shard_selection() {
 constexpr const char* kExitStatusHelp =
     "Exit status (every command; docs/exit-status.md):\n"
     "  0    success (refine: the target was met)\n"
-    "  1    work was done and some of it failed: a run failed, the results store failed mid-work, or refine\n"
-    "       did not meet its target\n"
+    "  1    work was done and some of it failed: a run failed, the results store failed mid-work, refine\n"
+    "       did not meet its target, or stdout or stderr refused a write (said on the other stream)\n"
     "  2    bad input, nothing done: bad arguments, an invalid or unreadable study file, an unusable,\n"
     "       foreign, damaged or missing database, a changed study, another writer at work\n"
-    "  130  interrupted (SIGINT, SIGTERM or SIGUSR1): running runs were checkpointed; the same command continues";
+    "  130  interrupted (SIGINT, SIGTERM, SIGUSR1, SIGHUP, or SIGPIPE: a closed pipe): running runs were\n"
+    "       checkpointed; the same command continues";
 
 const char* end_name(RunEnd end) {
   switch (end) {
@@ -260,11 +265,48 @@ int parameters_command(bool as_json) {
   return 0;
 }
 
-}  // namespace
-}  // namespace shearstudy
+// Whether stdout or stderr refused a write (a full disk, a closed pipe, a hung-up terminal), flushing both; the
+// reason of the first refusal seen, if any.
+struct OutputFailure {
+  bool out = false, err = false;
+  std::string out_reason, err_reason;
+};
 
-int main(int argc, char** argv) {
-  using namespace shearstudy;
+OutputFailure flush_output() {
+  OutputFailure failure;
+  std::cout.flush();
+  errno = 0;
+  if (std::fflush(stdout) != 0) failure.out_reason = std::strerror(errno);
+  failure.out = !failure.out_reason.empty() || std::ferror(stdout) != 0 || std::cout.bad();
+  errno = 0;
+  if (std::fflush(stderr) != 0) failure.err_reason = std::strerror(errno);
+  failure.err = !failure.err_reason.empty() || std::ferror(stderr) != 0 || std::cerr.bad();
+  return failure;
+}
+
+// The one check of the output of every command: a failed write to stdout or stderr is said on the other
+// stream, and status 0 becomes 1; any other status stands (2: bad input; 130: stopped, continue), since it says
+// more. `thrown` is what a throwing print reported, when one did.
+int checked_output_status(int status, const OutputFailure& failure, const std::string& thrown = "") {
+  if (!failure.out && !failure.err) return status;
+  // The reason is known when the last flush or a throwing print met it; an earlier buffer flush left only the flag.
+  auto said = [&](const std::string& own) {
+    const std::string& reason = own.empty() ? thrown : own;
+    return reason.empty() ? std::string(" (a write failed)") : ": " + reason;
+  };
+  if (failure.out) {
+    std::fprintf(stderr, "shearstudy: cannot write to stdout%s; the output is incomplete\n",
+                 said(failure.out_reason).c_str());
+    std::fflush(stderr);
+  }
+  if (failure.err) {
+    std::fprintf(stdout, "shearstudy: cannot write to stderr%s; messages were lost\n", said(failure.err_reason).c_str());
+    std::fflush(stdout);
+  }
+  return status == exit_status::ok ? exit_status::failures : status;
+}
+
+int command_status(int argc, char** argv) {
   CLI::App app{"shearstudy: parameter studies of granular shear flow with DEM"};
   app.require_subcommand(1);
   app.footer(kExitStatusHelp);  // before the subcommands are added: they copy it
@@ -472,4 +514,23 @@ int main(int argc, char** argv) {
     if (accuracy->parsed()) return analyze_accuracy_command(analyze_options);
   }
   return 2;
+}
+
+}  // namespace
+}  // namespace shearstudy
+
+int main(int argc, char** argv) {
+  using namespace shearstudy;
+  // A closed pipe on stdout or stderr is a failed write (EPIPE) like any other, not a silent death by SIGPIPE;
+  // `run` takes SIGPIPE as a stop signal (engine/run/signals.h).
+  std::signal(SIGPIPE, SIG_IGN);
+  try {
+    const int status = command_status(argc, argv);
+    return checked_output_status(status, flush_output());
+  } catch (const std::system_error& error) {
+    // fmt::print throws when stdout or stderr refuses a write: the command ends there, with status 1.
+    const OutputFailure failure = flush_output();
+    if (!failure.out && !failure.err) throw;
+    return checked_output_status(exit_status::failures, failure, error.code().message());
+  }
 }

@@ -21,6 +21,8 @@
 
 #include <fmt/format.h>
 
+#include "engine/store/store.h"
+
 extern char** environ;
 
 #ifndef SHEARSTUDY_SOURCE_DIR
@@ -401,6 +403,19 @@ int snapshot_command(const SnapshotOptions& o) {
   if (o.count < 1) return bad("--count must be at least 1");
   if (o.count > 1 && !(std::isfinite(o.every) && o.every > 0)) return bad("--every must be > 0 when --count > 1");
   if (o.out_prefix.empty()) return bad("--out prefix must not be empty");
+  // The rule of --db: a name that prints on one line, in a directory that exists.
+  if (const std::string problem = path_name_problem(o.out_prefix); !problem.empty())
+    return bad(fmt::format("--out: the prefix {}: name files whose names print on one line", problem));
+  if (const std::string problem = missing_directory_problem(o.out_prefix); !problem.empty())
+    return bad(fmt::format("--out: {}: snapshot makes no directories", problem));
+  // Two snapshots on one time step would be the same state written twice (at --every 1e-300, 10,000 times).
+  const double step_strain = SceneConstants::of(o.scene).contact.dt;  // gammadot = 1 in kernel units
+  auto step_of = [&](int k) { return std::llround((o.strain + k * o.every) / step_strain); };
+  for (int k = 1; k < o.count; ++k)
+    if (step_of(k) <= step_of(k - 1))
+      return bad(fmt::format("--every: snapshots {} and {} would fall on the same time step (strain {:.6g}): at most "
+                             "one snapshot per time step; --every must be at least the strain of one step, {:.3g}",
+                             k - 1, k, o.strain + (k - 1) * o.every, step_strain));
   // Every file it would write, checked before anything is: snapshot replaces only files it wrote itself.
   std::vector<std::string> problems;
   for (int k = 0; k < o.count; ++k) {

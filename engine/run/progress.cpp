@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,8 +24,9 @@ ProgressMode progress_mode_of_stderr(bool quiet) {
 }
 
 Progress::Progress(ProgressMode mode, const std::vector<std::string>& labels, const std::vector<RunSpec>& runs,
-                   std::size_t total, std::size_t finished)
-    : mode_(mode), labels_(labels), runs_(runs), total_(total), finished_(finished), state_(runs.size()) {
+                   std::size_t total, std::size_t finished, std::atomic<bool>* stop)
+    : mode_(mode), labels_(labels), runs_(runs), total_(total), finished_(finished), state_(runs.size()),
+      stop_(stop) {
   for (std::size_t i = 0; i < runs.size(); ++i) state_[i].cost = estimated_cost(runs[i]);
 }
 
@@ -100,14 +102,20 @@ Progress::Snapshot Progress::snapshot() {
 void Progress::print_line(const std::string& line) {
   if (mode_ == ProgressMode::quiet) return;
   clear_live_line();
-  fmt::print(stderr, "{} {}\n", timestamp(), line);
+  write_stderr(fmt::format("{} {}\n", timestamp(), line));
   if (mode_ == ProgressMode::live) draw_live_line();
-  std::fflush(stderr);
+}
+
+// fwrite, not fmt::print, which throws when the write fails: here on a study's threads and the display's.
+void Progress::write_stderr(const std::string& text) {
+  errno = 0;
+  const bool written = std::fwrite(text.data(), 1, text.size(), stderr) == text.size() && std::fflush(stderr) == 0;
+  if (!written && errno == EPIPE && stop_) stop_->store(true);
 }
 
 void Progress::clear_live_line() {
   if (mode_ != ProgressMode::live || !drawn_) return;
-  fmt::print(stderr, "\r\033[K");
+  write_stderr("\r\033[K");
   drawn_ = false;
 }
 
@@ -145,8 +153,7 @@ void Progress::draw_live_line() {
   const std::size_t columns = ::ioctl(STDERR_FILENO, TIOCGWINSZ, &size) == 0 && size.ws_col > 0 ? size.ws_col : 80;
   // A line wider than the terminal wraps, and \r would then redraw only its last part.
   if (line.size() >= columns) line = line.substr(0, columns - 2) + "~";
-  fmt::print(stderr, "\r\033[K{}", line);
-  std::fflush(stderr);
+  write_stderr("\r\033[K" + line);
   drawn_ = true;
 }
 

@@ -3,6 +3,7 @@
 // Every method may be called from any thread.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstddef>
@@ -23,9 +24,12 @@ ProgressMode progress_mode_of_stderr(bool quiet);
 
 class Progress {
  public:
-  // `labels` and `runs` (the study's) outlive the Progress; `finished` of `total` runs ended before.
+  // `labels` and `runs` (the study's) outlive the Progress; `finished` of `total` runs ended before. A write
+  // that fails never throws: when stderr is a pipe nobody reads (EPIPE), `stop` (the session's stop flag, if
+  // given) is set as SIGPIPE sets it; any other failure (a full disk, a hung-up terminal) leaves the study
+  // running, and main() reports the failed stream at the end.
   Progress(ProgressMode mode, const std::vector<std::string>& labels, const std::vector<RunSpec>& runs,
-           std::size_t total, std::size_t finished);
+           std::size_t total, std::size_t finished, std::atomic<bool>* stop = nullptr);
   ~Progress();
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
@@ -63,6 +67,7 @@ class Progress {
   };
 
   void print_line(const std::string& line);
+  void write_stderr(const std::string& text);
   void clear_live_line();
   std::string eta() const;
   void count_work(double& done, double& left) const;
@@ -76,6 +81,7 @@ class Progress {
   std::vector<RunState> state_;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
   bool drawn_ = false;
+  std::atomic<bool>* stop_;
   std::mutex mutex_;
   std::condition_variable_any wake_;
   std::jthread display_;

@@ -42,7 +42,7 @@ StudySession::StudySession(const RunCommandOptions& options, std::atomic<bool>& 
 
 std::optional<int> StudySession::prepare(ProgressMode mode, const std::string& executor) {
   // Until the study is known, notes (an MPI rank signalled while the study is refused) print as they will after.
-  progress_.emplace(mode, labels_, study_.runs, 0, 0);
+  progress_.emplace(mode, labels_, study_.runs, 0, 0, &stop_);
   if (const std::optional<int> refused = validate()) return refused;
   try {
     // The lock first (it checks the path as the store does): a second writer is refused before it opens.
@@ -121,7 +121,7 @@ void StudySession::schedule(ProgressMode mode, const std::string& executor) {
     return estimated_cost(study_.runs[a.index]) > estimated_cost(study_.runs[b.index]);
   });
 
-  progress_.emplace(mode, labels_, study_.runs, shard_size, finished_before);
+  progress_.emplace(mode, labels_, study_.runs, shard_size, finished_before, &stop_);
   if (recovered > 0)
     note(fmt::format("{} run(s) left running by a process that stopped are now interrupted; they continue from "
                      "their last checkpoint",
@@ -235,9 +235,10 @@ int StudySession::summarize(double wall_s, int threads, const std::string& execu
   if (store_error_.empty()) store_error_ = lost;
   const std::string& db = options_.db_path;
   if (lost.empty())
-    summary += fmt::format("results in {}: sqlite3 {} 'select C, kstar, P, P_err from summary'\n", db, db);
+    summary += fmt::format("results in {}: sqlite3 {} 'select C, kstar, P, P_err from summary'\n", db, shell_word(db));
   if (counts.failed)
-    summary += fmt::format("{} run(s) failed: their reasons are in `shearstudy status --db {}`\n", counts.failed, db);
+    summary += fmt::format("{} run(s) failed: their reasons are in `shearstudy status --db {}`\n", counts.failed,
+                           shell_word(db));
   if (options_.shard && lost.empty())
     summary += fmt::format("the other runs of the study are other shards': fold the {} shard databases with "
                            "`shearstudy merge SHARD.sqlite... --into results.sqlite`\n",
@@ -249,7 +250,9 @@ int StudySession::summarize(double wall_s, int threads, const std::string& execu
                            "again{}\n",
                            counts.interrupted, counts.pending, resume_how);
   if (!store_error_.empty()) summary += fmt::format("stopped by a results store error: {}\n", store_error_);
-  fmt::print("{}", summary);
+  // fputs, not fmt::print, which throws when stdout refuses the write (a closed terminal after SIGHUP): the
+  // status below still says how the study ended, and main() reports the failed stream.
+  std::fputs(summary.c_str(), stdout);
   std::fflush(stdout);
   if (!store_error_.empty()) return exit_status::failures;
   if (stopped) return exit_status::interrupted;

@@ -1,4 +1,4 @@
-// The stop signals; see signals.h. The handler only touches lock-free atomics and write(2), which are
+// The stop signals; see signals.h. The handlers only touch lock-free atomics and write(2), which are
 // async-signal-safe.
 #include "engine/run/signals.h"
 
@@ -10,20 +10,35 @@ namespace shearstudy {
 
 namespace {
 
-constexpr std::array<int, 3> kStopSignals{SIGINT, SIGTERM, SIGUSR1};
+// The order of StopSignals::previous_: the four stop signals, then SIGPIPE, then SIGXFSZ.
+constexpr std::array<int, 6> kHandledSignals{SIGINT, SIGTERM, SIGUSR1, SIGHUP, SIGPIPE, SIGXFSZ};
 
 std::atomic<bool> g_stop_requested{false};
 std::atomic<int> g_signals_received{0};
+std::atomic<bool> g_pipe_announced{false};
 std::atomic<bool> g_announce{true};
 static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<int>::is_always_lock_free);
+
+void announce(const char* message, std::size_t size) {
+  if (!g_announce.load()) return;
+  [[maybe_unused]] const ssize_t written = ::write(STDERR_FILENO, message, size);
+}
 
 extern "C" void on_stop_signal(int) {
   if (g_signals_received.fetch_add(1) > 0) _exit(exit_status::interrupted);
   g_stop_requested.store(true);
-  if (!g_announce.load()) return;
   constexpr char message[] =
       "\nshearstudy: stopping: running runs checkpoint and are marked interrupted (again to exit at once)\n";
-  [[maybe_unused]] const ssize_t written = ::write(STDERR_FILENO, message, sizeof message - 1);
+  announce(message, sizeof message - 1);
+}
+
+// Said once: when stderr is the closed pipe, this write raises SIGPIPE again, which must not loop.
+extern "C" void on_broken_pipe(int) {
+  g_stop_requested.store(true);
+  if (g_pipe_announced.exchange(true)) return;
+  constexpr char message[] =
+      "\nshearstudy: output closed (broken pipe): stopping: running runs checkpoint and are marked interrupted\n";
+  announce(message, sizeof message - 1);
 }
 
 }  // namespace
@@ -31,22 +46,30 @@ extern "C" void on_stop_signal(int) {
 StopSignals::StopSignals(StopSignalSet set) {
   g_stop_requested.store(false);
   g_signals_received.store(0);
+  g_pipe_announced.store(false);
   g_announce.store(set == StopSignalSet::one_process);
-  struct sigaction action {};
-  action.sa_handler = on_stop_signal;
-  sigemptyset(&action.sa_mask);
-  action.sa_flags = SA_RESTART;  // SQLite's and the display's system calls carry on after the handler
-  installed_ = kStopSignals.size();  // SIGUSR1 too: Slurm's warning before the time limit, in any job
-  for (std::size_t i = 0; i < installed_; ++i) sigaction(kStopSignals[i], &action, &previous_[i]);
+  struct sigaction stop {};
+  stop.sa_handler = on_stop_signal;
+  sigemptyset(&stop.sa_mask);
+  stop.sa_flags = SA_RESTART;  // SQLite's and the display's system calls carry on after the handler
+  struct sigaction pipe = stop;
+  pipe.sa_handler = on_broken_pipe;
   struct sigaction ignore {};
   ignore.sa_handler = SIG_IGN;
   sigemptyset(&ignore.sa_mask);
-  sigaction(SIGXFSZ, &ignore, &previous_xfsz_);
+  static_assert(kHandledSignals.size() == kHandled);
+  for (std::size_t i = 0; i < kHandled; ++i) {
+    const int number = kHandledSignals[i];
+    if (number == SIGHUP && sigaction(SIGHUP, nullptr, &previous_[i]) == 0 && previous_[i].sa_handler == SIG_IGN)
+      continue;  // nohup: the study outlives its terminal
+    const struct sigaction& action = number == SIGPIPE ? pipe : number == SIGXFSZ ? ignore : stop;
+    installed_[i] = sigaction(number, &action, &previous_[i]) == 0;
+  }
 }
 
 StopSignals::~StopSignals() {
-  for (std::size_t i = 0; i < installed_; ++i) sigaction(kStopSignals[i], &previous_[i], nullptr);
-  sigaction(SIGXFSZ, &previous_xfsz_, nullptr);
+  for (std::size_t i = 0; i < kHandled; ++i)
+    if (installed_[i]) sigaction(kHandledSignals[i], &previous_[i], nullptr);
 }
 
 std::atomic<bool>& StopSignals::stop_requested() { return g_stop_requested; }

@@ -1,6 +1,6 @@
-// SIGINT, SIGTERM and SIGUSR1 as `shearstudy run` takes them, in one process and on every MPI rank: the first sets a
-// flag (running runs checkpoint and are marked interrupted, no new run starts), a second exits the process at
-// once with _exit(130).
+// The signals that stop a study as `shearstudy run` takes them, in one process and on every MPI rank: SIGINT,
+// SIGTERM, SIGUSR1 and SIGHUP set a flag (running runs checkpoint and are marked interrupted, no new run starts)
+// and a second of them exits the process at once with _exit(130); SIGPIPE sets the same flag and never exits.
 #pragma once
 
 #include <signal.h>
@@ -11,16 +11,21 @@
 
 namespace shearstudy {
 
-// Which signals stop a study, and whether the handler says so on stderr.
+// Which process takes the signals, and whether the handler says so on stderr.
 enum class StopSignalSet {
-  one_process,  // SIGINT, SIGTERM, SIGUSR1 (Slurm's warning signal); the handler prints what happens next
-  mpi_rank,     // the same three (SIGUSR1 is the one signal mpirun forwards without killing the ranks a second
-                // later); silent: rank 0 says it once for the whole job
+  one_process,  // the handler prints what happens next
+  mpi_rank,     // silent: rank 0 says it once for the whole job (SIGUSR1 is the one signal mpirun forwards
+                // without killing the ranks a second later)
 };
 
-// Installs the handler for its lifetime and restores the previous ones after. Also ignores SIGXFSZ: a file
-// size limit (ulimit -f) would otherwise kill the process at the write that crosses it; ignored, the write
-// fails with EFBIG, and the store reports it and stops the study like any other store error.
+// Installs the handler for its lifetime and restores the previous ones after. SIGUSR1 is Slurm's warning before
+// the time limit; SIGHUP comes when the terminal closes, and is left ignored when it was ignored at start
+// (nohup). SIGPIPE comes with each write to a pipe nobody reads (`run ... 2>&1 | head -1`): the first stops the
+// study, the next ones (every later line of progress) do not count as a second signal. (Under `run --serve`
+// the web library ignores SIGPIPE for the whole process; the progress display then sees the closed pipe as
+// EPIPE and stops the study the same way.) Also ignores SIGXFSZ: a file size limit (ulimit -f) would otherwise
+// kill the process at the write that crosses it; ignored, the write fails with EFBIG, and the store reports it
+// and stops the study like any other store error.
 class StopSignals {
  public:
   explicit StopSignals(StopSignalSet set);
@@ -32,9 +37,9 @@ class StopSignals {
   std::atomic<bool>& stop_requested();
 
  private:
-  std::size_t installed_ = 0;  // how many of SIGINT, SIGTERM, SIGUSR1
-  std::array<struct sigaction, 3> previous_{};
-  struct sigaction previous_xfsz_ {};
+  static constexpr std::size_t kHandled = 6;  // SIGINT, SIGTERM, SIGUSR1, SIGHUP, SIGPIPE, SIGXFSZ
+  std::array<bool, kHandled> installed_{};
+  std::array<struct sigaction, kHandled> previous_{};
 };
 
 }  // namespace shearstudy

@@ -142,13 +142,9 @@ void check_store_name(const std::string& path) {
   // SQLite would take it for a private database that vanishes at exit, with every result in it.
   if (path == ":memory:")
     throw StoreError("results store ':memory:' would vanish when the program ends: name a database file");
-  // A name that prints on more than one line (or moves the cursor) would garble every message naming it.
-  if (const auto control = std::find_if(path.begin(), path.end(),
-                                        [](unsigned char ch) { return std::iscntrl(ch) != 0; });
-      control != path.end())
-    throw StoreError(fmt::format("the results store name has a control character (byte {:#04x} at position {}): "
-                                 "name a database file whose name prints on one line",
-                                 static_cast<unsigned char>(*control), control - path.begin()));
+  if (const std::string problem = path_name_problem(path); !problem.empty())
+    throw StoreError(fmt::format("the results store name {}: name a database file whose name prints on one line",
+                                 problem));
   // With URI names enabled in the SQLite build, "file:x?mode=memory" would be a memory database too.
   std::string head = path.substr(0, 5);
   for (char& ch : head) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
@@ -207,6 +203,23 @@ void check_readable_store(const std::string& path) {
 
 }  // namespace
 
+std::string path_name_problem(std::string_view path) {
+  // A name that prints on more than one line (or moves the cursor) would garble every message naming it.
+  const auto control =
+      std::find_if(path.begin(), path.end(), [](unsigned char ch) { return std::iscntrl(ch) != 0; });
+  if (control == path.end()) return {};
+  return fmt::format("has a control character (byte {:#04x} at position {})", static_cast<unsigned char>(*control),
+                     control - path.begin());
+}
+
+std::string missing_directory_problem(const std::string& path) {
+  std::filesystem::path directory = std::filesystem::path(path).parent_path();
+  if (directory.empty()) directory = ".";
+  std::error_code error;
+  if (std::filesystem::is_directory(directory, error)) return {};
+  return fmt::format("directory '{}' does not exist", directory.string());
+}
+
 void check_store_location(const std::string& path) {
   namespace fs = std::filesystem;
   check_store_name(path);
@@ -228,10 +241,8 @@ void check_store_location(const std::string& path) {
   } else if (found != ENOENT || file_exists(path)) {
     throw StoreError(fmt::format("cannot open results store '{}': {}", path, stat_failure(path, found)));
   }
-  std::error_code error;
-  if (!fs::is_directory(directory, error))
-    throw StoreError(fmt::format("cannot create results store '{}': directory '{}' does not exist", path,
-                                 directory.string()));
+  if (const std::string problem = missing_directory_problem(path); !problem.empty())
+    throw StoreError(fmt::format("cannot create results store '{}': {}", path, problem));
   if (::access(directory.c_str(), W_OK | X_OK) != 0)
     throw StoreError(fmt::format("cannot open results store '{}': directory '{}' is not writable (SQLite's WAL "
                                  "mode creates '{}-wal' and '{}-shm' beside the database)",

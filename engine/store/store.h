@@ -255,6 +255,11 @@ class ResultsStore {
 // name, an existing writable directory, no directory, FIFO or device at the path, at most one hard link.
 // ResultsStore makes them too; WriterLock makes them first, so that a bad path is reported as such.
 void check_store_location(const std::string& path);
+// The parts of that rule for any file a command makes (`snapshot --out` too), "" when the path passes: its name
+// has no control character ("has a control character (byte 0x0a at position 3)"), and its directory exists
+// ("directory 'x' does not exist"): a command never makes the directories of a mistyped path.
+std::string path_name_problem(std::string_view path);
+std::string missing_directory_problem(const std::string& path);
 
 // A run's JSON (canonical) less the settings that cannot change its results: runs equal in it are one run.
 std::string run_identity(const std::string& run_spec_json);

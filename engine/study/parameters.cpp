@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 
+#include "sim/packing.h"
 #include "sim/simulation.h"
 
 namespace shearstudy {
@@ -260,6 +261,16 @@ std::string_view role_name(ParameterRole role) {
 double steps_per_unit_strain(const SceneParams& scene) { return 1.0 / SceneConstants::of(scene).contact.dt; }
 
 std::optional<std::string> run_limits_problem(const RunSpec& run, std::optional<double> strain) {
+  // The packer needs two particles: C below 1.5 / (box volume / mean particle volume) rounds to fewer.
+  if (const std::size_t n = particle_count(run.scene); n < 2) {
+    const double lowest = 1.5 / particles_at_full_volume(run.scene);
+    const double step = std::pow(10.0, std::floor(std::log10(lowest)) - 2);  // rounded up to 3 digits: a bound
+    const SceneParams& s = run.scene;
+    return fmt::format("C = {} gives N = {} particles in the {} x {} x {} D box; N >= 2 particles needs C >= {:.3g} "
+                       "at this box and polydispersity",
+                       compact_number(s.volume_fraction), n, compact_number(s.box[0]), compact_number(s.box[1]),
+                       compact_number(s.box[2]), std::ceil(lowest / step) * step);
+  }
   const double dt = SceneConstants::of(run.scene).contact.dt;  // in units of 1 / gammadot
   const double target = strain.value_or(run.steady.max_strain);
   const std::string target_name = strain ? fmt::format("strain {}", compact_number(target))

@@ -126,9 +126,10 @@ inline constexpr double kMaxRunSamples = 1.0e7;             // every sample (296
 // Time steps per unit strain, 1 / (dt gammadot) with the kernel's own dt (sim/simulation.h, SceneConstants):
 // about 3,100 at K* = 1e4, e = 0.7, n_dt = 50.
 double steps_per_unit_strain(const SceneParams& scene);
-// Why a run cannot be run as specified, run to `strain` (max_strain if not given): its time step is not a
-// normal number, it would take fewer than one or more than kMaxRunSteps steps, or keep more than
-// kMaxRunSamples samples. Empty if it can.
+// Why a run cannot be run as specified, run to `strain` (max_strain if not given): its C gives fewer than 2
+// particles in its box (the message names the smallest C that gives 2), its time step is not a normal number,
+// it would take fewer than one or more than kMaxRunSteps steps, or keep more than kMaxRunSamples samples.
+// Empty if it can.
 std::optional<std::string> run_limits_problem(const RunSpec& run, std::optional<double> strain = std::nullopt);
 
 // Numbers in messages and run labels: the shorter of the shortest round-trip fixed and scientific forms, so

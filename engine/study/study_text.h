@@ -25,6 +25,10 @@ std::string timestamp();
 std::vector<std::string> run_labels(const Study& study);
 // "strain 20.0, steady from 0.3; sigma_yy 151 +- 1.7, mu_eff 0.393 +- 0.004, P 5.85 +- 0.1, (W - Gamma)/W ...".
 std::string result_text(const FinishedRun& run);
+// `text` as one word a POSIX shell reads back unchanged: as it is when every byte is a letter, a digit or one of
+// _ . / + - : = @ % , (and it is not empty), else in single quotes, each ' written '\''. For the commands the
+// study commands print for a user to paste ("sqlite3 'my results.sqlite' ...").
+std::string shell_word(std::string_view text);
 // Every error of a study file, one line each on stderr: "PATH: /base/e: ...".
 void print_study_errors(const std::string& path, const std::vector<StudyError>& errors);
 
