@@ -207,6 +207,47 @@ INSTANTIATE_TEST_SUITE_P(SighupAndSigpipe, CliHostileSignal, ::testing::Values(S
                            return std::string(info.param == SIGHUP ? "Sighup" : "Sigpipe");
                          });
 
+TEST_F(CliHostile, SighupTwiceStillCheckpointsAsAClosedTerminalSendsIt) {
+  const fs::path dir = root_->fresh("sighup_twice");
+  write_study(dir / "slow.json", slow_study("slow", json::array({0.5, 0.52})));
+  ChildProcess study = start_binary({"run", "slow.json", "--db", "results.sqlite", "--threads", "1"}, dir,
+                                    dir / "out.txt", dir / "err.txt");
+  ASSERT_TRUE(wait_until(study, [&] { return runs_with_status(dir / "results.sqlite", "running") > 0; }))
+      << study.err();
+  study.signal(SIGHUP);
+  study.signal(SIGHUP);
+  EXPECT_EQ(study.wait(60s), 130) << study.err();
+  expect_stopped_cleanly_and_resumable(dir, "slow.json", "results.sqlite");
+}
+
+// The web server's listener had not started to accept when a study with nothing to run stopped it: httplib's
+// stop() then did nothing and the command waited in join() for ever.
+TEST_F(CliHostile, RunServeOfAFinishedStudyEnds) {
+  ASSERT_EQ(store_error_, "");
+  const fs::path dir = case_directory("serve_finished");
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    ChildProcess run = start_binary({"run", "tiny.json", "--db", "results.sqlite", "--serve", "0"}, dir,
+                                    dir / "out.txt", dir / "err.txt");
+    const int status = run.wait(30s);
+    ASSERT_EQ(status, 0) << "attempt " << attempt << " (-1: still running after 30 s): " << run.err();
+    EXPECT_TRUE(contains(run.out(), "nothing to run")) << run.out();
+  }
+}
+
+TEST_F(CliHostile, WordsEchoedInMessagesCannotBreakTheLineOrDriveTheTerminal) {
+  ASSERT_EQ(store_error_, "");
+  const fs::path dir = case_directory("echoed_words");
+  const ProcessResult command = run_binary({"st\natus\x1b]0;x\x07"}, dir);
+  EXPECT_EQ(command.status, 2);
+  EXPECT_EQ(lines_of(command.err).size(), 1u) << command.err;
+  EXPECT_TRUE(contains(command.err, "unknown command 'st\\x0aatus\\x1b]0;x\\x07'")) << command.err;
+  const ProcessResult quantity =
+      run_binary({"analyze", "transition", "--db", "results.sqlite", "--quantity", "P\x1b[2J"}, dir);
+  EXPECT_EQ(quantity.status, 2);
+  EXPECT_FALSE(contains(quantity.err, "\x1b")) << quantity.err;
+  EXPECT_TRUE(contains(quantity.err, "unknown quantity \"P\\x1b[2J\"")) << quantity.err;
+}
+
 // ---- Fewer than two particles
 
 TEST_F(CliHostile, AVolumeFractionThatLeavesFewerThanTwoParticlesIsRefusedWhereverARunIsChecked) {
@@ -329,7 +370,10 @@ TEST_F(CliHostile, EveryFlagTheReadmeShowsIsAcceptedByItsCommand) {
   const std::string readme = read_file(fs::path(SHEARSTUDY_SOURCE_DIR) / "README.md");
   std::vector<std::string> commands;  // "shearstudy ..." lines joined with their continuation lines
   std::istringstream lines(readme);
+  bool in_code = false;  // inside a ``` block
   for (std::string line; std::getline(lines, line);) {
+    if (line.starts_with("```")) in_code = !in_code;
+    if (!in_code) continue;
     if (line.starts_with("shearstudy ")) commands.push_back(line);
     else if (!commands.empty() && line.starts_with("    ") && line.find_first_not_of(' ') != std::string::npos &&
              line[line.find_first_not_of(' ')] == '[')
@@ -338,7 +382,7 @@ TEST_F(CliHostile, EveryFlagTheReadmeShowsIsAcceptedByItsCommand) {
   ASSERT_GE(commands.size(), 8u);
   std::size_t checked = 0;
   for (std::string command : commands) {
-    for (const std::string& cut : {" #", " | "})
+    for (const std::string& cut : {" #", " | ", ";"})
       if (const auto at = command.find(cut); at != std::string::npos) command.resize(at);
     std::istringstream words(command);
     std::string program, name, sub;

@@ -285,7 +285,8 @@ int analyze_transition_command(const AnalyzeOptions& options, std::ostream& out,
   if (!quantity) {
     std::string names;
     for (const QuantityInfo& q : kQuantities) names += (names.empty() ? "" : ", ") + std::string(q.name);
-    err << fmt::format("shearstudy analyze transition: unknown quantity \"{}\" (known: {})\n", options.quantity, names);
+    err << fmt::format("shearstudy analyze transition: unknown quantity \"{}\" (known: {})\n", printable(options.quantity),
+                       names);
     return kExitUsage;
   }
   Session session = open_session(options, "transition", err);

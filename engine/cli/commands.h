@@ -21,8 +21,8 @@ class ResultsStore;  // engine/store/store.h
 // marks runs a killed process left `running` as interrupted, and runs every pending and interrupted run
 // (interrupted ones from their checkpoint), most expensive first, `threads` at once. Finished, not-converged and
 // failed runs are skipped. SIGINT, SIGTERM, SIGUSR1, SIGHUP or SIGPIPE (engine/run/signals.h): running runs
-// checkpoint and are marked interrupted, no new run starts, and the command returns 130; a second signal other
-// than SIGPIPE exits the process at once with _exit(130).
+// checkpoint and are marked interrupted, no new run starts, and the command returns 130; a second SIGINT, SIGTERM
+// or SIGUSR1 exits the process at once with _exit(130).
 int run_study_command(const RunCommandOptions& options);
 
 int run_study_command(const RunCommandOptions& options, const StudyRunHooks& hooks);

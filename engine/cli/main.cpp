@@ -29,6 +29,7 @@
 #include "engine/run/mpi_transport.h"
 #endif
 #include "engine/study/study.h"
+#include "engine/study/study_text.h"
 #include "engine/web/server.h"
 #include "sim/packing.h"
 
@@ -448,8 +449,9 @@ int command_status(int argc, char** argv) {
       commands += (commands.empty() ? "" : ", ") + sub->get_name();
     }
     if (!known) {
-      std::fprintf(stderr, "shearstudy: unknown command '%s' (commands: %s)\n", argv[1], commands.c_str());
-      return 2;
+      std::fprintf(stderr, "shearstudy: unknown command '%s' (commands: %s)\n", printable(argv[1]).c_str(),
+                   commands.c_str());
+      return exit_status::usage;
     }
   }
   try {

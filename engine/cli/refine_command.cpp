@@ -241,7 +241,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
   }
   const auto quantity = quantity_from_name(options.quantity);
   if (!quantity) {
-    fmt::print(stderr, "shearstudy refine: unknown quantity \"{}\" for --quantity\n", options.quantity);
+    fmt::print(stderr, "shearstudy refine: unknown quantity \"{}\" for --quantity\n", printable(options.quantity));
     return kExitUsage;
   }
   const std::string study_out = options.study_out.value_or(default_study_out(options));

@@ -1,6 +1,6 @@
 // The signals that stop a study as `shearstudy run` takes them, in one process and on every MPI rank: SIGINT,
-// SIGTERM, SIGUSR1 and SIGHUP set a flag (running runs checkpoint and are marked interrupted, no new run starts)
-// and a second of them exits the process at once with _exit(130); SIGPIPE sets the same flag and never exits.
+// SIGTERM and SIGUSR1 set a flag (running runs checkpoint and are marked interrupted, no new run starts) and a
+// second of them exits the process at once with _exit(130); SIGHUP and SIGPIPE set the same flag, never exit.
 #pragma once
 
 #include <signal.h>
@@ -19,9 +19,9 @@ enum class StopSignalSet {
 };
 
 // Installs the handler for its lifetime and restores the previous ones after. SIGUSR1 is Slurm's warning before
-// the time limit; SIGHUP comes when the terminal closes, and is left ignored when it was ignored at start
-// (nohup). SIGPIPE comes with each write to a pipe nobody reads (`run ... 2>&1 | head -1`): the first stops the
-// study, the next ones (every later line of progress) do not count as a second signal. (Under `run --serve`
+// the time limit; SIGHUP comes when the terminal closes (twice: from the kernel and from the shell), and is left
+// ignored when it was ignored at start (nohup). SIGPIPE comes with each write to a pipe nobody reads (`run ...
+// 2>&1 | head -1`): the first stops the study, the next ones (every later line of progress) do nothing more. (Under `run --serve`
 // the web library ignores SIGPIPE for the whole process; the progress display then sees the closed pipe as
 // EPIPE and stops the study the same way.) Also ignores SIGXFSZ: a file size limit (ulimit -f) would otherwise
 // kill the process at the write that crosses it; ignored, the write fails with EFBIG, and the store reports it

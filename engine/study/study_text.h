@@ -25,6 +25,9 @@ std::string timestamp();
 std::vector<std::string> run_labels(const Study& study);
 // "strain 20.0, steady from 0.3; sigma_yy 151 +- 1.7, mu_eff 0.393 +- 0.004, P 5.85 +- 0.1, (W - Gamma)/W ...".
 std::string result_text(const FinishedRun& run);
+// `text` with each control byte (below 0x20, and 0x7f) written as \xNN: a user's word echoed in a message stays on
+// its line and cannot move the cursor or retitle the terminal.
+std::string printable(std::string_view text);
 // `text` as one word a POSIX shell reads back unchanged: as it is when every byte is a letter, a digit or one of
 // _ . / + - : = @ % , (and it is not empty), else in single quotes, each ' written '\''. For the commands the
 // study commands print for a user to paste ("sqlite3 'my results.sqlite' ...").

@@ -6,11 +6,14 @@
 #include <sys/socket.h>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <random>
 #include <sstream>
 #include <string_view>
+#include <thread>
 
 #include <fmt/format.h>
 #include <httplib.h>
@@ -96,6 +99,7 @@ void send_error(httplib::Response& response, int status, const std::string& mess
 
 struct StatusServer::Impl {
   httplib::Server http;
+  std::atomic<bool> listen_returned{false};  // set by the listener thread when listen_after_bind() returns
   std::unique_ptr<StatusApi> api;
   std::string chart_js;
 };
@@ -208,11 +212,16 @@ void StatusServer::start(const std::string& db_path, LiveSource live, std::funct
     for (int s : {SIGINT, SIGTERM, SIGUSR1}) sigaddset(&blocked, s);
     pthread_sigmask(SIG_BLOCK, &blocked, nullptr);
     impl_->http.listen_after_bind();
+    impl_->listen_returned.store(true);
   });
 }
 
 void StatusServer::stop() {
   if (!impl_) return;
+  // httplib's stop() does nothing until the listener has started to accept; a study that ends (or throws) right
+  // after start() would otherwise wait in join() forever.
+  while (listener_.joinable() && !impl_->http.is_running() && !impl_->listen_returned.load())
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   impl_->http.stop();
   if (listener_.joinable()) listener_.join();
 }

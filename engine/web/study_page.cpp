@@ -21,8 +21,11 @@ void serve_study_session(StatusServer& server, StudySession& session, std::funct
     return status;
   };
   server.start(db_path, std::move(live), [&stop] { stop.store(true); });
-  fmt::print(stderr, "shearstudy: the study's page is at {} (its stop button asks for the token {})\n", server.url(),
-             server.token());
+  // fputs, not fmt::print, which throws when stderr refuses the write (`run --serve 2>&1 | head -1`).
+  std::fputs(fmt::format("shearstudy: the study's page is at {} (its stop button asks for the token {})\n",
+                         server.url(), server.token())
+                 .c_str(),
+             stderr);
   std::fflush(stderr);
 }
 

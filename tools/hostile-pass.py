@@ -1,0 +1,580 @@
+#!/usr/bin/python3
+"""A hostile pass over the shearstudy command line, through the real binary: odd paths and links, damaged files,
+numbers at the edge of a double, odd bytes in arguments and files, a second process, signals at odd moments, and
+output streams that refuse writes. Each case prints what it tried and a verdict; a tally closes the run.
+
+Verdicts: ok; crash (ended by a signal, an abort or a sanitizer report); hang (no end within the case's time);
+exit 0 on bad input; data changed (a refused command changed a file of its directory); unexpected (a case's own
+check failed, e.g. good input refused). The exit status is 0 when every case is ok.
+
+    tools/hostile-pass.py [--binary build/shearstudy] [--only SUBSTRING] [--keep]
+
+Each case runs in a fresh directory under $TMPDIR; a tiny study's database, made once at the start, is copied in
+where a case reads one. Nothing outside that directory is touched.
+"""
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+
+CRASH_STATUSES = {134: "SIGABRT", 136: "SIGFPE", 139: "SIGSEGV", 135: "SIGBUS", 132: "SIGILL"}
+
+
+def tiny_study(name="tiny", C=(0.5, 0.55), kstar=(1e3,), **base):
+    settings = {"box": 4, "max_strain": 2, "min_strain": 0.5, "sample_interval": 0.05, "check_interval": 0.25,
+                "min_samples": 5, "target_error": 0.05}
+    settings.update(base)
+    return {"name": name, "base": settings, "grids": [{"C": list(C), "kstar": list(kstar)}]}
+
+
+def slow_study(name="slow"):
+    return tiny_study(name, C=(0.5, 0.52, 0.54), max_strain=40, min_strain=40, checkpoint_interval_s=0.2)
+
+
+def state(directory):
+    """Every entry under `directory` by relative path: type, and a file's size and SHA-256; links unfollowed."""
+    entries = {}
+    for root, dirs, files in os.walk(directory, followlinks=False):
+        for name in dirs + files:
+            path = os.path.join(root, name)
+            relative = os.path.relpath(path, directory)
+            info = os.lstat(path)
+            if os.path.islink(path):
+                entries[relative] = "link " + os.readlink(path)
+            elif os.path.isfile(path):
+                with open(path, "rb") as f:
+                    entries[relative] = "file %d %s" % (info.st_size, hashlib.sha256(f.read()).hexdigest()[:16])
+            elif os.path.isdir(path):
+                entries[relative] = "dir"
+            else:
+                entries[relative] = "other %o" % info.st_mode
+    return entries
+
+
+def changes(before, after, allowed=()):
+    out = []
+    for name in sorted(set(before) | set(after)):
+        if any(name == a or name.startswith(a) for a in allowed):
+            continue
+        if name not in after:
+            out.append(name + " removed")
+        elif name not in before:
+            out.append(name + " created")
+        elif before[name] != after[name]:
+            out.append(name + " changed")
+    return out
+
+
+class Pass:
+    def __init__(self, binary, root, only):
+        self.binary = os.path.abspath(binary)
+        self.root = root
+        self.only = only
+        self.count = 0
+        self.tally = {}
+        self.findings = []
+        self.store = os.path.join(root, "store")
+        os.makedirs(self.store)
+        self.write_json(os.path.join(self.store, "tiny.json"), tiny_study())
+        made = subprocess.run([self.binary, "run", "tiny.json", "--db", "results.sqlite", "--quiet"],
+                              cwd=self.store, capture_output=True, timeout=300)
+        if made.returncode != 0:
+            sys.exit("making the tiny store failed: " + made.stderr.decode(errors="replace"))
+
+    @staticmethod
+    def write_json(path, document):
+        with open(path, "w") as f:
+            json.dump(document, f)
+
+    def directory(self, name, with_store=True):
+        path = os.path.join(self.root, "case%03d_%s" % (self.count, "".join(c if c.isalnum() else "_" for c in name)[:40]))
+        os.makedirs(path)
+        if with_store:
+            shutil.copy(os.path.join(self.store, "results.sqlite"), path)
+            shutil.copy(os.path.join(self.store, "tiny.json"), path)
+        return path
+
+    def run(self, args, cwd, timeout=60, stdout=None, stderr=None, stdin=subprocess.DEVNULL):
+        """(status, out, err); status is 128 + N for a signal, None for a hang."""
+        out_path, err_path = cwd + ".out", cwd + ".err"
+        with open(stdout or out_path, "wb") as out, open(stderr or err_path, "wb") as err:
+            process = subprocess.Popen([self.binary] + args, cwd=cwd, stdout=out, stderr=err, stdin=stdin)
+            try:
+                status = process.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+                status = None
+        read = lambda p: open(p, "rb").read().decode(errors="replace") if os.path.isfile(p) else ""
+        if status is not None and status < 0:
+            status = 128 - status
+        return status, read(stdout or out_path), read(stderr or err_path)
+
+    def verdict(self, name, tried, status, out, err, expect, changed=(), check=None):
+        if status is None:
+            verdict = "hang"
+        elif status in CRASH_STATUSES or status > 128 and status not in (130, 129) or "Sanitizer" in err or \
+                "runtime error:" in err or "terminate called" in err:
+            verdict = "crash"
+        elif expect == "refuse" and status == 0:
+            verdict = "exit 0 on bad input"
+        elif changed:
+            verdict = "data changed"
+        elif expect == "ok" and status != 0:
+            verdict = "unexpected"
+        else:
+            verdict = "ok"
+        if verdict == "ok" and check:
+            problem = check(status, out, err)
+            if problem:
+                verdict = "unexpected"
+                err = problem + " | " + err
+        first = (err.strip().splitlines() or out.strip().splitlines() or [""])[0][:150]
+        print("[%3d] %-44s %s -> %s: %s%s" % (self.count, name[:44], tried[:90], status, verdict,
+                                            "" if verdict == "ok" and not first else "\n      " + first +
+                                            ("; " + "; ".join(changed) if changed else "")))
+        self.tally[verdict] = self.tally.get(verdict, 0) + 1
+        if verdict != "ok":
+            self.findings.append("%s (%s): %s: %s" % (name, tried, verdict, first))
+        sys.stdout.flush()
+
+    def selected(self, name):
+        self.count += 1
+        return not self.only or self.only in name
+
+    def case(self, name, args, expect="refuse", setup=None, with_store=True, allowed=(), check=None, timeout=60,
+             stdout=None, stderr=None):
+        """One command in a fresh directory; a refused one must leave the directory as it was."""
+        if not self.selected(name):
+            return
+        cwd = self.directory(name, with_store)
+        if setup:
+            setup(cwd)
+        before = state(cwd)
+        status, out, err = self.run(args, cwd, timeout=timeout, stdout=stdout, stderr=stderr)
+        after = state(cwd)
+        changed = changes(before, after, allowed) if expect == "refuse" else []
+        self.verdict(name, " ".join(repr(a) if (not a or any(c in a for c in " \n\t'\"")) else a for a in args),
+                     status, out, err, expect, changed, check)
+
+    def custom(self, name, tried, body, with_store=True):
+        """A case that drives processes itself: body(cwd) returns (status, out, err, expect, changed, check)."""
+        if not self.selected(name):
+            return
+        cwd = self.directory(name, with_store)
+        status, out, err, expect, changed, check = body(cwd)
+        self.verdict(name, tried, status, out, err, expect, changed, check)
+
+
+def write(path, data, mode="w"):
+    with open(path, mode) as f:
+        f.write(data)
+
+
+def study_file(document, name="s.json"):
+    return lambda cwd: write(os.path.join(cwd, name), json.dumps(document) if not isinstance(document, str) else document)
+
+
+def base_with(**settings):
+    return tiny_study("edge", C=(0.5,), **settings)
+
+
+def one_line(status, out, err):
+    lines = [l for l in err.splitlines() if l.strip()]
+    if len(lines) > 3:
+        return "%d lines of error" % len(lines)
+    return None
+
+
+def flip_byte(path, offset):
+    with open(path, "r+b") as f:
+        f.seek(offset)
+        b = f.read(1)
+        f.seek(offset)
+        f.write(bytes([b[0] ^ 0xFF]))
+
+
+def db_rows(path, sql):
+    connection = sqlite3.connect("file:%s?mode=ro" % path, uri=True)
+    try:
+        return connection.execute(sql).fetchall()
+    finally:
+        connection.close()
+
+
+def paths_and_links(p):
+    S = ["run", "s.json", "--db", "r.sqlite", "--quiet"]
+    p.case("study is a directory", ["validate", "d"], setup=lambda c: os.mkdir(os.path.join(c, "d")))
+    p.case("study is a symlink loop", ["validate", "a"],
+           setup=lambda c: (os.symlink("b", os.path.join(c, "a")), os.symlink("a", os.path.join(c, "b"))))
+    p.case("study is /dev/zero", ["validate", "/dev/zero"])
+    p.case("study is /dev/urandom", ["run", "/dev/urandom", "--db", "r.sqlite"])
+    p.case("study is /proc/self/mem", ["validate", "/proc/self/mem"])
+    p.case("study is a FIFO", ["validate", "f"], setup=lambda c: os.mkfifo(os.path.join(c, "f")), timeout=20)
+    p.case("study path 5000 bytes", ["validate", "x" * 5000 + ".json"])
+    p.case("study path with newline", ["validate", "a\nb.json"], setup=study_file(tiny_study(), "a\nb.json"),
+           expect="ok")
+    p.case("study named -x.json after --", ["validate", "--", "-x.json"], setup=study_file(tiny_study(), "-x.json"),
+           expect="any")
+    p.case("study symlink to /etc/passwd", ["validate", "l"],
+           setup=lambda c: os.symlink("/etc/passwd", os.path.join(c, "l")))
+    p.case("--db is the study file itself", ["run", "s.json", "--db", "s.json"], setup=study_file(tiny_study()))
+    p.case("--db symlink to /etc/hostname", ["run", "s.json", "--db", "l"],
+           setup=lambda c: (study_file(tiny_study())(c), os.symlink("/etc/hostname", os.path.join(c, "l"))))
+    p.case("--db dangling symlink", ["run", "s.json", "--db", "l"],
+           setup=lambda c: (study_file(tiny_study())(c), os.symlink("nowhere/x.sqlite", os.path.join(c, "l"))))
+    p.case("--db /dev/null", ["run", "s.json", "--db", "/dev/null"], setup=study_file(tiny_study()))
+    p.case("--db trailing slash", ["run", "s.json", "--db", "r.sqlite/"], setup=study_file(tiny_study()))
+    p.case("--db .. past the root", ["status", "--db", "../../../../../../../../nonexistent.sqlite"])
+    p.case("--db a hard link of the db", ["run", "tiny.json", "--db", "hard.sqlite"],
+           setup=lambda c: os.link(os.path.join(c, "results.sqlite"), os.path.join(c, "hard.sqlite")))
+    p.case("--db in a file, not a dir", ["run", "s.json", "--db", "s.json/r.sqlite"], setup=study_file(tiny_study()))
+    p.case("status --db directory", ["status", "--db", "."])
+    p.case("status --db symlink to dir", ["status", "--db", "l"], setup=lambda c: os.symlink(".", os.path.join(c, "l")))
+    p.case("analyze --db FIFO", ["analyze", "balance", "--db", "f"], setup=lambda c: os.mkfifo(os.path.join(c, "f")),
+           timeout=20)
+    p.case("serve --db FIFO", ["serve", "--db", "f", "--port", "0"], setup=lambda c: os.mkfifo(os.path.join(c, "f")),
+           timeout=20)
+    p.case("merge a shard into itself", ["merge", "results.sqlite", "--into", "results.sqlite"])
+    p.case("merge --into a directory", ["merge", "results.sqlite", "--into", "."])
+    p.case("merge --into a symlink", ["merge", "results.sqlite", "--into", "l"],
+           setup=lambda c: os.symlink("elsewhere.sqlite", os.path.join(c, "l")))
+    p.case("snapshot --out a foreign file's prefix", ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4",
+                                                      "--strain", "0.1", "--no-png", "--out", "x"],
+           setup=lambda c: write(os.path.join(c, "x_0_particles.vtp"), "my own file\n"))
+    p.case("snapshot --out through a dir symlink loop", ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4",
+                                                         "--strain", "0.1", "--no-png", "--out", "a/x"],
+           setup=lambda c: (os.symlink("b", os.path.join(c, "a")), os.symlink("a", os.path.join(c, "b"))))
+    p.case("snapshot --out is a directory", ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4", "--strain",
+                                             "0.1", "--no-png", "--out", "d/"],
+           setup=lambda c: os.mkdir(os.path.join(c, "d")), expect="ok")
+    p.case("refine --study-out /dev/null", ["refine", "--db", "results.sqlite", "--study", "tiny", "--study-out",
+                                            "/dev/null"])
+    p.case("refine --study-out the db", ["refine", "--db", "results.sqlite", "--study", "tiny", "--study-out",
+                                         "results.sqlite"])
+    p.case("validate an unreadable (root reads all)", S[:0] + ["validate", "s.json"],
+           setup=lambda c: (study_file(tiny_study())(c), os.chmod(os.path.join(c, "s.json"), 0)), expect="any")
+
+
+def damaged_files(p):
+    p.case("study truncated mid-key", ["validate", "s.json"], setup=study_file('{"name": "x", "ba'))
+    p.case("study with UTF-8 BOM", ["validate", "s.json"],
+           setup=lambda c: write(os.path.join(c, "s.json"), b"\xef\xbb\xbf" + json.dumps(tiny_study()).encode(), "wb"),
+           expect="any")
+    p.case("study with NUL byte", ["validate", "s.json"],
+           setup=lambda c: write(os.path.join(c, "s.json"), b'{"name": "a\x00b", "base": {}}', "wb"))
+    p.case("study nested 100000 deep", ["validate", "s.json"],
+           setup=study_file('{"name": "x", "base": ' + "[" * 100000 + "]" * 100000 + "}"), check=one_line)
+    p.case("study 17 MiB of spaces", ["validate", "s.json"],
+           setup=study_file(json.dumps(tiny_study()) + " " * (17 << 20)))
+    p.case("study duplicate keys", ["validate", "s.json"],
+           setup=study_file('{"name": "a", "name": "b", "base": {"box": 4}}'), expect="any")
+    p.case("study 1e6-point grid without --yes", ["run", "s.json", "--db", "r.sqlite"],
+           setup=study_file({"name": "big", "base": {"box": 4},
+                             "grids": [{"C": [0.3 + i * 1e-7 for i in range(1000)], "kstar": [1e3 + i for i in range(1000)]}]}),
+           timeout=120)
+    p.case("study is JSON null", ["validate", "s.json"], setup=study_file("null"))
+    p.case("study is a bare number", ["validate", "s.json"], setup=study_file("1e999"))
+    p.case("study grid list empty", ["validate", "s.json"], setup=study_file({"name": "x", "grids": [{"C": []}]}))
+    p.case("study grid is an object of lists", ["validate", "s.json"], setup=study_file({"name": "x", "grids": {"C": [0.5]}}))
+    p.case("study unknown key in base", ["validate", "s.json"], setup=study_file({"name": "x", "base": {"Kstar": 1}}))
+
+    def truncated_db(c):
+        path = os.path.join(c, "results.sqlite")
+        size = os.path.getsize(path)
+        with open(path, "r+b") as f:
+            f.truncate(size // 2)
+    p.case("db truncated to half: status", ["status", "--db", "results.sqlite"], setup=truncated_db)
+    p.case("db truncated to half: run", ["run", "tiny.json", "--db", "results.sqlite"], setup=truncated_db)
+    p.case("db header byte flipped: analyze", ["analyze", "transition", "--db", "results.sqlite"],
+           setup=lambda c: flip_byte(os.path.join(c, "results.sqlite"), 18))
+    p.case("db page 2 byte flipped: status", ["status", "--db", "results.sqlite"],
+           setup=lambda c: flip_byte(os.path.join(c, "results.sqlite"), 4096 + 100), expect="any")
+    p.case("db garbage -wal beside it: status", ["status", "--db", "results.sqlite"],
+           setup=lambda c: write(os.path.join(c, "results.sqlite-wal"), b"\x37\x7f\x06\x82" + os.urandom(5000), "wb"),
+           expect="any", allowed=("results.sqlite-wal", "results.sqlite-shm"))
+    p.case("db lock file is a directory: run", ["run", "tiny.json", "--db", "results.sqlite"],
+           setup=lambda c: os.mkdir(os.path.join(c, "results.sqlite.lock")))
+    p.case("db lock file a symlink to /etc/hostname", ["run", "tiny.json", "--db", "results.sqlite"],
+           setup=lambda c: os.symlink("/etc/hostname", os.path.join(c, "results.sqlite.lock")), expect="any")
+    p.case("db lock file holds garbage: run", ["run", "tiny.json", "--db", "results.sqlite", "--quiet"],
+           setup=lambda c: write(os.path.join(c, "results.sqlite.lock"), b"\xff" * 100, "wb"), expect="any")
+
+    def sql(statement):
+        def setup(c):
+            connection = sqlite3.connect(os.path.join(c, "results.sqlite"))
+            connection.executescript(statement)
+            connection.commit()
+            connection.close()
+        return setup
+    p.case("db schema version from the future", ["status", "--db", "results.sqlite"],
+           setup=sql("pragma user_version = 999999;"))
+    p.case("db studies.spec not JSON: run", ["run", "tiny.json", "--db", "results.sqlite"],
+           setup=sql("update studies set spec = '{not json';"), expect="any")
+    p.case("db quantities table dropped: analyze", ["analyze", "balance", "--db", "results.sqlite"],
+           setup=sql("drop table quantities;"), expect="any")
+    p.case("db samples with NaN strain: analyze", ["analyze", "balance", "--db", "results.sqlite"],
+           setup=sql("update runs set total_strain = 1e999 where id = 1;"), expect="any")
+    p.case("snapshot replacing its own file cut short", ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4",
+                                                         "--strain", "0.1", "--no-png"],
+           setup=lambda c: write(os.path.join(c, "snapshot_0_particles.vtp"), '<?xml version="1.0"?>\n<!-- wri'))
+
+
+def edge_numbers(p):
+    sim = ["simulate", "--kstar", "1e3", "--box", "4", "--strain", "0.1"]
+    for value in ["4.9e-324", "2.2250738585072014e-308", "nan", "-nan", "inf", "-0", "0x1p-3", "1e-400", "0.65000000000000002",
+                  "0.6500000000000001", "+0.5", "0.5e", " 0.5", "٠.٥"]:
+        p.case("simulate --C " + repr(value), sim + ["--C", value], expect="ok" if value in ("0.65000000000000002", "+0.5", "0x1p-3") else "any",
+               check=one_line, with_store=False)
+    for flag, value in [("--kstar", "1e308"), ("--kstar", "1.7976931348623157e308"), ("--e", "1.0000000000000002"),
+                        ("--mu", "1e308"), ("--n-dt", "2147483648"), ("--n-dt", "2147483647"), ("--seed", "18446744073709551616"),
+                        ("--seed", "-1"), ("--seed", "18446744073709551615"), ("--box", "[3, 3, 1e308]"), ("--box", "[3,3]"),
+                        ("--polydispersity", "0.9999999999999999"), ("--sample-interval", "1e-300"),
+                        ("--strain", "1e308"), ("--strain", "5e-324")]:
+        args = ["simulate", "--C", "0.5", "--box", "4", "--kstar", "1e3", "--strain", "0.1"]
+        if flag in args:
+            args[args.index(flag) + 1] = value
+        else:
+            args += [flag, value]
+        p.case("simulate %s %s" % (flag, value), args, expect="any", check=one_line, with_store=False, timeout=60)
+    for key, value in [("max_strain", 1e300), ("min_samples", 1e308), ("target_error", 5e-324), ("check_interval", 1e-300),
+                       ("checkpoint_interval_s", 1e308), ("density", 1e-320), ("replicas", 1e9)]:
+        document = base_with(**{key: value}) if key != "replicas" else dict(base_with(), replicas=value)
+        p.case("run study %s = %g" % (key, value), ["run", "s.json", "--db", "r.sqlite", "--quiet"],
+               setup=study_file(document), expect="any", check=one_line, with_store=False, allowed=("r.sqlite",),
+               timeout=120)
+    for args in [["run", "tiny.json", "--threads", "4097"], ["run", "tiny.json", "--threads", "-1"],
+                 ["run", "tiny.json", "--threads", "1e1"], ["serve", "--db", "results.sqlite", "--port", "65536"],
+                 ["serve", "--db", "results.sqlite", "--port", "-0"], ["run", "tiny.json", "--shard", "0/0"],
+                 ["run", "tiny.json", "--shard", "1/1000001"], ["run", "tiny.json", "--shard", "1/1/1"],
+                 ["run", "tiny.json", "--shard", " 1/2"], ["status", "--build", "9223372036854775808"],
+                 ["status", "--build", "0"], ["snapshot", "--C", "0.5", "--count", "10001"],
+                 ["snapshot", "--C", "0.5", "--count", "1e4"], ["snapshot", "--C", "0.5", "--every", "nan", "--count", "2"],
+                 ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4", "--strain", "1e-300", "--no-png"],
+                 ["refine", "--db", "results.sqlite", "--study", "tiny", "--target", "5e-324", "--budget", "0"],
+                 ["refine", "--db", "results.sqlite", "--study", "tiny", "--min-spacing", "0.5000000000000001"]]:
+        p.case(" ".join(args[:1] + args[-2:]), args, expect="any" if "1e-300" in args else "refuse", check=one_line)
+
+
+def odd_bytes(p):
+    p.case("--study with 0xff", ["analyze", "balance", "--db", "results.sqlite", "--study", "\udcff"], expect="any")
+    p.case("--quantity with 0xff", ["analyze", "transition", "--db", "results.sqlite", "--quantity", "\udcff"])
+    p.case("--quantity with escape sequence", ["analyze", "transition", "--db", "results.sqlite", "--quantity", "\x1b[2J"],
+           check=lambda s, o, e: "escape byte echoed raw" if "\x1b[2J" in e else None)
+    p.case("--db with escape sequence", ["status", "--db", "\x1b]0;owned\x07.sqlite"],
+           check=lambda s, o, e: "escape byte echoed raw" if "\x1b]0;" in e else None)
+    p.case("unknown command with newline", ["st\natus"],
+           check=lambda s, o, e: "message spans lines" if len(e.strip().splitlines()) > 1 else None)
+    p.case("unknown command 0xff", ["\udcff"])
+    p.case("flag value with newline", ["simulate", "--C", "0.5\n"], with_store=False, expect="any", check=one_line)
+    p.case("study name with newline", ["validate", "s.json"], setup=study_file({"name": "a\nb", "base": {"box": 4}}))
+    p.case("study name invalid UTF-8", ["run", "s.json", "--db", "r.sqlite"],
+           setup=lambda c: write(os.path.join(c, "s.json"), b'{"name": "\xff\xfe", "base": {"box": 4}}', "wb"))
+    p.case("study name escaped NUL", ["run", "s.json", "--db", "r.sqlite"],
+           setup=study_file('{"name": "a\\u0000b", "base": {"box": 4}}'))
+    p.case("study name 100 kB", ["validate", "s.json"], setup=study_file({"name": "n" * 100000, "base": {"box": 4}}),
+           check=lambda s, o, e: "line of %d bytes" % max(map(len, (e + o).splitlines() or [""]))
+           if max(map(len, (e + o).splitlines() or [""])) > 2000 else None, expect="any")
+    p.case("study key with unicode escape", ["validate", "s.json"],
+           setup=study_file('{"name": "x", "base": {"\\u0043": 0.5}}'), expect="any")
+    p.case("study name with slash and quotes", ["run", "s.json", "--db", "r.sqlite", "--quiet"],
+           setup=study_file(tiny_study("a/'b\"c;rm -rf", C=(0.5,))), expect="ok", allowed=("r.sqlite",))
+    p.case("--db name with quote and dollar", ["run", "tiny.json", "--db", "it's $HOME.sqlite"],
+           expect="ok",
+           check=lambda s, o, e: None if "sqlite3 'it'\\''s $HOME.sqlite'" in o else "sqlite3 hint not quoted: " + o)
+    p.case("--db name starting with dash", ["run", "tiny.json", "--db", "-x.sqlite", "--quiet"], expect="any")
+
+
+def second_process(p):
+    def two_runs(cwd):
+        Pass.write_json(os.path.join(cwd, "slow.json"), slow_study())
+        first = subprocess.Popen([p.binary, "run", "slow.json", "--db", "r.sqlite", "--threads", "1", "--quiet"],
+                                 cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(1.0)
+        status, out, err = p.run(["run", "slow.json", "--db", "r.sqlite"], cwd, timeout=30)
+        first.send_signal(signal.SIGINT)
+        first.wait(timeout=60)
+        return status, out, err, "refuse", [], None
+    p.custom("second run on a db being written", "run slow.json twice at once", two_runs)
+
+    def readers_during_run(kind):
+        def body(cwd):
+            Pass.write_json(os.path.join(cwd, "slow.json"), slow_study())
+            first = subprocess.Popen([p.binary, "run", "slow.json", "--db", "r.sqlite", "--threads", "1", "--quiet"],
+                                     cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            time.sleep(1.0)
+            args = {"status": ["status", "--db", "r.sqlite"],
+                    "analyze": ["analyze", "balance", "--db", "r.sqlite", "--json"],
+                    "merge": ["merge", "r.sqlite", "--into", "merged.sqlite"],
+                    "refine": ["refine", "--db", "r.sqlite", "--study", "slow"]}[kind]
+            status, out, err = p.run(args, cwd, timeout=60)
+            first.send_signal(signal.SIGINT)
+            first_status = first.wait(timeout=60)
+            check = (lambda s, o, e: None if first_status == 130 else "the study ended %s" % first_status)
+            return status, out, err, "any", [], check
+        return body
+    for kind in ("status", "analyze", "merge", "refine"):
+        p.custom(kind + " beside a running study", kind + " while run writes", readers_during_run(kind))
+
+    def two_snapshots(cwd):
+        args = ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4", "--strain", "0.5", "--count", "3", "--every",
+                "0.1", "--no-png"]
+        a = subprocess.Popen([p.binary] + args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        status, out, err = p.run(args, cwd, timeout=60)
+        a_err = a.communicate(timeout=60)[1].decode(errors="replace")
+        files = sorted(f for f in os.listdir(cwd) if f.endswith(".vtp"))
+        strays = [f for f in os.listdir(cwd) if f.startswith(".snapshot")]
+        check = lambda s, o, e: ("stray temporaries %s" % strays if strays else
+                                 None if len(files) == 6 and a.returncode in (0, 2) else
+                                 "files %s, first status %s %s" % (files, a.returncode, a_err))
+        return status, out, err, "any", [], check
+    p.custom("two snapshots of one prefix at once", "snapshot x2 same --out", two_snapshots, with_store=False)
+
+    def serve_then_replace(cwd):
+        server = subprocess.Popen([p.binary, "serve", "--db", "results.sqlite", "--port", "0"], cwd=cwd,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        time.sleep(1.0)
+        status, out, err = p.run(["run", "tiny.json", "--db", "results.sqlite", "--quiet"], cwd, timeout=60)
+        server.send_signal(signal.SIGTERM)
+        server_status = server.wait(timeout=30)
+        check = lambda s, o, e: None if server_status == 0 else "serve ended %s" % server_status
+        return status, out, err, "ok", [], check
+    p.custom("run beside serve of the same db", "serve + run (finished study)", serve_then_replace)
+
+
+def signals_at_odd_moments(p):
+    def signal_after(sig, delay, args=None, expect_status=(130,), second=None, resume=True, study_checks=None):
+        def body(cwd):
+            Pass.write_json(os.path.join(cwd, "slow.json"), slow_study())
+            command = args or ["run", "slow.json", "--db", "r.sqlite", "--threads", "1"]
+            process = subprocess.Popen([p.binary] + command, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            time.sleep(delay)
+            process.send_signal(sig)
+            if second:
+                time.sleep(second[1])
+                process.send_signal(second[0])
+            try:
+                out, err = process.communicate(timeout=60)
+                status = process.returncode if process.returncode >= 0 else 128 - process.returncode
+            except subprocess.TimeoutExpired:
+                process.kill()
+                out, err = process.communicate()
+                status = None
+            out, err = out.decode(errors="replace"), err.decode(errors="replace")
+            problems = []
+            db = os.path.join(cwd, "r.sqlite")
+            if os.path.exists(db) and (args is None if study_checks is None else study_checks):
+                running = db_rows(db, "select count(*) from runs where status = 'running'")[0][0]
+                orphans = db_rows(db, "select count(*) from runs r where status = 'interrupted' and not exists "
+                                      "(select 1 from checkpoints c where c.run_id = r.id)")[0][0]
+                if running and status == 130:
+                    problems.append("%d run(s) left running" % running)
+                if orphans:
+                    problems.append("%d interrupted run(s) without a checkpoint" % orphans)
+                if resume:
+                    again = subprocess.run([p.binary] + command + ["--quiet"], cwd=cwd, capture_output=True, timeout=300)
+                    if again.returncode != 0:
+                        problems.append("the rerun ended %d: %s" % (again.returncode, again.stderr[-200:]))
+            if status is not None and status not in expect_status:
+                problems.append("status %s, expected %s" % (status, expect_status))
+            check = lambda s, o, e: "; ".join(problems) or None
+            return status, out, err, "any", [], check
+        return body
+    p.custom("SIGINT 5 ms after start", "run, SIGINT at 5 ms", signal_after(signal.SIGINT, 0.005,
+             expect_status=(130, 0, 130 + 128)), with_store=False)
+    p.custom("SIGTERM 50 ms after start", "run, SIGTERM at 50 ms", signal_after(signal.SIGTERM, 0.05,
+             expect_status=(130,)), with_store=False)
+    p.custom("SIGHUP twice", "run, SIGHUP at 1 s and 1.01 s", signal_after(signal.SIGHUP, 1.0, second=(signal.SIGHUP, 0.01)),
+             with_store=False)
+    p.custom("SIGPIPE then SIGINT", "run, SIGPIPE at 1 s, SIGINT 0.2 s later",
+             signal_after(signal.SIGPIPE, 1.0, second=(signal.SIGINT, 0.2)), with_store=False)
+    p.custom("SIGPIPE twice", "run, SIGPIPE x2", signal_after(signal.SIGPIPE, 1.0, second=(signal.SIGPIPE, 0.05)),
+             with_store=False)
+    p.custom("SIGUSR1 during run", "run, SIGUSR1 at 1 s", signal_after(signal.SIGUSR1, 1.0), with_store=False)
+    p.custom("SIGWINCH during run", "run, SIGWINCH at 0.5 s (no effect)",
+             signal_after(signal.SIGWINCH, 0.5, args=["run", "slow.json", "--db", "r.sqlite", "--threads", "1",
+                                                      "--quiet"], expect_status=(0,)), with_store=False)
+    p.custom("SIGSTOP then SIGCONT", "run, SIGSTOP 0.5 s, SIGCONT",
+             signal_after(signal.SIGSTOP, 0.5, args=["run", "slow.json", "--db", "r.sqlite", "--threads", "1", "--quiet"],
+                          second=(signal.SIGCONT, 0.5), expect_status=(0,)), with_store=False)
+    p.custom("SIGTERM to serve", "serve, SIGTERM at 0.5 s",
+             signal_after(signal.SIGTERM, 0.5, args=["serve", "--db", "results.sqlite", "--port", "0"], expect_status=(0,)))
+    p.custom("SIGHUP to serve", "serve, SIGHUP at 0.5 s",
+             signal_after(signal.SIGHUP, 0.5, args=["serve", "--db", "results.sqlite", "--port", "0"],
+                          expect_status=(129, 0)))
+    p.custom("SIGINT to run --serve", "run --serve 0, SIGINT at 1 s",
+             signal_after(signal.SIGINT, 1.0, args=["run", "slow.json", "--db", "r.sqlite", "--threads", "1", "--serve", "0"],
+                          expect_status=(130,), study_checks=True), with_store=False)
+
+    def head_of_serve_run(cwd):
+        Pass.write_json(os.path.join(cwd, "slow.json"), slow_study())
+        script = "'%s' run slow.json --db r.sqlite --threads 1 --serve 0 2>&1 | head -1 >/dev/null; exit ${PIPESTATUS[0]}" \
+                 % p.binary
+        done = subprocess.run(["/bin/bash", "-c", script], cwd=cwd, capture_output=True, timeout=300)
+        running = db_rows(os.path.join(cwd, "r.sqlite"), "select count(*) from runs where status = 'running'")[0][0]
+        check = lambda s, o, e: "%d run(s) left running" % running if running else None
+        return done.returncode, "", done.stderr.decode(errors="replace"), "any", [], check
+    p.custom("run --serve piped into head -1", "run --serve 0 2>&1 | head -1", head_of_serve_run, with_store=False)
+
+
+def output_streams(p):
+    for args in (["status", "--db", "results.sqlite"], ["analyze", "rheology", "--db", "results.sqlite", "--json"],
+                 ["analyze", "accuracy", "--db", "results.sqlite"], ["validate", "tiny.json"]):
+        p.case("stdout closed: " + " ".join(args[:2]), args, expect="any", stdout="/dev/full",
+               check=lambda s, o, e: None if s == 1 and "cannot write to stdout" in e else "status %s: %s" % (s, e[-200:]))
+
+    def closed_fd(fd, args):
+        def body(cwd):
+            before = state(cwd)
+            redirect = ">&-" if fd == 1 else "2>&-"
+            done = subprocess.run(["/bin/bash", "-c", "'%s' %s %s" % (p.binary, " ".join("'%s'" % a for a in args), redirect)],
+                                  cwd=cwd, capture_output=True, timeout=120)
+            after = state(cwd)
+            changed = [c for c in changes(before, after, ("r.sqlite", "results.sqlite-", "results.sqlite.lock"))]
+            status = done.returncode if done.returncode >= 0 else 128 - done.returncode
+            db = os.path.join(cwd, "results.sqlite")
+            check = lambda s, o, e: None if db_rows(db, "pragma integrity_check")[0][0] == "ok" else "database damaged"
+            return status, done.stdout.decode(errors="replace"), done.stderr.decode(errors="replace"), "any", changed, check
+        return body
+    p.custom("stdout closed (fd 1 free): run", "run tiny.json >&-", closed_fd(1, ["run", "tiny.json", "--db", "results.sqlite"]))
+    p.custom("stderr closed (fd 2 free): run bad --db", "run tiny.json --db dir/ 2>&-",
+             closed_fd(2, ["run", "tiny.json", "--db", "nowhere/x.sqlite"]))
+    p.custom("stdout closed: status", "status >&-", closed_fd(1, ["status", "--db", "results.sqlite"]))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--binary", default=os.path.join(os.path.dirname(__file__), "..", "build", "shearstudy"))
+    parser.add_argument("--only", default="", help="run only the cases whose name contains this")
+    parser.add_argument("--keep", action="store_true", help="keep the case directories")
+    options = parser.parse_args()
+    root = tempfile.mkdtemp(prefix="shearstudy_hostile_")
+    started = time.time()
+    try:
+        p = Pass(options.binary, root, options.only)
+        print("binary %s, cases in %s" % (p.binary, root))
+        for group in (paths_and_links, damaged_files, edge_numbers, odd_bytes, second_process, signals_at_odd_moments,
+                      output_streams):
+            print("--- " + group.__name__.replace("_", " "))
+            group(p)
+        tried = sum(p.tally.values())
+        print("\n%d cases in %.0f s: %s" % (tried, time.time() - started,
+                                           ", ".join("%d %s" % (n, v) for v, n in sorted(p.tally.items()))))
+        for finding in p.findings:
+            print("  finding: " + finding)
+        return 0 if p.tally.get("ok", 0) == tried else 1
+    finally:
+        if not options.keep:
+            shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
