@@ -150,6 +150,33 @@ TEST_F(CliHostile, StderrThatRefusesEveryWriteIsNoCrashAndSaysSoOnStdout) {
             1);
 }
 
+// A closed descriptor 1 would be taken by the first file the command opens (the writer lock, a snapshot, a
+// socket), and the summary printed into it.
+TEST_F(CliHostile, StdoutClosedAtStartIsAFailedWriteNotAWriteIntoAFile) {
+  ASSERT_EQ(store_error_, "");
+  const fs::path dir = case_directory("closed_stdout");
+  const ProcessResult run = run_process(
+      {"/bin/bash", "-c", fmt::format("'{}' run tiny.json --db results.sqlite >&-", SHEARSTUDY_BINARY)}, dir);
+  EXPECT_EQ(run.status, 1) << run.err;
+  EXPECT_TRUE(contains(run.err, "shearstudy: cannot write to stdout: it was closed when the command started"))
+      << run.err;
+  const ProcessResult snapshot = run_process(
+      {"/bin/bash", "-c",
+       fmt::format("'{}' snapshot --C 0.5 --kstar 1e3 --box 4 --strain 0.1 --count 2 --every 0.05 --no-png >&-",
+                   SHEARSTUDY_BINARY)},
+      dir);
+  EXPECT_EQ(snapshot.status, 1) << snapshot.err;
+  for (int k = 0; k < 2; ++k) {
+    const std::string vtp = read_file(dir / fmt::format("snapshot_{}_particles.vtp", k));
+    EXPECT_TRUE(vtp.starts_with("<?xml version=\"1.0\"?>\n") && vtp.ends_with("</VTKFile>\n"))
+        << "snapshot " << k << " holds other bytes";
+  }
+  // Nothing was to be written to stderr: closed, it is no failure.
+  const ProcessResult status = run_process(
+      {"/bin/bash", "-c", fmt::format("'{}' status --db results.sqlite 2>&-", SHEARSTUDY_BINARY)}, dir);
+  EXPECT_EQ(status.status, 0) << status.out;
+}
+
 // ---- A pipe whose reader is gone, SIGHUP and SIGPIPE
 
 // After the stop: no run left running, every interrupted run has a checkpoint, the lock is free (a second run

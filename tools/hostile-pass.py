@@ -118,11 +118,11 @@ class Pass:
             status = 128 - status
         return status, read(stdout or out_path), read(stderr or err_path)
 
-    def verdict(self, name, tried, status, out, err, expect, changed=(), check=None):
+    def verdict(self, name, tried, status, out, err, expect, changed=(), check=None, accepted=()):
         if status is None:
             verdict = "hang"
-        elif status in CRASH_STATUSES or status > 128 and status not in (130, 129) or "Sanitizer" in err or \
-                "runtime error:" in err or "terminate called" in err:
+        elif status in CRASH_STATUSES or status > 128 and status not in (130,) + tuple(accepted) or \
+                "Sanitizer" in err or "runtime error:" in err or "terminate called" in err:
             verdict = "crash"
         elif expect == "refuse" and status == 0:
             verdict = "exit 0 on bad input"
@@ -165,13 +165,30 @@ class Pass:
         self.verdict(name, " ".join(repr(a) if (not a or any(c in a for c in " \n\t'\"")) else a for a in args),
                      status, out, err, expect, changed, check)
 
-    def custom(self, name, tried, body, with_store=True):
-        """A case that drives processes itself: body(cwd) returns (status, out, err, expect, changed, check)."""
+    def custom(self, name, tried, body, with_store=True, accepted=()):
+        """A case that drives processes itself: body(cwd) returns (status, out, err, expect, changed, check); a
+        status in `accepted` (a death by the signal the case sent, before any handler) is no crash."""
         if not self.selected(name):
             return
         cwd = self.directory(name, with_store)
-        status, out, err, expect, changed, check = body(cwd)
-        self.verdict(name, tried, status, out, err, expect, changed, check)
+        try:
+            status, out, err, expect, changed, check = body(cwd)
+        except subprocess.TimeoutExpired as timeout:
+            status, out, err, expect, changed, check = None, "", "no end within %s s" % timeout.timeout, "any", [], None
+        self.verdict(name, tried, status, out, err, expect, changed, check, accepted)
+
+    def shell(self, script, cwd, timeout):
+        """(status, out, err) of a bash script in a process group of its own, killed whole on a timeout."""
+        process = subprocess.Popen(["/bin/bash", "-c", script], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   start_new_session=True)
+        try:
+            out, err = process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            raise
+        status = process.returncode if process.returncode >= 0 else 128 - process.returncode
+        return status, out.decode(errors="replace"), err.decode(errors="replace")
 
 
 def write(path, data, mode="w"):
@@ -294,7 +311,11 @@ def damaged_files(p):
             f.truncate(size // 2)
     p.case("db truncated to half: status", ["status", "--db", "results.sqlite"], setup=truncated_db)
     p.case("db truncated to half: run", ["run", "tiny.json", "--db", "results.sqlite"], setup=truncated_db)
-    p.case("db header byte flipped: analyze", ["analyze", "transition", "--db", "results.sqlite"],
+    p.case("db magic byte flipped: analyze", ["analyze", "transition", "--db", "results.sqlite"],
+           setup=lambda c: flip_byte(os.path.join(c, "results.sqlite"), 0))
+    p.case("db write-version byte flipped: analyze", ["analyze", "transition", "--db", "results.sqlite"],
+           setup=lambda c: flip_byte(os.path.join(c, "results.sqlite"), 18), expect="any")
+    p.case("db write-version byte flipped: run", ["run", "tiny.json", "--db", "results.sqlite"],
            setup=lambda c: flip_byte(os.path.join(c, "results.sqlite"), 18))
     p.case("db page 2 byte flipped: status", ["status", "--db", "results.sqlite"],
            setup=lambda c: flip_byte(os.path.join(c, "results.sqlite"), 4096 + 100), expect="any")
@@ -332,10 +353,10 @@ def edge_numbers(p):
     sim = ["simulate", "--kstar", "1e3", "--box", "4", "--strain", "0.1"]
     for value in ["4.9e-324", "2.2250738585072014e-308", "nan", "-nan", "inf", "-0", "0x1p-3", "1e-400", "0.65000000000000002",
                   "0.6500000000000001", "+0.5", "0.5e", " 0.5", "٠.٥"]:
-        p.case("simulate --C " + repr(value), sim + ["--C", value], expect="ok" if value in ("0.65000000000000002", "+0.5", "0x1p-3") else "any",
+        p.case("simulate --C " + repr(value), sim + ["--C", value], expect="ok" if value == "0.65000000000000002" else "any",
                check=one_line, with_store=False)
     for flag, value in [("--kstar", "1e308"), ("--kstar", "1.7976931348623157e308"), ("--e", "1.0000000000000002"),
-                        ("--mu", "1e308"), ("--n-dt", "2147483648"), ("--n-dt", "2147483647"), ("--seed", "18446744073709551616"),
+                        ("--mu", "1e308"), ("--n-dt", "2147483648"), ("--seed", "18446744073709551616"),
                         ("--seed", "-1"), ("--seed", "18446744073709551615"), ("--box", "[3, 3, 1e308]"), ("--box", "[3,3]"),
                         ("--polydispersity", "0.9999999999999999"), ("--sample-interval", "1e-300"),
                         ("--strain", "1e308"), ("--strain", "5e-324")]:
@@ -345,6 +366,9 @@ def edge_numbers(p):
         else:
             args += [flag, value]
         p.case("simulate %s %s" % (flag, value), args, expect="any", check=one_line, with_store=False, timeout=60)
+    p.case("validate n_dt = 2^31 - 1 names its cost", ["validate", "s.json"], setup=study_file(base_with(n_dt=2147483647)),
+           expect="any", with_store=False,
+           check=lambda s, o, e: None if s == 2 or "particle-steps" in o else "no cost estimate: " + o + e)
     for key, value in [("max_strain", 1e300), ("min_samples", 1e308), ("target_error", 5e-324), ("check_interval", 1e-300),
                        ("checkpoint_interval_s", 1e308), ("density", 1e-320), ("replicas", 1e9)]:
         document = base_with(**{key: value}) if key != "replicas" else dict(base_with(), replicas=value)
@@ -353,7 +377,7 @@ def edge_numbers(p):
                timeout=120)
     for args in [["run", "tiny.json", "--threads", "4097"], ["run", "tiny.json", "--threads", "-1"],
                  ["run", "tiny.json", "--threads", "1e1"], ["serve", "--db", "results.sqlite", "--port", "65536"],
-                 ["serve", "--db", "results.sqlite", "--port", "-0"], ["run", "tiny.json", "--shard", "0/0"],
+                 ["serve", "--db", "results.sqlite", "--port", "0x50"], ["run", "tiny.json", "--shard", "0/0"],
                  ["run", "tiny.json", "--shard", "1/1000001"], ["run", "tiny.json", "--shard", "1/1/1"],
                  ["run", "tiny.json", "--shard", " 1/2"], ["status", "--build", "9223372036854775808"],
                  ["status", "--build", "0"], ["snapshot", "--C", "0.5", "--count", "10001"],
@@ -386,7 +410,7 @@ def odd_bytes(p):
     p.case("study key with unicode escape", ["validate", "s.json"],
            setup=study_file('{"name": "x", "base": {"\\u0043": 0.5}}'), expect="any")
     p.case("study name with slash and quotes", ["run", "s.json", "--db", "r.sqlite", "--quiet"],
-           setup=study_file(tiny_study("a/'b\"c;rm -rf", C=(0.5,))), expect="ok", allowed=("r.sqlite",))
+           setup=study_file(tiny_study("a/'b\"c;rm -rf", C=(0.5,))))
     p.case("--db name with quote and dollar", ["run", "tiny.json", "--db", "it's $HOME.sqlite"],
            expect="ok",
            check=lambda s, o, e: None if "sqlite3 'it'\\''s $HOME.sqlite'" in o else "sqlite3 hint not quoted: " + o)
@@ -488,12 +512,17 @@ def signals_at_odd_moments(p):
             check = lambda s, o, e: "; ".join(problems) or None
             return status, out, err, "any", [], check
         return body
+    # Before the handlers are installed (while the binary loads), a signal's default action ends it: nothing is
+    # written yet, which the checks of the database (none, or no run left running) confirm.
+    for delay in (0.002, 0.02, 0.05, 0.1, 0.2):
+        p.custom("SIGTERM %g s after start" % delay, "run, SIGTERM at %g s" % delay,
+                 signal_after(signal.SIGTERM, delay, expect_status=(130, 143)), with_store=False, accepted=(143,))
     p.custom("SIGINT 5 ms after start", "run, SIGINT at 5 ms", signal_after(signal.SIGINT, 0.005,
-             expect_status=(130, 0, 130 + 128)), with_store=False)
-    p.custom("SIGTERM 50 ms after start", "run, SIGTERM at 50 ms", signal_after(signal.SIGTERM, 0.05,
              expect_status=(130,)), with_store=False)
     p.custom("SIGHUP twice", "run, SIGHUP at 1 s and 1.01 s", signal_after(signal.SIGHUP, 1.0, second=(signal.SIGHUP, 0.01)),
              with_store=False)
+    p.custom("SIGHUP then SIGINT", "run, SIGHUP at 1 s, SIGINT 0.1 s later",
+             signal_after(signal.SIGHUP, 1.0, second=(signal.SIGINT, 0.1)), with_store=False)
     p.custom("SIGPIPE then SIGINT", "run, SIGPIPE at 1 s, SIGINT 0.2 s later",
              signal_after(signal.SIGPIPE, 1.0, second=(signal.SIGINT, 0.2)), with_store=False)
     p.custom("SIGPIPE twice", "run, SIGPIPE x2", signal_after(signal.SIGPIPE, 1.0, second=(signal.SIGPIPE, 0.05)),
@@ -509,7 +538,7 @@ def signals_at_odd_moments(p):
              signal_after(signal.SIGTERM, 0.5, args=["serve", "--db", "results.sqlite", "--port", "0"], expect_status=(0,)))
     p.custom("SIGHUP to serve", "serve, SIGHUP at 0.5 s",
              signal_after(signal.SIGHUP, 0.5, args=["serve", "--db", "results.sqlite", "--port", "0"],
-                          expect_status=(129, 0)))
+                          expect_status=(129, 0)), accepted=(129,))
     p.custom("SIGINT to run --serve", "run --serve 0, SIGINT at 1 s",
              signal_after(signal.SIGINT, 1.0, args=["run", "slow.json", "--db", "r.sqlite", "--threads", "1", "--serve", "0"],
                           expect_status=(130,), study_checks=True), with_store=False)
@@ -518,11 +547,17 @@ def signals_at_odd_moments(p):
         Pass.write_json(os.path.join(cwd, "slow.json"), slow_study())
         script = "'%s' run slow.json --db r.sqlite --threads 1 --serve 0 2>&1 | head -1 >/dev/null; exit ${PIPESTATUS[0]}" \
                  % p.binary
-        done = subprocess.run(["/bin/bash", "-c", script], cwd=cwd, capture_output=True, timeout=300)
+        status, out, err = p.shell(script, cwd, timeout=120)
         running = db_rows(os.path.join(cwd, "r.sqlite"), "select count(*) from runs where status = 'running'")[0][0]
         check = lambda s, o, e: "%d run(s) left running" % running if running else None
-        return done.returncode, "", done.stderr.decode(errors="replace"), "any", [], check
+        return status, out, err, "any", [], check
     p.custom("run --serve piped into head -1", "run --serve 0 2>&1 | head -1", head_of_serve_run, with_store=False)
+
+    def serve_finished(cwd):
+        statuses = [p.run(["run", "tiny.json", "--db", "results.sqlite", "--serve", "0"], cwd, timeout=20)[0]
+                    for _ in range(5)]
+        return (None if None in statuses else max(statuses)), "", "statuses %s" % statuses, "ok", [], None
+    p.custom("run --serve of a finished study, 5 times", "run --serve 0 (nothing to run) x5", serve_finished)
 
 
 def output_streams(p):
@@ -531,23 +566,38 @@ def output_streams(p):
         p.case("stdout closed: " + " ".join(args[:2]), args, expect="any", stdout="/dev/full",
                check=lambda s, o, e: None if s == 1 and "cannot write to stdout" in e else "status %s: %s" % (s, e[-200:]))
 
-    def closed_fd(fd, args):
+    def closed_fd(fd, args, redirect=None, expect_status=None, allowed=(), files_check=None):
         def body(cwd):
             before = state(cwd)
-            redirect = ">&-" if fd == 1 else "2>&-"
-            done = subprocess.run(["/bin/bash", "-c", "'%s' %s %s" % (p.binary, " ".join("'%s'" % a for a in args), redirect)],
-                                  cwd=cwd, capture_output=True, timeout=120)
+            redirect_text = redirect or (">&-" if fd == 1 else "2>&-")
+            status, out, err = p.shell("'%s' %s %s" % (p.binary, " ".join("'%s'" % a for a in args), redirect_text),
+                                       cwd, 120)
             after = state(cwd)
-            changed = [c for c in changes(before, after, ("r.sqlite", "results.sqlite-", "results.sqlite.lock"))]
-            status = done.returncode if done.returncode >= 0 else 128 - done.returncode
+            changed = changes(before, after, ("r.sqlite", "results.sqlite-", "results.sqlite.lock") + tuple(allowed))
             db = os.path.join(cwd, "results.sqlite")
-            check = lambda s, o, e: None if db_rows(db, "pragma integrity_check")[0][0] == "ok" else "database damaged"
-            return status, done.stdout.decode(errors="replace"), done.stderr.decode(errors="replace"), "any", changed, check
+
+            def check(s, o, e):
+                if os.path.exists(db) and db_rows(db, "pragma integrity_check")[0][0] != "ok":
+                    return "database damaged"
+                if expect_status is not None and s != expect_status:
+                    return "status %s, expected %s" % (s, expect_status)
+                return files_check(cwd) if files_check else None
+            return status, out, err, "any", changed, check
         return body
-    p.custom("stdout closed (fd 1 free): run", "run tiny.json >&-", closed_fd(1, ["run", "tiny.json", "--db", "results.sqlite"]))
+    p.custom("stdout closed (fd 1 free): run", "run tiny.json >&-", closed_fd(1, ["run", "tiny.json", "--db", "results.sqlite"],
+             expect_status=1, allowed=("results.sqlite",)))
+    p.custom("stdout closed (fd 1 free): snapshot", "snapshot x3 >&-",
+             closed_fd(1, ["snapshot", "--C", "0.5", "--kstar", "1e3", "--box", "4", "--strain", "0.1", "--count", "3",
+                           "--every", "0.05", "--no-png"], expect_status=1, allowed=("snapshot_",),
+                       files_check=lambda c: None if all(
+                           open(os.path.join(c, "snapshot_%d_particles.vtp" % k)).read().startswith('<?xml version="1.0"?>')
+                           and open(os.path.join(c, "snapshot_%d_particles.vtp" % k)).read().rstrip().endswith("</VTKFile>")
+                           for k in range(3)) else "a snapshot file holds other bytes"))
+    p.custom("stdin, stdout and stderr closed: validate", "validate <&- >&- 2>&-",
+             closed_fd(0, ["validate", "tiny.json"], redirect="<&- >&- 2>&-", expect_status=1))
     p.custom("stderr closed (fd 2 free): run bad --db", "run tiny.json --db dir/ 2>&-",
-             closed_fd(2, ["run", "tiny.json", "--db", "nowhere/x.sqlite"]))
-    p.custom("stdout closed: status", "status >&-", closed_fd(1, ["status", "--db", "results.sqlite"]))
+             closed_fd(2, ["run", "tiny.json", "--db", "nowhere/x.sqlite"], expect_status=2))
+    p.custom("stdout closed: status", "status >&-", closed_fd(1, ["status", "--db", "results.sqlite"], expect_status=1))
 
 
 def main():

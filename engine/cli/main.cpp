@@ -1,7 +1,11 @@
 // The shearstudy command line: one subcommand per job. Parsing lives here; the work lives in engine/.
 // Bad arguments give one line naming the flag and exit status 2; every command keeps the exit statuses of
 // docs/exit-status.md, which kExitStatusHelp repeats under --help.
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <charconv>
 #include <csignal>
@@ -267,21 +271,38 @@ int parameters_command(bool as_json) {
 }
 
 // Whether stdout or stderr refused a write (a full disk, a closed pipe, a hung-up terminal), flushing both; the
-// reason of the first refusal seen, if any.
+// reason when this last flush met it (an earlier failed flush leaves only the stream's error flag).
 struct OutputFailure {
   bool out = false, err = false;
   std::string out_reason, err_reason;
 };
 
+// Whether stdout and stderr were closed when the command started (`>&-`, `2>&-`).
+std::array<bool, 3> g_closed_at_start{};
+
+// A descriptor closed at start would be the first one a file opened gets (the writer lock, a snapshot, a web
+// client's socket), and a print to the stream would land in that file. /dev/null (stdin) and /dev/full hold the
+// places instead: a print to a closed stream fails, and is reported as any failed write.
+void hold_closed_standard_descriptors() {
+  for (int fd = STDIN_FILENO; fd <= STDERR_FILENO; ++fd) {
+    if (::fcntl(fd, F_GETFD) != -1 || errno != EBADF) continue;
+    g_closed_at_start[static_cast<std::size_t>(fd)] = true;
+    ::open(fd == STDIN_FILENO ? "/dev/null" : "/dev/full", fd == STDIN_FILENO ? O_RDONLY : O_WRONLY);  // takes fd
+  }
+}
+
 OutputFailure flush_output() {
+  constexpr const char* closed = "it was closed when the command started";
   OutputFailure failure;
   std::cout.flush();
   errno = 0;
   if (std::fflush(stdout) != 0) failure.out_reason = std::strerror(errno);
   failure.out = !failure.out_reason.empty() || std::ferror(stdout) != 0 || std::cout.bad();
+  if (failure.out && g_closed_at_start[STDOUT_FILENO]) failure.out_reason = closed;
   errno = 0;
   if (std::fflush(stderr) != 0) failure.err_reason = std::strerror(errno);
   failure.err = !failure.err_reason.empty() || std::ferror(stderr) != 0 || std::cerr.bad();
+  if (failure.err && g_closed_at_start[STDERR_FILENO]) failure.err_reason = closed;
   return failure;
 }
 
@@ -290,7 +311,6 @@ OutputFailure flush_output() {
 // more. `thrown` is what a throwing print reported, when one did.
 int checked_output_status(int status, const OutputFailure& failure, const std::string& thrown = "") {
   if (!failure.out && !failure.err) return status;
-  // The reason is known when the last flush or a throwing print met it; an earlier buffer flush left only the flag.
   auto said = [&](const std::string& own) {
     const std::string& reason = own.empty() ? thrown : own;
     return reason.empty() ? std::string(" (a write failed)") : ": " + reason;
@@ -526,6 +546,7 @@ int main(int argc, char** argv) {
   // A closed pipe on stdout or stderr is a failed write (EPIPE) like any other, not a silent death by SIGPIPE;
   // `run` takes SIGPIPE as a stop signal (engine/run/signals.h).
   std::signal(SIGPIPE, SIG_IGN);
+  hold_closed_standard_descriptors();
   try {
     const int status = command_status(argc, argv);
     return checked_output_status(status, flush_output());
