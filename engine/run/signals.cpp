@@ -4,6 +4,8 @@
 
 #include <unistd.h>
 
+#include <cerrno>
+
 #include "engine/run/run_options.h"
 
 namespace shearstudy {
@@ -19,9 +21,12 @@ std::atomic<bool> g_lost_reader_announced{false};
 std::atomic<bool> g_announce{true};
 static_assert(std::atomic<bool>::is_always_lock_free && std::atomic<int>::is_always_lock_free);
 
+// write(2) sets errno when it fails: the interrupted code may be about to read its own.
 void announce(const char* message, std::size_t size) {
   if (!g_announce.load()) return;
+  const int saved_errno = errno;
   [[maybe_unused]] const ssize_t written = ::write(STDERR_FILENO, message, size);
+  errno = saved_errno;
 }
 
 extern "C" void on_stop_signal(int) {
