@@ -9,12 +9,15 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <random>
 #include <sstream>
 #include <string_view>
+#include <thread>
 
 #include <fmt/format.h>
 #include <httplib.h>
@@ -330,6 +333,7 @@ void add_status_routes(httplib::Server& http, const StatusRoutes& routes) {
 
 struct StatusServer::Impl {
   httplib::Server http;
+  std::atomic<bool> listen_returned{false};  // set by the listener thread when listen_after_bind() returns
   std::unique_ptr<StatusApi> api;
   std::optional<DatabaseWatch> database;
 };
@@ -403,11 +407,16 @@ void StatusServer::start(const std::string& db_path, LiveSource live, std::funct
     for (int s : {SIGINT, SIGTERM, SIGUSR1}) sigaddset(&blocked, s);
     pthread_sigmask(SIG_BLOCK, &blocked, nullptr);
     impl_->http.listen_after_bind();
+    impl_->listen_returned.store(true);
   });
 }
 
 void StatusServer::stop() {
   if (!impl_) return;
+  // httplib's stop() does nothing until the listener has started to accept; a study that ends (or throws) right
+  // after start() would otherwise wait in join() forever.
+  while (listener_.joinable() && !impl_->http.is_running() && !impl_->listen_returned.load())
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   impl_->http.stop();
   if (listener_.joinable()) listener_.join();
 }
