@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/cli/analyze_commands.h"
+#include "engine/cli/analyze_critical.h"
 #include "engine/cli/commands.h"
 #include "engine/cli/merge_command.h"
 #include "engine/cli/refine_command.h"
@@ -348,6 +349,19 @@ int main(int argc, char** argv) {
   CLI::App* balance = add_analysis("balance", "(W - Gamma)/W for every run; runs not closed within 3 error bars", false);
   CLI::App* rheology = add_analysis(
       "rheology", "per family: I, mu_eff, C, Z per point; rigid-regime fits mu_eff(I) and C(I); C_max beside C_t", false);
+  AnalyzeCriticalOptions critical_options;
+  CLI::App* critical = add_analysis(
+      "critical", "per family: C_c of the rigid limit from a scaling fit of every (C, K*) point; crossings to K* -> inf",
+      false);
+  critical->add_option("--kstar", critical_options.kstars, "only these K* (e.g. --kstar 1e3 1e4)")
+      ->check(CLI::PositiveNumber);
+  critical->add_option("--C-min", critical_options.C_min, "a fixed fit window's lowest C (with --C-max)")
+      ->check(CLI::Range(0.0, 1.0));
+  critical->add_option("--model-error", critical_options.relative_model_error,
+                       "a relative error of the form, added to every point's in quadrature (default 0.05)")
+      ->check(CLI::Range(0.0, 1.0));
+  critical->add_option("--C-max", critical_options.C_max, "a fixed fit window's highest C (with --C-min)")
+      ->check(CLI::Range(0.0, 1.0));
   CLI::App* accuracy = add_analysis("accuracy", "cost (particle-steps, wall time) against deviation from the most accurate setting", false);
 
   RefineOptions refine_options;
@@ -470,6 +484,10 @@ int main(int argc, char** argv) {
     if (balance->parsed()) return analyze_balance_command(analyze_options);
     if (rheology->parsed()) return analyze_rheology_command(analyze_options);
     if (accuracy->parsed()) return analyze_accuracy_command(analyze_options);
+    if (critical->parsed()) {
+      critical_options.analyze = analyze_options;
+      return analyze_critical_command(critical_options);
+    }
   }
   return 2;
 }
