@@ -127,7 +127,7 @@ create table if not exists checkpoints (
 -- whole result is the JSON that `--json` prints for that study.
 create table if not exists analyses (
   id           integer primary key,
-  kind         text not null check (kind in ('transition', 'sensitivity', 'balance', 'accuracy', 'rheology')),
+  kind         text not null check (kind in ('transition', 'sensitivity', 'balance', 'accuracy', 'rheology', 'critical')),
   study_id     integer not null references studies(id) on delete cascade,
   quantity     text references quantities(name),  -- transition: the quantity whose curves cross; else NULL
   C_t          real,  -- transition: the combined crossing concentration of the main family; else NULL
@@ -223,10 +223,14 @@ insert or replace into t_quantiles (dof, t975) values
 -- outcome, and per quantity `<q>` (the mean) and `<q>_err` (its standard error).
 --
 -- summary_replicas: the finished runs (done or not_converged) of one grid point combined: same study and same
--- parameters except seed and replica. `<q>` is the mean of the replica means; `<q>_err` is the Student-t 95%
--- half-width t_{0.975, n-1} s / sqrt(n) of the n replica means (s their sample standard deviation) when n >= 2,
--- and the single run's stderr when n = 1. `replicas` counts the runs, `not_converged` those among them that hit
--- max_strain. The spread is computed about the mean (window function), not as sum x^2 - n xbar^2, which
+-- parameters except seed and replica. `<q>` is the mean of the n replica means. `<q>_err` is one standard error
+-- of that mean, as everywhere in this database and in `shearstudy analyze` (GridPoint in engine/analysis/analysis.h):
+-- for n >= 2 the larger of the between-replica s / sqrt(n) (s the sample standard deviation of the replica means)
+-- and the within-run sqrt(sum stderr_i^2) / n (two or three replicas that agree by chance would otherwise claim an
+-- error far below what each run measured); for n = 1 the run's own stderr. `<q>_ci95` is the 95% half-width
+-- t_{0.975, n-1} <q>_err for n >= 2 (Student's t, table t_quantiles) and 1.959964 <q>_err for n = 1 (a run's stderr
+-- stands on many effectively independent samples). `replicas` counts the runs, `not_converged` those among them
+-- that hit max_strain. The spread is computed about the mean (window function), not as sum x^2 - n xbar^2, which
 -- cancels catastrophically when replicas agree to many digits. Needs sqrt(): SQLite's math functions
 -- (SQLITE_ENABLE_MATH_FUNCTIONS, on in Debian's 3.40.1 and in its sqlite3 shell; a test checks it).
 --
@@ -393,7 +397,10 @@ combined as (
     max(point_mean) as mean,
     case when max(n) >= 2
       then sqrt(sum((run_mean - point_mean) * (run_mean - point_mean)) / (max(n) - 1)) end as spread,
-    max(case when run_mean is not null then run_stderr end) as single_stderr
+    max(case when run_mean is not null then run_stderr end) as single_stderr,
+    case when count(case when run_mean is not null and run_stderr is null then 1 end) = 0
+      then sqrt(sum(case when run_mean is not null then run_stderr * run_stderr end)) / max(n) end
+      as within_stderr
   from finished
   group by study_id,
     C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, sample_interval,
@@ -402,10 +409,14 @@ combined as (
 estimates as (
   select c.*,
     case when c.n >= 2
-      then (select t975 from t_quantiles t where t.dof >= c.n - 1 order by t.dof limit 1)
-           * c.spread / sqrt(c.n)
-      else c.single_stderr end as err
+      then max(c.spread / sqrt(c.n), coalesce(c.within_stderr, 0.0))
+      else c.single_stderr end as err,
+    (select t975 from t_quantiles t where t.dof >= (case when c.n >= 2 then c.n - 1 else 1000000000 end)
+     order by t.dof limit 1) as t975
   from combined c
+),
+intervals as (
+  select e.*, e.t975 * e.err as ci95 from estimates e
 )
 select
   p.study_id as study_id, (select name from studies where id = p.study_id) as study,
@@ -417,77 +428,113 @@ select
   max(p.replicas) as replicas, max(p.not_converged) as not_converged,
   max(case when p.quantity = 'sigma_xx' then p.mean end) as sigma_xx,
   max(case when p.quantity = 'sigma_xx' then p.err end) as sigma_xx_err,
+  max(case when p.quantity = 'sigma_xx' then p.ci95 end) as sigma_xx_ci95,
   max(case when p.quantity = 'sigma_yy' then p.mean end) as sigma_yy,
   max(case when p.quantity = 'sigma_yy' then p.err end) as sigma_yy_err,
+  max(case when p.quantity = 'sigma_yy' then p.ci95 end) as sigma_yy_ci95,
   max(case when p.quantity = 'sigma_zz' then p.mean end) as sigma_zz,
   max(case when p.quantity = 'sigma_zz' then p.err end) as sigma_zz_err,
+  max(case when p.quantity = 'sigma_zz' then p.ci95 end) as sigma_zz_ci95,
   max(case when p.quantity = 'sigma_xy' then p.mean end) as sigma_xy,
   max(case when p.quantity = 'sigma_xy' then p.err end) as sigma_xy_err,
+  max(case when p.quantity = 'sigma_xy' then p.ci95 end) as sigma_xy_ci95,
   max(case when p.quantity = 'sigma_yx' then p.mean end) as sigma_yx,
   max(case when p.quantity = 'sigma_yx' then p.err end) as sigma_yx_err,
+  max(case when p.quantity = 'sigma_yx' then p.ci95 end) as sigma_yx_ci95,
   max(case when p.quantity = 'sigma_xz' then p.mean end) as sigma_xz,
   max(case when p.quantity = 'sigma_xz' then p.err end) as sigma_xz_err,
+  max(case when p.quantity = 'sigma_xz' then p.ci95 end) as sigma_xz_ci95,
   max(case when p.quantity = 'sigma_yz' then p.mean end) as sigma_yz,
   max(case when p.quantity = 'sigma_yz' then p.err end) as sigma_yz_err,
+  max(case when p.quantity = 'sigma_yz' then p.ci95 end) as sigma_yz_ci95,
   max(case when p.quantity = 'sigma_xx_contact' then p.mean end) as sigma_xx_contact,
   max(case when p.quantity = 'sigma_xx_contact' then p.err end) as sigma_xx_contact_err,
+  max(case when p.quantity = 'sigma_xx_contact' then p.ci95 end) as sigma_xx_contact_ci95,
   max(case when p.quantity = 'sigma_yy_contact' then p.mean end) as sigma_yy_contact,
   max(case when p.quantity = 'sigma_yy_contact' then p.err end) as sigma_yy_contact_err,
+  max(case when p.quantity = 'sigma_yy_contact' then p.ci95 end) as sigma_yy_contact_ci95,
   max(case when p.quantity = 'sigma_zz_contact' then p.mean end) as sigma_zz_contact,
   max(case when p.quantity = 'sigma_zz_contact' then p.err end) as sigma_zz_contact_err,
+  max(case when p.quantity = 'sigma_zz_contact' then p.ci95 end) as sigma_zz_contact_ci95,
   max(case when p.quantity = 'sigma_xy_contact' then p.mean end) as sigma_xy_contact,
   max(case when p.quantity = 'sigma_xy_contact' then p.err end) as sigma_xy_contact_err,
+  max(case when p.quantity = 'sigma_xy_contact' then p.ci95 end) as sigma_xy_contact_ci95,
   max(case when p.quantity = 'sigma_yx_contact' then p.mean end) as sigma_yx_contact,
   max(case when p.quantity = 'sigma_yx_contact' then p.err end) as sigma_yx_contact_err,
+  max(case when p.quantity = 'sigma_yx_contact' then p.ci95 end) as sigma_yx_contact_ci95,
   max(case when p.quantity = 'sigma_xz_contact' then p.mean end) as sigma_xz_contact,
   max(case when p.quantity = 'sigma_xz_contact' then p.err end) as sigma_xz_contact_err,
+  max(case when p.quantity = 'sigma_xz_contact' then p.ci95 end) as sigma_xz_contact_ci95,
   max(case when p.quantity = 'sigma_yz_contact' then p.mean end) as sigma_yz_contact,
   max(case when p.quantity = 'sigma_yz_contact' then p.err end) as sigma_yz_contact_err,
+  max(case when p.quantity = 'sigma_yz_contact' then p.ci95 end) as sigma_yz_contact_ci95,
   max(case when p.quantity = 'sigma_xx_kinetic' then p.mean end) as sigma_xx_kinetic,
   max(case when p.quantity = 'sigma_xx_kinetic' then p.err end) as sigma_xx_kinetic_err,
+  max(case when p.quantity = 'sigma_xx_kinetic' then p.ci95 end) as sigma_xx_kinetic_ci95,
   max(case when p.quantity = 'sigma_yy_kinetic' then p.mean end) as sigma_yy_kinetic,
   max(case when p.quantity = 'sigma_yy_kinetic' then p.err end) as sigma_yy_kinetic_err,
+  max(case when p.quantity = 'sigma_yy_kinetic' then p.ci95 end) as sigma_yy_kinetic_ci95,
   max(case when p.quantity = 'sigma_zz_kinetic' then p.mean end) as sigma_zz_kinetic,
   max(case when p.quantity = 'sigma_zz_kinetic' then p.err end) as sigma_zz_kinetic_err,
+  max(case when p.quantity = 'sigma_zz_kinetic' then p.ci95 end) as sigma_zz_kinetic_ci95,
   max(case when p.quantity = 'sigma_xy_kinetic' then p.mean end) as sigma_xy_kinetic,
   max(case when p.quantity = 'sigma_xy_kinetic' then p.err end) as sigma_xy_kinetic_err,
+  max(case when p.quantity = 'sigma_xy_kinetic' then p.ci95 end) as sigma_xy_kinetic_ci95,
   max(case when p.quantity = 'sigma_yx_kinetic' then p.mean end) as sigma_yx_kinetic,
   max(case when p.quantity = 'sigma_yx_kinetic' then p.err end) as sigma_yx_kinetic_err,
+  max(case when p.quantity = 'sigma_yx_kinetic' then p.ci95 end) as sigma_yx_kinetic_ci95,
   max(case when p.quantity = 'sigma_xz_kinetic' then p.mean end) as sigma_xz_kinetic,
   max(case when p.quantity = 'sigma_xz_kinetic' then p.err end) as sigma_xz_kinetic_err,
+  max(case when p.quantity = 'sigma_xz_kinetic' then p.ci95 end) as sigma_xz_kinetic_ci95,
   max(case when p.quantity = 'sigma_yz_kinetic' then p.mean end) as sigma_yz_kinetic,
   max(case when p.quantity = 'sigma_yz_kinetic' then p.err end) as sigma_yz_kinetic_err,
+  max(case when p.quantity = 'sigma_yz_kinetic' then p.ci95 end) as sigma_yz_kinetic_ci95,
   max(case when p.quantity = 'T_t' then p.mean end) as T_t,
   max(case when p.quantity = 'T_t' then p.err end) as T_t_err,
+  max(case when p.quantity = 'T_t' then p.ci95 end) as T_t_ci95,
   max(case when p.quantity = 'T_r' then p.mean end) as T_r,
   max(case when p.quantity = 'T_r' then p.err end) as T_r_err,
+  max(case when p.quantity = 'T_r' then p.ci95 end) as T_r_ci95,
   max(case when p.quantity = 'T' then p.mean end) as T,
   max(case when p.quantity = 'T' then p.err end) as T_err,
+  max(case when p.quantity = 'T' then p.ci95 end) as T_ci95,
   max(case when p.quantity = 'P_n' then p.mean end) as P_n,
   max(case when p.quantity = 'P_n' then p.err end) as P_n_err,
+  max(case when p.quantity = 'P_n' then p.ci95 end) as P_n_ci95,
   max(case when p.quantity = 'P_s' then p.mean end) as P_s,
   max(case when p.quantity = 'P_s' then p.err end) as P_s_err,
+  max(case when p.quantity = 'P_s' then p.ci95 end) as P_s_ci95,
   max(case when p.quantity = 'P' then p.mean end) as P,
   max(case when p.quantity = 'P' then p.err end) as P_err,
+  max(case when p.quantity = 'P' then p.ci95 end) as P_ci95,
   max(case when p.quantity = 'E' then p.mean end) as E,
   max(case when p.quantity = 'E' then p.err end) as E_err,
+  max(case when p.quantity = 'E' then p.ci95 end) as E_ci95,
   max(case when p.quantity = 'Gamma_c' then p.mean end) as Gamma_c,
   max(case when p.quantity = 'Gamma_c' then p.err end) as Gamma_c_err,
+  max(case when p.quantity = 'Gamma_c' then p.ci95 end) as Gamma_c_ci95,
   max(case when p.quantity = 'Gamma_f' then p.mean end) as Gamma_f,
   max(case when p.quantity = 'Gamma_f' then p.err end) as Gamma_f_err,
+  max(case when p.quantity = 'Gamma_f' then p.ci95 end) as Gamma_f_ci95,
   max(case when p.quantity = 'Gamma' then p.mean end) as Gamma,
   max(case when p.quantity = 'Gamma' then p.err end) as Gamma_err,
+  max(case when p.quantity = 'Gamma' then p.ci95 end) as Gamma_ci95,
   max(case when p.quantity = 'W' then p.mean end) as W,
   max(case when p.quantity = 'W' then p.err end) as W_err,
+  max(case when p.quantity = 'W' then p.ci95 end) as W_ci95,
   max(case when p.quantity = 'coordination' then p.mean end) as coordination,
   max(case when p.quantity = 'coordination' then p.err end) as coordination_err,
+  max(case when p.quantity = 'coordination' then p.ci95 end) as coordination_ci95,
   max(case when p.quantity = 'sliding_fraction' then p.mean end) as sliding_fraction,
   max(case when p.quantity = 'sliding_fraction' then p.err end) as sliding_fraction_err,
+  max(case when p.quantity = 'sliding_fraction' then p.ci95 end) as sliding_fraction_ci95,
   max(case when p.quantity = 'mu_eff' then p.mean end) as mu_eff,
   max(case when p.quantity = 'mu_eff' then p.err end) as mu_eff_err,
+  max(case when p.quantity = 'mu_eff' then p.ci95 end) as mu_eff_ci95,
   max(case when p.quantity = 'contact_time_number' then p.mean end) as contact_time_number,
-  max(case when p.quantity = 'contact_time_number' then p.err end) as contact_time_number_err
-from estimates p
+  max(case when p.quantity = 'contact_time_number' then p.err end) as contact_time_number_err,
+  max(case when p.quantity = 'contact_time_number' then p.ci95 end) as contact_time_number_ci95
+from intervals p
 group by p.study_id,
   p.C, p.kstar, p.restitution, p.mu, p.stiffness_ratio, p.box_a, p.box_b, p.box_c, p.polydispersity, p.n_dt,
   p.sample_interval, p.target_error, p.min_samples, p.min_strain, p.max_strain, p.check_interval, p.density,
@@ -499,6 +546,9 @@ group by p.study_id,
 -- (application_id 0), by their tables. Version 4 added it and the table `parameters`, and renamed the runs column
 -- checkpoint_interval to checkpoint_interval_s. Version 5 added the tables shards, builds and run_attempts and the
 -- view run_builds (nothing else changed: a version 4 store is read as it is and migrated by its next write).
+-- Version 6 made every `<q>_err` of summary_replicas one standard error (before, a 95% half-width for n >= 2),
+-- added `<q>_ci95` beside it, and the analyses kind 'critical' (a version 5 store is read as it is: the engine
+-- reads no view; its next write migrates it).
 pragma application_id = 1397248852;
 
-pragma user_version = 5;
+pragma user_version = 6;

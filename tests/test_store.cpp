@@ -2,6 +2,7 @@
 // atomicity of a finished run, checkpoints, refusals with useful messages, and readers beside a writer (WAL).
 // Every test works in its own temporary directory and takes milliseconds. The tables are inspected through a
 // connection of the test's own (engine/store/sqlite.h, whose RAII layer these tests also check).
+#include "engine/analysis/analysis.h"
 #include "engine/store/store.h"
 #include "engine/store/sqlite.h"
 #include "engine/study/parameters.h"
@@ -278,13 +279,12 @@ TEST_F(ResultsStoreTest, ColumnsOfRunSpecLandInTheirNamedColumns) {
 
 // The relation's columns end with exactly the per-quantity columns in kQuantities order, and no column
 // before them has a quantity's name (SQL names are case-insensitive: `e` would be `E`).
-void expect_quantity_columns(Database& db, const std::string& relation, bool with_err) {
+// The quantity columns end the relation: per quantity, the name with each suffix in turn.
+void expect_quantity_columns(Database& db, const std::string& relation, std::vector<std::string> suffixes) {
   const auto names = column_names(db, relation);
   std::vector<std::string> expected;
-  for (const auto& info : kQuantities) {
-    expected.emplace_back(info.name);
-    if (with_err) expected.push_back(std::string(info.name) + "_err");
-  }
+  for (const auto& info : kQuantities)
+    for (const std::string& suffix : suffixes) expected.push_back(std::string(info.name) + suffix);
   ASSERT_GE(names.size(), expected.size()) << relation;
   const std::vector<std::string> tail(names.end() - static_cast<std::ptrdiff_t>(expected.size()), names.end());
   EXPECT_EQ(tail, expected) << relation;
@@ -327,15 +327,17 @@ TEST(ResultsSchema, GeneratedBlockIsUpToDate) {
 TEST_F(ResultsStoreTest, SummaryViewsHaveMeanAndErrColumnsForExactlyTheQuantities) {
   ResultsStore store(db_path());
   Database db(db_path(), std::chrono::milliseconds(0));
-  expect_quantity_columns(db, "summary", true);
-  expect_quantity_columns(db, "summary_replicas", true);
-  expect_quantity_columns(db, "samples", false);
+  expect_quantity_columns(db, "summary", {"", "_err"});
+  expect_quantity_columns(db, "summary_replicas", {"", "_err", "_ci95"});
+  expect_quantity_columns(db, "samples", {""});
   const auto summary = column_names(db, "summary");
   for (const char* parameter : {"run_id", "C", "kstar", "restitution", "mu", "n_dt", "box_a", "seed", "replica", "status"})
     EXPECT_NE(std::find(summary.begin(), summary.end(), parameter), summary.end()) << parameter;
 }
 
-TEST_F(ResultsStoreTest, SummaryReplicasGivesStudentTHalfWidthOfThreeReplicas) {
+// Every _err is one standard error: of three replicas, the between-replica s / sqrt(3) (here larger than the
+// within-run sqrt(sum stderr^2) / 3), the same as the analyses' grid point; the 95% half-width is _ci95.
+TEST_F(ResultsStoreTest, SummaryReplicasErrIsOneStandardErrorAndCi95TheStudentTHalfWidth) {
   ResultsStore store(db_path());
   const auto study = store.register_study("s", "{}", "{}");
   const auto rows = sync(store, study,
@@ -357,23 +359,57 @@ TEST_F(ResultsStoreTest, SummaryReplicasGivesStudentTHalfWidthOfThreeReplicas) {
   const double mean = (P[0] + P[1] + P[2]) / 3.0;
   double squares = 0.0;
   for (double p : P) squares += (p - mean) * (p - mean);
-  const double half_width = 4.303 * std::sqrt(squares / 2.0) / std::sqrt(3.0);
+  const double standard_error = std::sqrt(squares / 2.0) / std::sqrt(3.0);
+  ASSERT_GT(standard_error, std::sqrt(3.0 * 0.05 * 0.05) / 3.0) << "the between-replica error is the larger here";
+  const double half_width = 4.303 * standard_error;
 
   Database db(db_path(), std::chrono::milliseconds(0));
   auto row = db.prepare(
-      "select replicas, not_converged, P, P_err from summary_replicas where C = 0.6 and kstar = 1e4");
+      "select replicas, not_converged, P, P_err, P_ci95 from summary_replicas where C = 0.6 and kstar = 1e4");
   ASSERT_TRUE(row.step());
   EXPECT_EQ(row.column_int64(0), 3);
   EXPECT_EQ(row.column_int64(1), 1);
   EXPECT_NEAR(row.column_double(2), mean, 1e-12);
-  EXPECT_NEAR(row.column_double(3), half_width, 2e-4 * half_width);  // the table's 4.302653 against 4.303
+  EXPECT_NEAR(row.column_double(3), standard_error, 1e-12 * standard_error);
+  EXPECT_NEAR(row.column_double(4), half_width, 2e-4 * half_width);  // the table's 4.302653 against 4.303
+  const double view_err = row.column_double(3);
   EXPECT_FALSE(row.step()) << "one row per point";
 
-  auto lone = db.prepare("select replicas, P, P_err from summary_replicas where C = 0.4");
+  // The analyses combine the same runs into the same standard error.
+  bool found = false;
+  for (const GridPoint& point : grid_points(store.finished_runs()))
+    if (point.replicas == 3) {
+      found = true;
+      EXPECT_NEAR(point.value(Quantity::P).err, view_err, 1e-12 * view_err);
+    }
+  EXPECT_TRUE(found);
+
+  auto lone = db.prepare("select replicas, P, P_err, P_ci95 from summary_replicas where C = 0.4");
   ASSERT_TRUE(lone.step());
   EXPECT_EQ(lone.column_int64(0), 1);
   EXPECT_EQ(lone.column_double(1), 5.0);
   EXPECT_EQ(lone.column_double(2), 0.25) << "a single replica keeps its own standard error";
+  EXPECT_NEAR(lone.column_double(3), 1.959964 * 0.25, 1e-12);
+}
+
+// When the replicas agree closer than each run's error, the within-run error is the standard error.
+TEST_F(ResultsStoreTest, SummaryReplicasErrIsNeverBelowTheWithinRunError) {
+  ResultsStore store(db_path());
+  const auto study = store.register_study("s", "{}", "{}");
+  const auto rows = sync(store, study, {test_run(0.6, 1e4, 0), test_run(0.6, 1e4, 1)});
+  const double P[] = {1.0, 1.001};
+  for (int r = 0; r < 2; ++r) {
+    FinishedRun run = finished_run(rows[r].id);
+    run.quantities[static_cast<std::size_t>(Quantity::P)] = {P[r], 0.05, 30.0, 0.4};
+    store.store_finished_run(run);
+  }
+  Database db(db_path(), std::chrono::milliseconds(0));
+  auto row = db.prepare("select P_err, P_ci95 from summary_replicas");
+  ASSERT_TRUE(row.step());
+  const double within = std::sqrt(2.0 * 0.05 * 0.05) / 2.0;
+  EXPECT_NEAR(row.column_double(0), within, 1e-12);
+  EXPECT_NEAR(row.column_double(1), 12.7062 * within, 1e-9);
+  EXPECT_NEAR(grid_points(store.finished_runs()).front().value(Quantity::P).err, within, 1e-12);
 }
 
 TEST_F(ResultsStoreTest, StudyOfSameNameWithOtherBaseIsRefused) {

@@ -22,9 +22,10 @@ def generated_block(names, point, params):
     outcome = ["status", "error", "N", "steps", "total_strain", "steady_state_start_strain",
                "wall_packing_s", "wall_shearing_s", "energy_balance", "energy_balance_err", "started",
                "finished"]
-    def pivot(mean, err, source):
+    def pivot(mean, err, source, ci95=None):
+        columns = ((mean, ""), (err, "_err")) + (((ci95, "_ci95"),) if ci95 else ())
         return [f"  max(case when {source}quantity = '{q}' then {source}{col} end) as {q}{suffix}"
-                for q in names for col, suffix in ((mean, ""), (err, "_err"))]
+                for q in names for col, suffix in columns]
     def lines(items, indent="  ", width=110):
         rows = [indent + items[0]]
         for item in items[1:]:
@@ -56,20 +57,25 @@ def generated_block(names, point, params):
             "    max(point_mean) as mean,",
             "    case when max(n) >= 2",
             "      then sqrt(sum((run_mean - point_mean) * (run_mean - point_mean)) / (max(n) - 1)) end as spread,",
-            "    max(case when run_mean is not null then run_stderr end) as single_stderr",
+            "    max(case when run_mean is not null then run_stderr end) as single_stderr,",
+            "    case when count(case when run_mean is not null and run_stderr is null then 1 end) = 0",
+            "      then sqrt(sum(case when run_mean is not null then run_stderr * run_stderr end)) / max(n) end",
+            "      as within_stderr",
             "  from finished", "  group by study_id,"]
     out += [lines(point, "    ") + ", quantity", "),", "estimates as (",
             "  select c.*,",
             "    case when c.n >= 2",
-            "      then (select t975 from t_quantiles t where t.dof >= c.n - 1 order by t.dof limit 1)",
-            "           * c.spread / sqrt(c.n)",
-            "      else c.single_stderr end as err",
-            "  from combined c", ")", "select",
+            "      then max(c.spread / sqrt(c.n), coalesce(c.within_stderr, 0.0))",
+            "      else c.single_stderr end as err,",
+            "    (select t975 from t_quantiles t where t.dof >= (case when c.n >= 2 then c.n - 1 else 1000000000 end)",
+            "     order by t.dof limit 1) as t975",
+            "  from combined c", "),", "intervals as (",
+            "  select e.*, e.t975 * e.err as ci95 from estimates e", ")", "select",
             "  p.study_id as study_id, (select name from studies where id = p.study_id) as study,"]
     out += [lines([f"p.{c} as {c}" for c in point]) + ","]
     out += ["  max(p.replicas) as replicas, max(p.not_converged) as not_converged,"]
-    out += [",\n".join(pivot("mean", "err", "p."))]
-    out += ["from estimates p", "group by p.study_id,"]
+    out += [",\n".join(pivot("mean", "err", "p.", "ci95"))]
+    out += ["from intervals p", "group by p.study_id,"]
     out += [lines([f"p.{c}" for c in point]) + ";"]
     return "\n".join(out) + "\n"
 

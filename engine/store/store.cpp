@@ -64,6 +64,8 @@ std::int64_t our_application_id() {
 constexpr int kApplicationIdVersion = 4;
 // The first schema version with the tables shards, builds and run_attempts.
 constexpr int kProvenanceVersion = 5;
+// The version that made every summary_replicas `_err` one standard error and added the analyses kind 'critical'.
+constexpr int kStandardErrorVersion = 6;
 constexpr std::array<std::string_view, 5> kLegacyTables = {"studies", "quantities", "runs", "results", "samples"};
 
 std::int64_t pragma_value(Database& db, std::string_view name) {
@@ -355,10 +357,12 @@ Database open_store(const std::string& path, const StoreOptions& options, bool& 
     refuse_newer(identity);
     // A store of the version before application_id has every table and view the readers use (version 4 renamed
     // a runs column no reader reads and added the parameters table, which only the tools read); version 5 added
-    // only the shard and provenance tables, which the readers look for before they read them.
+    // only the shard and provenance tables, which the readers look for before they read them; version 6 changed a
+    // view the engine does not read and a CHECK of analyses (a read-only open records nothing).
     const bool current = identity.version == file_version ||
                          (identity.kind == StoreIdentity::Kind::legacy && identity.version == kApplicationIdVersion - 1) ||
-                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kProvenanceVersion - 1);
+                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kProvenanceVersion - 1) ||
+                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kStandardErrorVersion - 1);
     if (!current)
       throw StoreError(fmt::format("results store '{}' has schema version {} of an older shearstudy, and reading "
                                    "does not migrate it: `shearstudy run` of any of its studies does, once",
@@ -424,9 +428,10 @@ void ResultsStore::apply_schema() {
     // up to date.
     // 1 -> 2: the quantity contact_time_number (a column of samples; results rows need nothing).
     if (db_version < 2) db_->exec("alter table samples add column contact_time_number real");
-    // 2 -> 3 and 4 -> 5: the analyses kinds 'accuracy' and 'rheology' in a CHECK constraint, which SQLite cannot
-    // alter: the table is renamed here, made anew by the schema below, refilled and dropped.
-    if (db_version < 5 && table_exists(*db_, "analyses")) db_->exec("alter table analyses rename to analyses_before_v5");
+    // 2 -> 3, 4 -> 5 and 5 -> 6: the analyses kinds 'accuracy', 'rheology' and 'critical' in a CHECK constraint,
+    // which SQLite cannot alter: the table is renamed here, made anew by the schema below, refilled and dropped.
+    if (db_version < kStandardErrorVersion && table_exists(*db_, "analyses"))
+      db_->exec("alter table analyses rename to analyses_before_v5");
     // 3 -> 4: application_id, set by the schema; the column checkpoint_interval takes its parameter's key; the
     // table `parameters` is new (the schema makes it, apply_schema fills it).
     if (db_version < 4) {
@@ -436,7 +441,8 @@ void ResultsStore::apply_schema() {
         db_->exec("alter table runs rename column checkpoint_interval to checkpoint_interval_s");
     }
     // 4 -> 5: also the tables shards, builds and run_attempts and the view run_builds, all new: the schema makes them.
-    if (file_version > 5)
+    // 5 -> 6: also the view summary_replicas, which the schema drops and makes anew.
+    if (file_version > kStandardErrorVersion)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));
