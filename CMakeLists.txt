@@ -151,6 +151,10 @@ gtest_discover_tests(shearstudy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 12
 add_test(NAME WebBrowser.PageShowsTheStoredStudyAndFollowsARunningOne
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/tests/web_browser_test.py --binary $<TARGET_FILE:shearstudy>)
 set_tests_properties(WebBrowser.PageShowsTheStoredStudyAndFollowsARunningOne PROPERTIES LABELS browser TIMEOUT 900)
+# C_c of the paper's family from K* subsets agrees (docs/validation.md, "The critical point"): runs a 27-run study.
+add_test(NAME LongCritical.KStarSubsetsOfThePaperFamilyAgree
+         COMMAND ${CMAKE_SOURCE_DIR}/tests/critical-subsets-test.sh $<TARGET_FILE:shearstudy>)
+set_tests_properties(LongCritical.KStarSubsetsOfThePaperFamilyAgree PROPERTIES LABELS long TIMEOUT 7200)
 
 file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/*.cpp)
 if(BENCH_SOURCES)

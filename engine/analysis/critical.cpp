@@ -209,20 +209,24 @@ CriticalFit fit_window(std::span<const CriticalPoint> all, Quantity q, RegimeExp
     fit.problem = "the fit did not converge at any C_c";
     return fit;
   }
-  std::size_t b = static_cast<std::size_t>(best_it - prof.chi2.begin());
+  const std::size_t b = static_cast<std::size_t>(best_it - prof.chi2.begin());
+  // The profile between grid points, each minimisation warm-started from the nearest grid point's solution.
+  auto profile_at = [&](double c, Theta& t) { return minimise(c, t, pts, ex); };
+  // The minimum: golden-section search between the grid neighbours of the lowest grid point.
   double C_c = prof.C_c[b];
   Theta theta = prof.theta[b];
   double chi2 = prof.chi2[b];
-  // The minimum between grid points: a parabola through the lowest point and its neighbours, kept if it improves.
-  if (b > 0 && b + 1 < prof.C_c.size()) {
-    const double y0 = prof.chi2[b - 1], y1 = prof.chi2[b], y2 = prof.chi2[b + 1];
-    const double den = y0 - 2.0 * y1 + y2;
-    if (std::isfinite(den) && den > 0.0) {
-      const double shift = 0.5 * (y0 - y2) / den;
-      const double candidate = prof.C_c[b] + shift * (prof.C_c[b + 1] - prof.C_c[b]);
-      Theta t = theta;
-      const double c = minimise(candidate, t, pts, ex);
-      if (c < chi2) C_c = candidate, theta = t, chi2 = c;
+  {
+    double lo_c = prof.C_c[b > 0 ? b - 1 : b], hi_c = prof.C_c[std::min(b + 1, prof.C_c.size() - 1)];
+    const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+    for (int it = 0; it < 40 && hi_c - lo_c > 1e-7; ++it) {
+      const double c1 = hi_c - g * (hi_c - lo_c), c2 = lo_c + g * (hi_c - lo_c);
+      Theta t1 = theta, t2 = theta;
+      const double f1 = profile_at(c1, t1), f2 = profile_at(c2, t2);
+      if (f1 < chi2) C_c = c1, theta = t1, chi2 = f1;
+      if (f2 < chi2) C_c = c2, theta = t2, chi2 = f2;
+      if (f1 < f2) hi_c = c2;
+      else lo_c = c1;
     }
   }
   fit.form = form_of(C_c, theta);
@@ -232,17 +236,22 @@ CriticalFit fit_window(std::span<const CriticalPoint> all, Quantity q, RegimeExp
   fit.birge = std::max(1.0, std::sqrt(fit.chi2_per_dof));
   for (const LogPoint& p : pts) (p.C < C_c ? fit.points_below : fit.points_above) += 1;
 
-  // The profile interval: where chi2_p - chi2 <= s^2, the ends interpolated linearly on the grid.
+  // The profile interval: where chi2_p - chi2 <= s^2. The first grid point beyond the threshold on each side
+  // brackets the end, which bisection on the profile itself then places.
   const double threshold = chi2 + fit.birge * fit.birge;
   auto end = [&](int dir) {
-    for (int i = static_cast<int>(b); i >= 0 && i < static_cast<int>(prof.C_c.size()); i += dir) {
-      if (prof.chi2[i] > threshold) {
-        const int j = i - dir;
-        const double cj = j == static_cast<int>(b) ? chi2 : prof.chi2[j];
-        const double xj = j == static_cast<int>(b) ? C_c : prof.C_c[j];
-        if (!std::isfinite(prof.chi2[i])) return xj;
-        return xj + (prof.C_c[i] - xj) * (threshold - cj) / (prof.chi2[i] - cj);
+    for (int i = static_cast<int>(b) + dir; i >= 0 && i < static_cast<int>(prof.C_c.size()); i += dir) {
+      if (!(prof.chi2[i] > threshold)) continue;
+      if ((prof.C_c[i] - C_c) * dir <= 0.0) continue;
+      double inside = C_c, outside = prof.C_c[i];
+      Theta t = theta;
+      for (int it = 0; it < 30; ++it) {
+        const double mid = 0.5 * (inside + outside);
+        Theta tm = t;
+        if (profile_at(mid, tm) > threshold) outside = mid;
+        else inside = mid, t = tm;
       }
+      return 0.5 * (inside + outside);
     }
     return kNaN;
   };

@@ -1,0 +1,184 @@
+// Tests of the critical analysis (engine/analysis/critical.h): the blended form has the regime exponents it is
+// built from, a fit of synthetic data drawn from the form recovers the known C_c within its error at the stated
+// coverage over many seeded data sets (also when the points scatter twice as much as their error bars say), the
+// crossings' extrapolation recovers a known C_inf and nu, and `shearstudy analyze critical` through the binary.
+#include "engine/analysis/critical.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "sim/random.h"
+
+namespace shearstudy {
+namespace {
+
+// The fit of sigma_yy* to studies/quick.json's points (docs/validation.md, "The critical point") as the truth, with
+// C_c moved from 0.5895 to 0.585, midway between grid C: the form's slope is infinite at C_c+ (alpha < 1), and a
+// C_c within about 0.001 of a grid C is drawn onto it (docs/validation.md says by how much).
+CriticalForm truth() { return {0.585, -4.744, -0.957, -2.266, 0.87, 2.33}; }
+constexpr RegimeExponents kStress{0.0, 1.0};
+
+double gaussian(Random& random) {
+  const double u1 = 1.0 - random.uniform(), u2 = random.uniform();
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+// The form's points on the grid C = 0.54 ... 0.62 (step 0.01) x K* = 1e3, 1e4, 1e5, each with the stated relative
+// error `stated` and drawn with the relative scatter `scatter` (in ln y).
+std::vector<CriticalPoint> draw(const CriticalForm& form, double stated, double scatter, Random& random) {
+  std::vector<CriticalPoint> out;
+  for (int i = 0; i <= 8; ++i)
+    for (double k : {1e3, 1e4, 1e5}) {
+      const double C = 0.54 + 0.01 * i;
+      const double y = std::exp(critical_form_log(form, kStress, C, k) + scatter * gaussian(random));
+      out.push_back({C, k, y, stated * y});
+    }
+  return out;
+}
+
+double slope_in_kstar(const CriticalForm& f, double C, double k) {
+  return (critical_form_log(f, kStress, C, k * 1.01) - critical_form_log(f, kStress, C, k)) / std::log(1.01);
+}
+
+TEST(CriticalForm, HasTheInertialQuasiStaticAndCriticalExponentsAgainstKStar) {
+  const CriticalForm f = truth();
+  EXPECT_NEAR(slope_in_kstar(f, 0.45, 1e9), kStress.inertial, 0.01) << "rigid side: Bagnold, independent of K*";
+  EXPECT_NEAR(slope_in_kstar(f, 0.65, 1e9), kStress.quasi_static, 0.01) << "jammed side: elastic, ~ K*";
+  EXPECT_NEAR(slope_in_kstar(f, f.C_c, 1e5), critical_kstar_exponent(f, kStress), 1e-6);
+  EXPECT_NEAR(critical_kstar_exponent(f, kStress), f.beta / (f.alpha + f.beta), 1e-12);
+  // Continuous at C_c from both sides.
+  EXPECT_NEAR(critical_form_log(f, kStress, f.C_c - 1e-12, 1e4), critical_form_log(f, kStress, f.C_c, 1e4), 1e-6);
+  EXPECT_NEAR(critical_form_log(f, kStress, f.C_c + 1e-12, 1e4), critical_form_log(f, kStress, f.C_c, 1e4), 1e-6);
+}
+
+TEST(CriticalFit, RecoversTheParametersOfNoiselessPoints) {
+  Random random(1);
+  CriticalOptions options;
+  options.relative_model_error = 0.0;
+  options.profile_step = 0.001;
+  const CriticalFit fit = fit_critical(draw(truth(), 0.01, 0.0, random), Quantity::sigma_yy, options);
+  ASSERT_TRUE(fit.problem.empty()) << fit.problem;
+  EXPECT_NEAR(fit.form.C_c, truth().C_c, 2e-4);
+  EXPECT_NEAR(fit.form.alpha, truth().alpha, 0.02);
+  EXPECT_NEAR(fit.form.beta, truth().beta, 0.02);
+  EXPECT_LT(fit.chi2, 1e-3);
+  EXPECT_EQ(fit.points, 27u);
+  EXPECT_EQ(fit.residuals.size(), 27u);
+}
+
+// The share of seeded draws whose interval C_c -+ C_c_err holds the truth.
+double coverage(int draws, double stated, double scatter, std::uint64_t seed) {
+  Random random(seed);
+  CriticalOptions options;
+  options.relative_model_error = 0.0;
+  options.profile_step = 0.002;  // coarse, to keep the test short: the interval's ends are interpolated
+  options.C_min = 0.54;  // every point: the window is not what is tested here
+  options.C_max = 0.62;
+  options.window_half_width = 0.02;  // the profile's reach beyond the fixed window
+  int covered = 0, fitted = 0;
+  for (int d = 0; d < draws; ++d) {
+    const CriticalFit fit = fit_critical(draw(truth(), stated, scatter, random), Quantity::sigma_yy, options);
+    if (!std::isfinite(fit.C_c_err)) continue;
+    ++fitted;
+    covered += std::abs(fit.form.C_c - truth().C_c) <= fit.C_c_err;
+  }
+  EXPECT_GE(fitted, draws - 2) << "nearly every draw gives a bounded C_c";
+  return fitted ? static_cast<double>(covered) / fitted : 0.0;
+}
+
+// One standard error covers 68.3%; the tolerance is three binomial standard deviations of the share.
+constexpr double kOneSigma = 0.6827;
+double tolerance(int draws) { return 3.0 * std::sqrt(kOneSigma * (1.0 - kOneSigma) / draws); }
+
+TEST(CriticalFit, ErrorCoversTheTruthAtItsRateWhenPointsScatterTwiceTheirErrorBars) {
+  // Birge scaling is then always on (chi2/dof near 4), and the profile interval must widen by the right factor.
+  constexpr int kDraws = 150;
+  const double share = coverage(kDraws, 0.01, 0.02, 7);
+  EXPECT_NEAR(share, kOneSigma, tolerance(kDraws)) << "coverage " << share;
+}
+
+TEST(CriticalFit, ErrorCoversTheTruthAtLeastAtItsRateWhenErrorBarsAreRight) {
+  // Scaling by max(1, Birge ratio) can only widen an interval: the share is at least the nominal one.
+  constexpr int kDraws = 150;
+  const double share = coverage(kDraws, 0.02, 0.02, 11);
+  EXPECT_GE(share, kOneSigma - tolerance(kDraws)) << "coverage " << share;
+  EXPECT_LE(share, 0.9) << "coverage " << share << ": far wider than one standard error";
+}
+
+TEST(CriticalFit, APointSetTheFormCannotDescribeIsSaidToBeNoResult) {
+  Random random(3);
+  CriticalOptions options;
+  options.relative_model_error = 0.0;
+  std::vector<CriticalPoint> points = draw(truth(), 0.01, 0.0, random);
+  for (std::size_t i = 0; i < points.size(); i += 2) points[i].y *= 1.2;  // 20% zigzag, errors of 1%
+  const CriticalFit fit = fit_critical(points, Quantity::sigma_yy, options);
+  EXPECT_GT(fit.chi2_per_dof, kCriticalMaxChi2PerDof);
+  EXPECT_FALSE(fit.describes_points);
+  EXPECT_NE(fit.problem.find("does not describe"), std::string::npos) << fit.problem;
+  // The stated model error is what decides: 20% per point describes the zigzag.
+  options.relative_model_error = 0.2;
+  EXPECT_TRUE(fit_critical(points, Quantity::sigma_yy, options).describes_points);
+}
+
+TEST(CriticalFit, TooFewPointsOrOneKStarGiveAReasonAndNoCc) {
+  Random random(5);
+  std::vector<CriticalPoint> one_k;
+  for (const CriticalPoint& p : draw(truth(), 0.01, 0.0, random))
+    if (p.kstar == 1e4) one_k.push_back(p);
+  const CriticalFit fit = fit_critical(one_k, Quantity::sigma_yy);
+  EXPECT_TRUE(std::isnan(fit.form.C_c));
+  EXPECT_NE(fit.problem.find("two K*"), std::string::npos) << fit.problem;
+  const CriticalFit none = fit_critical(one_k, Quantity::mu_eff);
+  EXPECT_NE(none.problem.find("no regime exponents"), std::string::npos) << none.problem;
+}
+
+Crossing crossing(double ka, double kb, double x, double err) {
+  Crossing c;
+  c.label_a = ka;
+  c.label_b = kb;
+  c.x = x;
+  c.x_err = err;
+  c.used = true;
+  return c;
+}
+
+TEST(CrossingExtrapolation, RecoversCInfWithAGivenNuAndFitsNuFromSixCrossings) {
+  const double C_inf = 0.59, b = 0.4, nu = 0.4;
+  auto at = [&](double ka, double kb) { return C_inf - b * std::pow(std::sqrt(ka * kb), -nu); };
+  const std::vector<Crossing> three = {crossing(1e3, 1e4, at(1e3, 1e4), 1e-3), crossing(1e3, 1e5, at(1e3, 1e5), 1e-3),
+                                       crossing(1e4, 1e5, at(1e4, 1e5), 1e-3)};
+  const CrossingExtrapolation x = extrapolate_crossings(three, nu, 0.0);
+  EXPECT_FALSE(x.nu_fitted);
+  EXPECT_NEAR(x.C_inf, C_inf, 1e-9);
+  EXPECT_NEAR(x.slope, b, 1e-6);
+
+  std::vector<Crossing> six;
+  const double ks[] = {1e3, 1e4, 1e5, 1e6};
+  for (int i = 0; i < 4; ++i)
+    for (int j = i + 1; j < 4; ++j) six.push_back(crossing(ks[i], ks[j], at(ks[i], ks[j]), 1e-4));
+  const CrossingExtrapolation fitted = extrapolate_crossings(six, kAnalysisNaN, kAnalysisNaN);
+  EXPECT_TRUE(fitted.nu_fitted);
+  EXPECT_NEAR(fitted.nu, nu, 0.005);
+  EXPECT_NEAR(fitted.C_inf, C_inf, 2e-3);
+  EXPECT_TRUE(fitted.problem.empty()) << fitted.problem;
+}
+
+TEST(CrossingExtrapolation, OneCrossingOrNoNuIsNoResult) {
+  const std::vector<Crossing> one = {crossing(1e3, 1e4, 0.57, 1e-3)};
+  EXPECT_FALSE(extrapolate_crossings(one, 0.4, 0.01).problem.empty());
+  EXPECT_TRUE(std::isnan(extrapolate_crossings(one, 0.4, 0.01).C_inf));
+}
+
+TEST(RouteComparison, AgreesWithinTwoCombinedErrors) {
+  EXPECT_TRUE(compare_routes({0.590, 0.003}, {0.586, 0.003}).agree);   // 0.94 sigma
+  EXPECT_FALSE(compare_routes({0.600, 0.002}, {0.586, 0.003}).agree);  // 3.9 sigma
+  EXPECT_NEAR(compare_routes({0.600, 0.003}, {0.596, 0.004}).sigmas, 0.8, 1e-12);
+  EXPECT_FALSE(compare_routes({0.6, 0.003}, {kAnalysisNaN, kAnalysisNaN}).agree);
+}
+
+}  // namespace
+}  // namespace shearstudy
