@@ -3,6 +3,8 @@
 // and the errors assume is in engine/analysis/critical.h.
 #include "engine/analysis/critical.h"
 
+#include "engine/analysis/rheology.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -493,6 +495,7 @@ std::vector<CriticalFamily> analyze_critical(std::span<const GridPoint> points, 
     chosen.push_back(g);
   }
   std::vector<CriticalFamily> out;
+  const std::vector<RheologyFamily> rheology = analyze_rheology(chosen, crossing_options);
   for (const TransitionFamily& t : analyze_transition(chosen, Quantity::P, crossing_options)) {
     CriticalFamily f;
     f.fixed = t.fixed;
@@ -515,6 +518,13 @@ std::vector<CriticalFamily> analyze_critical(std::span<const GridPoint> points, 
     if (!main) f.extrapolation.problem = "no scaling fit describes its points, so nu is unknown";
     if (main) f.fit_against_extrapolation = compare_routes(value(*main), {f.extrapolation.C_inf, f.extrapolation.C_inf_err});
     f.sigma_yy_against_P = compare_routes(value(f.fits[0]), value(f.fits[1]));
+    for (const RheologyFamily& r : rheology) {
+      if (!in_family(r.fixed, t.fixed) || !std::isfinite(r.C_fit.C_max)) continue;
+      f.C_max = {r.C_fit.C_max, r.C_fit.C_max_err};
+      f.C_max_chi2_per_dof = r.C_fit.dof > 0 ? r.C_fit.chi2 / r.C_fit.dof : kNaN;
+      f.C_max_describes_points = f.C_max_chi2_per_dof <= kCriticalMaxChi2PerDof;
+      if (main && f.C_max_describes_points) f.C_c_against_C_max = compare_routes(value(*main), f.C_max);
+    }
     out.push_back(std::move(f));
   }
   return out;

@@ -145,6 +145,12 @@ struct CriticalFamily {
   Quantity nu_from = Quantity::P;             // the fit whose nu the extrapolation took (unless nu_fitted)
   RouteComparison fit_against_extrapolation;  // C_c of the first fit that is a result against C_inf
   RouteComparison sigma_yy_against_P;         // C_c of the two fits
+  // The rigid side's C_max of analyze_rheology (C(I) -> I = 0) beside C_c: a result only when its line's chi2/dof
+  // is at most kCriticalMaxChi2PerDof.
+  ValueError C_max;
+  double C_max_chi2_per_dof = kAnalysisNaN;
+  bool C_max_describes_points = false;
+  RouteComparison C_c_against_C_max;
 };
 inline constexpr std::array<Quantity, 3> kCriticalQuantities = {Quantity::sigma_yy, Quantity::P, Quantity::sigma_xy};
 

@@ -78,6 +78,9 @@ json critical_family_json(const CriticalFamily& f) {
                                  {"problem", text_or_null(x.problem)}};
   j["fit_against_crossings"] = comparison_json(f.fit_against_extrapolation);
   j["sigma_yy_against_P"] = comparison_json(f.sigma_yy_against_P);
+  j["C_max"] = {{"value", number(f.C_max.value)}, {"err", number(f.C_max.err)},
+                {"chi2_per_dof", number(f.C_max_chi2_per_dof)}, {"describes_points", f.C_max_describes_points},
+                {"against_C_c", comparison_json(f.C_c_against_C_max)}};
   return j;
 }
 

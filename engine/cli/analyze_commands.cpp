@@ -500,8 +500,14 @@ void print_rheology_family(std::ostream& out, const RheologyFamily& f) {
     out << fmt::format("  {:>7g} {:>9g} {:>3} {:>19} {:>19} {:>19} {:>19}  {}\n", p.C, p.kstar, p.replicas,
                        with_err(p.sigma_yy), with_err(p.I), with_err(p.mu_eff), with_err(p.coordination),
                        p.regime == Regime::inertial ? "rigid (inertial)" : std::string(regime_name(p.regime)));
+  // A fit with chi2/dof above kMaxDescribingChi2PerDof does not describe its points: no parameter is printed.
+  constexpr double kMaxDescribingChi2PerDof = 3.0;
+  auto describes = [&](double chi2, int dof) { return dof > 0 && chi2 / dof <= kMaxDescribingChi2PerDof; };
   const MuOfIFit& m = f.mu_fit;
-  if (std::isfinite(m.mu_s))
+  if (std::isfinite(m.mu_s) && !describes(m.chi2, m.dof))
+    out << fmt::format("  mu_eff(I) over {} rigid points: chi2/dof = {}/{} > 3: the form does not describe its points\n",
+                       m.points, table_number(m.chi2, 3), m.dof);
+  if (std::isfinite(m.mu_s) && describes(m.chi2, m.dof))
     out << fmt::format("  mu_eff(I) = mu_s + (mu_2 - mu_s) / (1 + I_0 / I) over {} rigid points: mu_s = {}, mu_2 = {}, "
                        "I_0 = {}; chi2/dof = {}/{}{}\n",
                        m.points, with_err({m.mu_s, m.mu_s_err}), with_err({m.mu_2, m.mu_2_err}),
@@ -509,12 +515,17 @@ void print_rheology_family(std::ostream& out, const RheologyFamily& f) {
                        m.birge > 1.0 ? fmt::format(" (errors scaled by the Birge ratio {})", table_number(m.birge, 3)) : "");
   if (!m.problem.empty()) out << fmt::format("  mu_eff(I): {}\n", m.problem);
   const COfIFit& c = f.C_fit;
-  if (std::isfinite(c.C_max))
+  const bool line_describes = describes(c.chi2, c.dof);
+  if (std::isfinite(c.C_max) && !line_describes)
+    out << fmt::format("  C(I) over {} rigid points: chi2/dof = {}/{} > 3: the line does not describe its points\n",
+                       c.points, table_number(c.chi2, 3), c.dof);
+  if (std::isfinite(c.C_max) && line_describes)
     out << fmt::format("  C(I) = C_max - a I over {} rigid points: C_max = {}, a = {}; chi2/dof = {}/{}{}\n", c.points,
                        with_err({c.C_max, c.C_max_err}), with_err({c.a, c.a_err}), table_number(c.chi2, 3), c.dof,
                        c.birge > 1.0 ? fmt::format(" (errors scaled by the Birge ratio {})", table_number(c.birge, 3)) : "");
   if (!c.problem.empty()) out << fmt::format("  C(I): {}\n", c.problem);
-  out << fmt::format("  C_max (I -> 0) = {}   C_t (crossings of P) = {}\n", with_err({c.C_max, c.C_max_err}),
+  out << fmt::format("  C_max (I -> 0) = {}   C_t (crossings of P) = {}\n",
+                     line_describes ? with_err({c.C_max, c.C_max_err}) : std::string("no result"),
                      with_err({f.C_t, f.C_t_err}));
   if (f.coordination_problem.empty())
     out << fmt::format("  coordination at C_t (K* = {:g}, interpolated in C): Z = {}\n", f.coordination_kstar,

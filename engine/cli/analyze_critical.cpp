@@ -74,6 +74,13 @@ void print_family(std::ostream& out, const CriticalFamily& f) {
   if (std::isfinite(r.sigmas))
     out << fmt::format("    C_c (scaling fit) - C_inf (crossings) = {:+.4f}, {} combined errors: {}\n", r.difference,
                        table_number(r.sigmas, 2), r.agree ? "the two routes agree" : "THE TWO ROUTES DISAGREE");
+  if (std::isfinite(f.C_max.value) && !f.C_max_describes_points)
+    out << fmt::format("    C_max (analyze rheology, C(I) at I -> 0): no result, its line has chi2/dof = {} > 3\n",
+                       table_number(f.C_max_chi2_per_dof, 3));
+  if (f.C_max_describes_points && std::isfinite(f.C_c_against_C_max.sigmas))
+    out << fmt::format("    C_max (analyze rheology) = {}: C_c - C_max = {:+.4f}, {} combined errors\n",
+                       with_err(f.C_max.value, f.C_max.err), f.C_c_against_C_max.difference,
+                       table_number(f.C_c_against_C_max.sigmas, 2));
   const RouteComparison& s = f.sigma_yy_against_P;
   if (std::isfinite(s.sigmas))
     out << fmt::format("    C_c of sigma_yy - C_c of P = {:+.4f}, {} combined errors{}\n", s.difference,
