@@ -12,58 +12,60 @@
 
 namespace shearstudy {
 
-// X(name, description). Order is the storage order of a Sample; append new quantities at the end.
+// X(name, unit, description): the unit of the dimensionless value ("1" for a pure number), and what it is,
+// with the paper's symbol where it has one. Order is the storage order of a Sample; append new quantities at the end.
 #define SHEARSTUDY_QUANTITIES(X)                                                              \
-  X(sigma_xx, "normal stress xx (contact + kinetic), positive in compression")                 \
-  X(sigma_yy, "normal stress yy, positive in compression (the paper's sigma_22)")              \
-  X(sigma_zz, "normal stress zz, positive in compression")                                     \
-  X(sigma_xy, "shear stress, branch x / force y (the paper's sigma_12)")                       \
-  X(sigma_yx, "shear stress, branch y / force x: the power component, W = gammadot sigma_yx")  \
-  X(sigma_xz, "shear stress, branch x / force z")                                              \
-  X(sigma_yz, "shear stress, branch y / force z")                                              \
-  X(sigma_xx_contact, "contact part of sigma_xx")                                              \
-  X(sigma_yy_contact, "contact part of sigma_yy")                                              \
-  X(sigma_zz_contact, "contact part of sigma_zz")                                              \
-  X(sigma_xy_contact, "contact part of sigma_xy")                                              \
-  X(sigma_yx_contact, "contact part of sigma_yx")                                              \
-  X(sigma_xz_contact, "contact part of sigma_xz")                                              \
-  X(sigma_yz_contact, "contact part of sigma_yz")                                              \
-  X(sigma_xx_kinetic, "kinetic (streaming) part of sigma_xx")                                  \
-  X(sigma_yy_kinetic, "kinetic part of sigma_yy")                                              \
-  X(sigma_zz_kinetic, "kinetic part of sigma_zz")                                              \
-  X(sigma_xy_kinetic, "kinetic part of sigma_xy")                                              \
-  X(sigma_yx_kinetic, "kinetic part of sigma_yx (equal to sigma_xy_kinetic)")                  \
-  X(sigma_xz_kinetic, "kinetic part of sigma_xz")                                              \
-  X(sigma_yz_kinetic, "kinetic part of sigma_yz")                                              \
-  X(T_t, "translational kinetic energy per volume, peculiar velocity")                         \
-  X(T_r, "rotational kinetic energy per volume")                                               \
-  X(T, "kinetic energy per volume, T_t + T_r")                                                 \
-  X(P_n, "normal elastic energy per volume, sum K_n x_n^2 / 2")                                \
-  X(P_s, "tangential elastic energy per volume, sum K_s x_s^2 / 2")                            \
-  X(P, "elastic energy per volume, P_n + P_s")                                                 \
-  X(E, "total energy per volume, T + P")                                                       \
-  X(Gamma_c, "dissipation rate per volume by the normal dashpot, sum C_n xdot_n^2")            \
-  X(Gamma_f, "dissipation rate per volume by sliding friction, sum mu F_n^e |slip rate|")      \
-  X(Gamma, "dissipation rate per volume, Gamma_c + Gamma_f")                                   \
-  X(W, "power input per volume by the sheared images, gammadot sigma_yx")                      \
-  X(coordination, "contacts per particle, Z = 2 N_c / N")                                      \
-  X(sliding_fraction, "fraction of contacts at the Coulomb limit")                             \
-  X(mu_eff, "effective friction coefficient sigma_xy / sigma_yy")                               \
-  X(contact_time_number, "mean duration of contacts that ended, over t_c (NaN unless measured)")
+  X(sigma_xx, "rho D^2 gammadot^2", "normal stress xx (contact + kinetic), positive in compression")                  \
+  X(sigma_yy, "rho D^2 gammadot^2", "normal stress sigma_yy*, positive in compression (the paper's sigma_22)")        \
+  X(sigma_zz, "rho D^2 gammadot^2", "normal stress zz, positive in compression")                                      \
+  X(sigma_xy, "rho D^2 gammadot^2", "shear stress sigma_xy*, branch x / force y (the paper's sigma_12)")              \
+  X(sigma_yx, "rho D^2 gammadot^2", "shear stress, branch y / force x: the power component, W = gammadot sigma_yx")   \
+  X(sigma_xz, "rho D^2 gammadot^2", "shear stress, branch x / force z")                                               \
+  X(sigma_yz, "rho D^2 gammadot^2", "shear stress, branch y / force z")                                               \
+  X(sigma_xx_contact, "rho D^2 gammadot^2", "contact part of sigma_xx")                                               \
+  X(sigma_yy_contact, "rho D^2 gammadot^2", "contact part of sigma_yy")                                               \
+  X(sigma_zz_contact, "rho D^2 gammadot^2", "contact part of sigma_zz")                                               \
+  X(sigma_xy_contact, "rho D^2 gammadot^2", "contact part of sigma_xy")                                               \
+  X(sigma_yx_contact, "rho D^2 gammadot^2", "contact part of sigma_yx")                                               \
+  X(sigma_xz_contact, "rho D^2 gammadot^2", "contact part of sigma_xz")                                               \
+  X(sigma_yz_contact, "rho D^2 gammadot^2", "contact part of sigma_yz")                                               \
+  X(sigma_xx_kinetic, "rho D^2 gammadot^2", "kinetic (streaming) part of sigma_xx")                                   \
+  X(sigma_yy_kinetic, "rho D^2 gammadot^2", "kinetic part of sigma_yy")                                               \
+  X(sigma_zz_kinetic, "rho D^2 gammadot^2", "kinetic part of sigma_zz")                                               \
+  X(sigma_xy_kinetic, "rho D^2 gammadot^2", "kinetic part of sigma_xy")                                               \
+  X(sigma_yx_kinetic, "rho D^2 gammadot^2", "kinetic part of sigma_yx (equal to sigma_xy_kinetic)")                   \
+  X(sigma_xz_kinetic, "rho D^2 gammadot^2", "kinetic part of sigma_xz")                                               \
+  X(sigma_yz_kinetic, "rho D^2 gammadot^2", "kinetic part of sigma_yz")                                               \
+  X(T_t, "rho D^2 gammadot^2", "translational kinetic energy per volume T_t*, peculiar velocity")                     \
+  X(T_r, "rho D^2 gammadot^2", "rotational kinetic energy per volume T_r*")                                           \
+  X(T, "rho D^2 gammadot^2", "kinetic energy per volume T* = T_t + T_r")                                              \
+  X(P_n, "rho D^2 gammadot^2", "normal elastic energy per volume P_n*, sum K_n x_n^2 / 2")                            \
+  X(P_s, "rho D^2 gammadot^2", "tangential elastic energy per volume P_s*, sum K_s x_s^2 / 2")                        \
+  X(P, "rho D^2 gammadot^2", "elastic energy per volume P* = P_n + P_s (the paper's P*; an energy, not a pressure)")  \
+  X(E, "rho D^2 gammadot^2", "total energy per volume E* = T + P")                                                    \
+  X(Gamma_c, "rho D^2 gammadot^3", "dissipation rate per volume by the normal dashpot, sum C_n xdot_n^2")             \
+  X(Gamma_f, "rho D^2 gammadot^3", "dissipation rate per volume by sliding friction, sum mu F_n^e |slip rate|")       \
+  X(Gamma, "rho D^2 gammadot^3", "dissipation rate per volume Gamma* = Gamma_c + Gamma_f")                            \
+  X(W, "rho D^2 gammadot^3", "power input per volume by the sheared images W* = gammadot sigma_yx")                   \
+  X(coordination, "1", "contacts per particle, Z = 2 N_c / N")                                                        \
+  X(sliding_fraction, "1", "fraction of contacts at the Coulomb limit")                                               \
+  X(mu_eff, "1", "effective friction coefficient mu_eff = sigma_xy / sigma_yy")                                       \
+  X(contact_time_number, "1", "mean duration of contacts that ended, over t_c (NaN unless measured)")
 
 enum class Quantity : std::size_t {
-#define SHEARSTUDY_ENUM(name, description) name,
+#define SHEARSTUDY_ENUM(name, unit, description) name,
   SHEARSTUDY_QUANTITIES(SHEARSTUDY_ENUM)
 #undef SHEARSTUDY_ENUM
 };
 
 struct QuantityInfo {
   std::string_view name;
+  std::string_view unit;  // "1" for a pure number
   std::string_view description;
 };
 
 inline constexpr std::array kQuantities = {
-#define SHEARSTUDY_INFO(name, description) QuantityInfo{#name, description},
+#define SHEARSTUDY_INFO(name, unit, description) QuantityInfo{#name, unit, description},
     SHEARSTUDY_QUANTITIES(SHEARSTUDY_INFO)
 #undef SHEARSTUDY_INFO
 };

@@ -35,6 +35,7 @@ class StoreError : public std::runtime_error {
 class Database;  // engine/store/sqlite.h
 struct StoredRun;     // engine/store/web_reads.h
 struct StoredSeries;  // engine/store/web_reads.h
+struct RunAttemptRow;  // engine/store/web_reads.h
 
 // Steady-state statistics of one quantity of one run.
 struct QuantityResult {
@@ -233,6 +234,7 @@ class ResultsStore {
   friend std::optional<StoredRun> read_run(ResultsStore&, std::int64_t, std::span<const Quantity>);
   friend StoredSeries read_samples(ResultsStore&, std::int64_t, std::span<const Quantity>);
   friend std::int64_t data_version(ResultsStore&);
+  friend std::vector<RunAttemptRow> read_attempts(ResultsStore&, std::int64_t);
 
   void apply_schema();
   // The id of this_build() in builds, inserted if it is not there (inside the caller's transaction).

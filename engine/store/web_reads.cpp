@@ -130,6 +130,22 @@ StoredSeries read_samples(ResultsStore& store, std::int64_t run_id, std::span<co
   return series;
 }
 
+std::vector<RunAttemptRow> read_attempts(ResultsStore& store, std::int64_t study_id) {
+  std::lock_guard lock(store.mutex_);
+  Database& db = *store.db_;
+  std::vector<RunAttemptRow> attempts;
+  auto has_table = db.prepare("select count(*) from sqlite_schema where type = 'table' and name = 'run_attempts'");
+  if (!has_table.step() || has_table.column_int64(0) == 0) return attempts;
+  auto select = db.prepare(
+      "select a.run_id, a.attempt, a.build_id, a.host, a.started, coalesce(a.ended, '') from run_attempts a "
+      "join runs r on r.id = a.run_id where r.study_id = ? order by a.started, a.run_id, a.attempt");
+  select.bind(study_id);
+  while (select.step())
+    attempts.push_back({select.column_int64(0), select.column_int64(1), select.column_int64(2), select.column_text(3),
+                        select.column_text(4), select.column_text(5)});
+  return attempts;
+}
+
 std::int64_t data_version(ResultsStore& store) {
   std::lock_guard lock(store.mutex_);
   Database& db = *store.db_;

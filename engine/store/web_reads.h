@@ -1,5 +1,5 @@
-// The reads of the web status page (engine/web): the runs of a study with their parameter columns and key
-// results, and one run's stored time series. Plain structs out; the SQL is built here from the parameter table
+// The reads of the web status page and the report (engine/web): the runs of a study with their parameter columns
+// and key results, one run's stored time series, and the runs' attempts. Plain structs out; the SQL is built here from the parameter table
 // (engine/study/parameters.h) and the quantity list (sim/quantities.h), never from a request.
 #pragma once
 
@@ -54,6 +54,15 @@ struct StoredSeries {
   std::vector<std::vector<double>> values;  // [quantity][sample], NaN for NULL
 };
 StoredSeries read_samples(ResultsStore& store, std::int64_t run_id, std::span<const Quantity> quantities);
+
+// One attempt of a run (the run_attempts table): which build on which host ran it, from when to when (ended empty
+// while it runs, or when its process was killed). The page's timeline and the report's provenance.
+struct RunAttemptRow {
+  std::int64_t run_id = 0, attempt = 0, build_id = 0;
+  std::string host, started, ended;
+};
+// The attempts of the runs of one study, by start time (an empty list for a store without provenance tables).
+std::vector<RunAttemptRow> read_attempts(ResultsStore& store, std::int64_t study_id);
 
 // SQLite's pragma data_version: changes whenever another connection has committed to the file, so that a
 // reader can keep what it computed from the data until then.

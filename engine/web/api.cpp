@@ -175,7 +175,11 @@ ApiResponse StatusApi::compute(std::string_view endpoint, const ApiQuery& query)
   if (endpoint == "run") return run(query);
   if (endpoint == "transition") return transition(query);
   if (endpoint == "sensitivity") return sensitivity(query);
-  return error(404, fmt::format("no endpoint /api/{} (endpoints: study, runs, run, transition, sensitivity)", endpoint));
+  if (endpoint == "quantities") return quantities(query);
+  if (endpoint == "provenance") return provenance(query);
+  return error(404, fmt::format("no endpoint /api/{} (endpoints: study, runs, run, transition, sensitivity, quantities, "
+                                "provenance)",
+                                endpoint));
 }
 
 ApiResponse StatusApi::study(const ApiQuery& query) {
@@ -187,12 +191,15 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
   }
   const std::optional<LiveStatus> live = live_ ? std::optional(live_()) : std::nullopt;
   std::vector<StudyStatus> studies;
+  std::vector<StudyRow> rows;
   std::vector<StoredRun> runs;
   {
     std::lock_guard lock(mutex_);
     studies = store_.study_status();
+    rows = store_.studies();
     runs = read_runs(store_, only, {});
   }
+  const double throughput = live && live->elapsed_s > 0 ? live->done_particle_steps / live->elapsed_s : 0.0;
   if (only) std::erase_if(studies, [&](const StudyStatus& s) { return s.id != *only; });
   if (only && studies.empty()) return error(404, fmt::format("no study with id {}", *only));
   json list = json::array();
@@ -202,8 +209,17 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
                                     run_status::not_converged, run_status::failed})
       by_status[std::string(status)] = 0;
     json failures = json::array(), not_converged = json::array();
-    double done = 0, left = 0;
-    std::int64_t total = 0;
+    double done = 0, left = 0, strain_fraction_sum = 0;
+    std::int64_t total = 0, finished_runs = 0;
+    for (const StoredRun& r : runs) {
+      if (r.study_id != s.id || !finished(r) || !(r.max_strain > 0) || !std::isfinite(r.total_strain)) continue;
+      strain_fraction_sum += std::min(1.0, r.total_strain / r.max_strain);
+      ++finished_runs;
+    }
+    // The expected work left: each unfinished run taken to the share of max_strain that the study's finished runs
+    // needed on average (the bound takes it to max_strain), or to the strain it has reached if that is beyond.
+    const double strain_fraction = finished_runs ? strain_fraction_sum / static_cast<double>(finished_runs) : 1.0;
+    double expected_left = 0;
     for (const StoredRun& r : runs) {
       if (r.study_id != s.id) continue;
       ++total;
@@ -212,18 +228,38 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
       const auto [d, l] = particle_steps(r, now ? std::optional(now->strain) : std::nullopt);
       done += d;
       left += l;
+      if (l > 0 && r.max_strain > 0) {
+        const double strain = now ? now->strain : std::isfinite(r.total_strain) ? r.total_strain : 0.0;
+        const double to_go = r.max_strain - strain;
+        if (to_go > 0) expected_left += l * std::max(0.0, strain_fraction * r.max_strain - strain) / to_go;
+      }
       if (r.status == run_status::failed)
         failures.push_back({{"run_id", r.id}, {"label", label_of(r.spec_json)}, {"reason", r.error}});
       if (r.status == run_status::not_converged)
         not_converged.push_back({{"run_id", r.id}, {"label", label_of(r.spec_json)}, {"total_strain", r.total_strain}});
     }
+    std::string description;
+    for (const StudyRow& row : rows)
+      if (row.id == s.id) {
+        const json spec = json::parse(row.spec, nullptr, false);
+        if (spec.is_object() && spec.contains("description") && spec["description"].is_string())
+          description = spec["description"].get<std::string>();
+      }
+    json eta_expected = nullptr;
+    if (throughput > 0 && left > 0) eta_expected = expected_left / throughput;
     list.push_back({{"id", s.id},
                     {"name", s.name},
+                    {"description", description},
                     {"created", s.created},
                     {"code_version", s.code_version},
                     {"runs", total},
                     {"by_status", by_status},
-                    {"particle_steps", {{"done", done}, {"left", left}}},
+                    {"particle_steps",
+                     {{"done", done},
+                      {"left", left},
+                      {"expected_left", expected_left},
+                      {"expected_from", {{"finished_runs", finished_runs}, {"strain_fraction", strain_fraction}}}}},
+                    {"eta_expected_s", eta_expected},
                     {"failures", failures},
                     {"not_converged", not_converged}});
   }
@@ -231,7 +267,6 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
                 {"studies", list},
                 {"live", nullptr}};
   if (live) {
-    const double throughput = live->elapsed_s > 0 ? live->done_particle_steps / live->elapsed_s : 0.0;
     document["live"] = {{"elapsed_s", live->elapsed_s},
                         {"threads", live->threads},
                         {"busy", live->running.size()},
@@ -244,11 +279,18 @@ ApiResponse StatusApi::study(const ApiQuery& query) {
 }
 
 ApiResponse StatusApi::runs(const ApiQuery& query) {
-  if (auto problem = query_problem(query, {"study"})) return error(400, *problem);
+  if (auto problem = query_problem(query, {"study", "quantities"})) return error(400, *problem);
   std::optional<std::int64_t> only;
   if (auto text = value_of(query, "study")) {
     only = parse_id(*text);
     if (!only) return error(400, fmt::format("study: expected a positive study id, got '{}'", *text));
+  }
+  // The key results, or with quantities=all every measured quantity (the explore view plots any of them).
+  std::vector<Quantity> quantities = key_quantities();
+  if (auto text = value_of(query, "quantities")) {
+    if (*text != "all") return error(400, fmt::format("quantities: expected 'all', got '{}'", *text));
+    quantities.clear();
+    for (std::size_t q = 0; q < kQuantityCount; ++q) quantities.push_back(static_cast<Quantity>(q));
   }
   const std::optional<LiveStatus> live = live_ ? std::optional(live_()) : std::nullopt;
   std::vector<StoredRun> runs;
@@ -259,7 +301,7 @@ ApiResponse StatusApi::runs(const ApiQuery& query) {
       if (std::none_of(studies.begin(), studies.end(), [&](const StudyStatus& s) { return s.id == *only; }))
         return error(404, fmt::format("no study with id {}", *only));
     }
-    runs = read_runs(store_, only, key_quantities());
+    runs = read_runs(store_, only, quantities);
   }
   const std::vector<ParameterColumn> columns = parameter_column_list();
   json parameter_list = json::array();
@@ -270,9 +312,9 @@ ApiResponse StatusApi::runs(const ApiQuery& query) {
                               {"units", c.parameter->units},
                               {"meaning", c.parameter->meaning}});
   json quantity_list = json::array();
-  for (Quantity q : key_quantities()) quantity_list.push_back(quantity_name(q));
+  for (Quantity q : quantities) quantity_list.push_back(quantity_name(q));
   json list = json::array();
-  for (const StoredRun& r : runs) list.push_back(run_json(r, columns, key_quantities(), live_run(live, r.id)));
+  for (const StoredRun& r : runs) list.push_back(run_json(r, columns, quantities, live_run(live, r.id)));
   return {200, json{{"parameters", parameter_list}, {"quantities", quantity_list}, {"runs", list}}.dump()};
 }
 
@@ -295,6 +337,20 @@ ApiResponse StatusApi::run(const ApiQuery& query) {
     if (series.strain.empty() && !finished(*run)) checkpoint = store_.load_checkpoint(*id);
   }
   std::string source = series.strain.empty() ? "none" : "samples";
+  // A running run's samples from the session's memory reach its strain now; its checkpoint only the last one.
+  const LiveRun* running = live_run(live, *id);
+  std::vector<Sample> in_memory;
+  if (running && running->samples) in_memory = running->samples();
+  if (!in_memory.empty()) {
+    checkpoint.reset();
+    series.strain.clear();
+    for (auto& values : series.values) values.clear();
+    for (const Sample& s : in_memory) {
+      series.strain.push_back(s.strain);
+      for (std::size_t q = 0; q < kSeriesQuantities.size(); ++q) series.values[q].push_back(s[kSeriesQuantities[q]]);
+    }
+    source = "live";
+  }
   if (checkpoint) {
     try {
       const RunCheckpoint state = RunCheckpoint::deserialize(
@@ -378,6 +434,76 @@ ApiResponse StatusApi::sensitivity(const ApiQuery& query) {
   std::lock_guard lock(mutex_);
   analyses_[{study.id, "sensitivity"}] = {version, body};
   return {200, body};
+}
+
+ApiResponse StatusApi::quantities(const ApiQuery& query) {
+  if (auto problem = query_problem(query, {})) return error(400, *problem);
+  json list = json::array();
+  for (const QuantityInfo& q : kQuantities)
+    list.push_back({{"name", q.name}, {"unit", q.unit}, {"description", q.description}});
+  // The sensitivity indicators: a quantity's mean, or the share of a total held by one of its two parts.
+  json indicators = json::array();
+  for (const SensitivityIndicator& i : sensitivity_indicators()) {
+    const std::string part(quantity_name(i.quantity));
+    indicators.push_back(
+        {{"name", i.name},
+         {"unit", i.rest ? std::string("1") : std::string(kQuantities[static_cast<std::size_t>(i.quantity)].unit)},
+         {"definition", i.rest ? fmt::format("share {0} / ({0} + {1}) of the run means", part, quantity_name(*i.rest))
+                               : fmt::format("the mean of {}", part)}});
+  }
+  json parameters = json::array();
+  for (const ParameterColumn& c : parameter_column_list())
+    parameters.push_back({{"column", c.name},
+                          {"key", c.parameter->key},
+                          {"role", role_name(c.parameter->role)},
+                          {"units", c.parameter->units},
+                          {"meaning", c.parameter->meaning}});
+  return {200, json{{"quantities", list}, {"indicators", indicators}, {"parameters", parameters}}.dump()};
+}
+
+ApiResponse StatusApi::provenance(const ApiQuery& query) {
+  if (auto problem = query_problem(query, {"study"})) return error(400, *problem);
+  std::optional<std::int64_t> wanted;
+  if (auto text = value_of(query, "study")) {
+    wanted = parse_id(*text);
+    if (!wanted) return error(400, fmt::format("study: expected a positive study id, got '{}'", *text));
+  }
+  StudyRow study;
+  std::int64_t version = 0;
+  std::vector<StudyStatus> statuses;
+  std::vector<RunAttemptRow> attempts;
+  {
+    std::lock_guard lock(mutex_);
+    if (std::optional<ApiResponse> refused = find_study(wanted, study, version)) return *refused;
+    statuses = store_.study_status();
+    attempts = read_attempts(store_, study.id);
+  }
+  json builds = json::array();
+  for (const StudyStatus& s : statuses)
+    if (s.id == study.id)
+      for (const BuildRow& b : s.builds)
+        builds.push_back({{"id", b.id},
+                          {"version", b.version},
+                          {"source", b.source},
+                          {"compiler", b.compiler},
+                          {"march", b.march},
+                          {"build_type", b.build_type},
+                          {"runs", b.runs}});
+  json list = json::array();
+  for (const RunAttemptRow& a : attempts)
+    list.push_back({{"run_id", a.run_id},
+                    {"attempt", a.attempt},
+                    {"build_id", a.build_id},
+                    {"host", a.host},
+                    {"started", a.started},
+                    {"ended", a.ended.empty() ? json(nullptr) : json(a.ended)}});
+  const json spec = json::parse(study.spec, nullptr, false);
+  return {200, json{{"study_id", study.id},
+                    {"study", study.name},
+                    {"spec", spec.is_discarded() ? json(nullptr) : spec},
+                    {"builds", builds},
+                    {"attempts", list}}
+                   .dump()};
 }
 
 std::optional<ApiResponse> StatusApi::find_study(std::optional<std::int64_t> wanted, StudyRow& study,

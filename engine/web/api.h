@@ -1,5 +1,5 @@
-// The JSON endpoints of the web status page, /api/study, /api/runs, /api/run, /api/transition and
-// /api/sensitivity (README, "Watching a study"), answered from a results database opened read-only and, under
+// The JSON endpoints of the web status page, /api/study, /api/runs, /api/run, /api/transition, /api/sensitivity,
+// /api/quantities and /api/provenance (README, "Watching a study"), answered from a results database opened read-only and, under
 // `run --serve`, from the study session's progress in memory. No HTTP here (server.cpp carries it), so tests can
 // call it directly.
 #pragma once
@@ -22,6 +22,8 @@ struct LiveRun {
   std::int64_t run_id = 0;
   double strain = 0;
   double steady = 0;  // how far from passing the stopping rule, in [0, 1]
+  // Its samples so far from the session's memory (thinned as the store thins them); empty under MPI.
+  std::function<std::vector<Sample>()> samples;
 };
 struct LiveStatus {
   double elapsed_s = 0;
@@ -58,6 +60,8 @@ class StatusApi {
   ApiResponse run(const ApiQuery& query);
   ApiResponse transition(const ApiQuery& query);
   ApiResponse sensitivity(const ApiQuery& query);
+  ApiResponse quantities(const ApiQuery& query);
+  ApiResponse provenance(const ApiQuery& query);
   // The study an analysis endpoint asks for (the first if `wanted` is none), with the data_version it was read at,
   // or the 404 to answer. Call with mutex_ held.
   std::optional<ApiResponse> find_study(std::optional<std::int64_t> wanted, StudyRow& study, std::int64_t& version);
