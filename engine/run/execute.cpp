@@ -17,7 +17,7 @@
 namespace shearstudy {
 
 RunEvent execute_run(const RunJob& job, const SimulateRun& simulate, const std::atomic<bool>& stop,
-                     const RunReport& report, const RunProgress& progress) {
+                     const RunReport& report, const RunProgress& progress, const RunSamples& samples) {
   const std::size_t index = job.index;
   if (stop.load()) return RunNotStarted{index};
   const auto start = std::chrono::steady_clock::now();
@@ -46,6 +46,7 @@ RunEvent execute_run(const RunJob& job, const SimulateRun& simulate, const std::
       control.on_progress = [&progress, &spec, index](double strain, const SteadyStateAssessment& assessment) {
         progress(index, strain, steady_state_progress(assessment, spec.steady, strain));
       };
+    if (samples) control.on_samples = [&samples, index](std::span<const Sample> so_far) { samples(index, so_far); };
     const RunOutcome outcome = simulate(spec, control);
     const double wall = seconds_since(start);
     switch (outcome.end) {

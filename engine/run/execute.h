@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <optional>
+#include <span>
 
 #include "engine/run/events.h"
 #include "engine/run/run_simulation.h"
@@ -22,12 +23,14 @@ using RunReport = std::function<void(RunEvent)>;
 
 // Where a running run's progress goes (strain, steady_state_progress); may be empty.
 using RunProgress = std::function<void(std::size_t index, double strain, double steady)>;
+// Where a running run's samples so far go at the same moments; may be empty.
+using RunSamples = std::function<void(std::size_t index, std::span<const Sample> samples)>;
 
 // Runs one job and returns its end event; never throws (a throwing simulation is a failed run). Not started
 // when `stop` is already set; an interrupted run continues from job.checkpoint, or starts again if that cannot
 // be read (slower, and the same results).
 RunEvent execute_run(const RunJob& job, const SimulateRun& simulate, const std::atomic<bool>& stop,
-                     const RunReport& report, const RunProgress& progress);
+                     const RunReport& report, const RunProgress& progress, const RunSamples& samples = {});
 
 // What a run's outcome stores: converged is done, max_strain not_converged, the samples thinned by downsample().
 // Nothing when the outcome lacks an estimate of some quantity (it cannot be stored as finished).

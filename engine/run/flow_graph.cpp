@@ -32,11 +32,14 @@ void run_graph_in_arena(StudySession& session, int threads, const SimulateRun& s
   const RunProgress progress = [&session](std::size_t index, double strain, double steady) {
     session.progress().update(index, strain, steady);
   };
+  const RunSamples samples = [&session](std::size_t index, std::span<const Sample> so_far) {
+    session.progress().samples(index, so_far);
+  };
   // Rejecting: the source hands out a job only when a simulation slot is free, so that the order holds and
   // a stop leaves the rest of the jobs untouched.
   flow::function_node<RunJob, RunEvent, flow::rejecting> simulations(
       graph, static_cast<std::size_t>(threads),
-      [&](const RunJob& job) { return execute_run(job, simulate, stop, report, progress); });
+      [&](const RunJob& job) { return execute_run(job, simulate, stop, report, progress, samples); });
   flow::make_edge(source, simulations);
   flow::make_edge(simulations, writer);
   session.progress().start_display();

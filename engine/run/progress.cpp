@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 
 #include "engine/run/clock.h"
+#include "engine/store/store.h"
 #include "engine/study/study.h"
 #include "engine/study/study_text.h"
 
@@ -64,6 +65,7 @@ void Progress::started(std::size_t index, double strain) {
   RunState& s = state_[index];
   s.running = true;
   s.start_strain = s.strain = strain;
+  s.samples = {};
 }
 
 void Progress::update(std::size_t index, double strain, double steady) {
@@ -72,10 +74,31 @@ void Progress::update(std::size_t index, double strain, double steady) {
   state_[index].steady = steady;
 }
 
+void Progress::keep_samples() {
+  std::lock_guard lock(mutex_);
+  keep_samples_ = true;
+}
+
+void Progress::samples(std::size_t index, std::span<const Sample> so_far) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!keep_samples_ || !state_[index].running) return;
+  }
+  std::vector<Sample> kept = downsample(so_far, kMaxSamplesPerRun);  // outside the lock: the display waits for it
+  std::lock_guard lock(mutex_);
+  if (state_[index].running) state_[index].samples = std::move(kept);
+}
+
+std::vector<Sample> Progress::samples_of(std::size_t index) {
+  std::lock_guard lock(mutex_);
+  return state_.at(index).running ? state_[index].samples : std::vector<Sample>{};
+}
+
 void Progress::ended(std::size_t index, double strain, bool finished, bool numbered, const std::string& line) {
   std::lock_guard lock(mutex_);
   RunState& s = state_[index];
   s.running = false;
+  s.samples = {};
   s.queued = false;
   s.strain = strain;
   s.ended = true;

@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <cstddef>
 #include <mutex>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -38,6 +39,13 @@ class Progress {
 
   void started(std::size_t index, double strain);
   void update(std::size_t index, double strain, double steady);
+  // A running run's samples so far, kept (thinned as the store thins them) only after keep_samples(): the web page
+  // of `run --serve` draws them up to the strain the run has reached. The one-process transport reports them;
+  // under MPI they stay on the ranks.
+  void keep_samples();
+  void samples(std::size_t index, std::span<const Sample> so_far);
+  // The kept samples of a running run: empty when it is not running or none were reported.
+  std::vector<Sample> samples_of(std::size_t index);
   // A run that will not be worked on again in this session; `line` says how it ended, after "[F/T] " (the
   // runs finished so far, this one included if `finished`) unless `numbered` is false.
   void ended(std::size_t index, double strain, bool finished, bool numbered, const std::string& line);
@@ -60,6 +68,7 @@ class Progress {
     double cost = 0;  // estimated particle-steps to max_strain
     double start_strain = 0, strain = 0, steady = 0;
     bool queued = false, running = false, ended = false;
+    std::vector<Sample> samples;  // with keep_samples(), while it runs
   };
 
   void print_line(const std::string& line);
@@ -76,6 +85,7 @@ class Progress {
   std::vector<RunState> state_;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
   bool drawn_ = false;
+  bool keep_samples_ = false;
   std::mutex mutex_;
   std::condition_variable_any wake_;
   std::jthread display_;

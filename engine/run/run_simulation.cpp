@@ -168,6 +168,7 @@ RunOutcome run_simulation(const RunSpec& spec, const RunControl& control) {
         const SteadyStateAssessment a = assess_steady_state(out.samples, spec.steady);
         converged = a.converged;
         if (control.on_progress) control.on_progress(sim->strain(), a);
+        if (control.on_samples) control.on_samples(out.samples);
       }
       const bool stop = control.stop_requested && control.stop_requested->load();
       if (stop || (control.on_checkpoint && seconds_since(last_checkpoint) >= spec.checkpoint_interval_s)) {

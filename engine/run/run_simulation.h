@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -64,6 +65,8 @@ struct RunControl {
   std::function<void(const RunCheckpoint&)> on_checkpoint;
   // Called after every steady-state check with the current strain and the assessment (progress display).
   std::function<void(double strain, const SteadyStateAssessment&)> on_progress;
+  // Called right after on_progress with every sample so far (the live curves of `run --serve`); may be empty.
+  std::function<void(std::span<const Sample> samples)> on_samples;
   const std::atomic<bool>* stop_requested = nullptr;  // checked between sampling chunks
 };
 
