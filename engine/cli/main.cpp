@@ -25,6 +25,7 @@
 #include "engine/run/mpi_transport.h"
 #endif
 #include "engine/study/study.h"
+#include "engine/web/report.h"
 #include "engine/web/server.h"
 #include "sim/packing.h"
 
@@ -307,6 +308,17 @@ int main(int argc, char** argv) {
       ->check(integer_in(0, 65535));
   serve->add_option("--bind", serve_options.bind, "address to listen on (default 127.0.0.1: this machine only)");
 
+  ReportOptions report_options;
+  std::string report_study;
+  CLI::App* report = app.add_subcommand(
+      "report", "write one self-contained HTML file of a study (data, scripts and Chart.js inlined): opens offline");
+  report->add_option("--db", report_options.db_path, "results database (SQLite), opened read-only")
+      ->required()
+      ->check(non_empty_path());
+  report->add_option("--study", report_study, "the study's name (default: the database's first study)")
+      ->check(study_name());
+  report->add_option("--out", report_options.out, "the HTML file to write; it must not exist")->required();
+
   std::string validate_path;
   CLI::App* validate = app.add_subcommand("validate", "check a study file: number of runs and estimated cost");
   validate->add_option("study", validate_path, "study file (JSON)")->required();
@@ -449,6 +461,10 @@ int main(int argc, char** argv) {
   if (run->parsed() && run_shard_option->count() > 0) run_options.shard = shard_from_text(run_shard);
   if (merge->parsed()) return merge_command(merge_paths, merge_into);
   if (serve->parsed()) return serve_command(serve_options);
+  if (report->parsed()) {
+    if (report->count("--study") > 0) report_options.study = report_study;
+    return report_command(report_options);
+  }
 #ifdef SHEARSTUDY_WITH_MPI
   if (run->parsed()) return run_study_command_mpi(run_options);  // the plain path unless launched by mpirun/srun
 #else
