@@ -18,6 +18,7 @@
 #include <cmath>
 #include <filesystem>
 #include <regex>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -144,8 +145,9 @@ class WebServe : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = fresh_directory("serve");
-    write_file(dir_ / "tiny.json",
-               testing_support::tiny_study("tiny", json::array({0.5, 0.6}), json::array({1e3, 1e4})).dump());
+    json study = testing_support::tiny_study("tiny", json::array({0.5, 0.6}), json::array({1e3, 1e4}));
+    study["description"] = kDescription;
+    write_file(dir_ / "tiny.json", study.dump());
     const auto made = run_binary({"run", "tiny.json", "--db", "web.sqlite", "--threads", "2", "--quiet"}, dir_);
     ASSERT_EQ(made.status, 0) << made.err;
     db_ = (dir_ / "web.sqlite").string();
@@ -162,6 +164,8 @@ class WebServe : public ::testing::Test {
     return c;
   }
 
+  // Text that would end a <script> element or open markup: the report must carry it as text.
+  static constexpr const char* kDescription = "Four runs </script><b>for</b> the web tests, K* = 1e3 & 1e4";
   static inline fs::path dir_;
   static inline std::string db_;
   static inline BackgroundProcess* server_ = nullptr;
@@ -394,6 +398,158 @@ TEST_F(WebServe, ClientsThatHangUpMidResponseDoNotStopIt) {
   EXPECT_EQ(get_json(c, "/api/study")["studies"].size(), 1u);
 }
 
+TEST_F(WebServe, QuantitiesCarryTheUnitAndDefinitionOfEveryQuantityAndIndicator) {
+  auto c = client();
+  const json doc = get_json(c, "/api/quantities");
+  ASSERT_EQ(doc["quantities"].size(), kQuantityCount);
+  for (std::size_t i = 0; i < kQuantityCount; ++i) {
+    EXPECT_EQ(doc["quantities"][i]["name"], std::string(kQuantities[i].name));
+    EXPECT_FALSE(doc["quantities"][i]["unit"].get<std::string>().empty()) << kQuantities[i].name;
+    EXPECT_FALSE(doc["quantities"][i]["description"].get<std::string>().empty()) << kQuantities[i].name;
+  }
+  // P is the elastic energy P*, not a pressure; stresses and energies per volume in rho D^2 gammadot^2, rates in
+  // rho D^2 gammadot^3.
+  const auto named = [&](const std::string& name) {
+    for (const json& q : doc["quantities"])
+      if (q["name"] == name) return q;
+    return json();
+  };
+  EXPECT_NE(named("P")["description"].get<std::string>().find("elastic energy"), std::string::npos);
+  EXPECT_EQ(named("sigma_xy")["unit"], "rho D^2 gammadot^2");
+  EXPECT_EQ(named("W")["unit"], "rho D^2 gammadot^3");
+  EXPECT_EQ(named("mu_eff")["unit"], "1");
+  // Every indicator the sensitivity shows is defined, shares as pure numbers.
+  const json sensitivity = get_json(c, "/api/sensitivity?study=1");
+  std::set<std::string> defined;
+  for (const json& i : doc["indicators"]) defined.insert(i["name"]);
+  for (const json& p : sensitivity["parameters"])
+    for (const auto& [name, indicator] : p["indicators"].items()) EXPECT_TRUE(defined.count(name)) << name;
+  for (const json& i : doc["indicators"])
+    if (i["name"].get<std::string>().find('/') != std::string::npos) EXPECT_EQ(i["unit"], "1") << i;
+  EXPECT_EQ(doc["parameters"].size(), get_json(c, "/api/runs?study=1")["parameters"].size());
+  EXPECT_EQ(c.Get("/api/quantities?x=1")->status, 400);
+}
+
+TEST_F(WebServe, StudyShowsItsDescriptionAndExpectedWork) {
+  auto c = client();
+  const json study = get_json(c, "/api/study?study=1")["studies"][0];
+  EXPECT_EQ(study["description"], kDescription);
+  // Every run finished: nothing is left, expected or at most.
+  EXPECT_EQ(study["particle_steps"]["expected_left"], 0.0);
+  EXPECT_EQ(study["particle_steps"]["expected_from"]["finished_runs"], study["runs"]);
+}
+
+TEST_F(WebServe, RunsWithEveryQuantityCarryEveryStoredResult) {
+  auto c = client();
+  const json doc = get_json(c, "/api/runs?study=1&quantities=all");
+  ASSERT_EQ(doc["quantities"].size(), kQuantityCount);
+  for (const json& run : doc["runs"])
+    for (const std::string& row : dump(db_, fmt::format("select quantity, mean, stderr from results where run_id = {}",
+                                                        run["id"].get<std::int64_t>()))) {
+      const auto cell = cells(row);
+      const json& result = run["results"][cell[0]];
+      if (cell[1] == "NULL") {  // a quantity the run did not measure (NaN): null in the JSON
+        EXPECT_TRUE(result["mean"].is_null()) << cell[0];
+        continue;
+      }
+      EXPECT_EQ(bits_of(result["mean"]), bits(cell[1])) << cell[0];
+      EXPECT_EQ(bits_of(result["err"]), bits(cell[2])) << cell[0];
+    }
+  EXPECT_EQ(c.Get("/api/runs?study=1&quantities=P")->status, 400);
+}
+
+TEST_F(WebServe, ProvenanceIsTheStoredBuildsAndAttempts) {
+  auto c = client();
+  const json doc = get_json(c, "/api/provenance?study=1");
+  const auto attempts = dump(db_, "select run_id, attempt, host from run_attempts order by started, run_id, attempt");
+  ASSERT_EQ(doc["attempts"].size(), attempts.size());
+  ASSERT_GT(attempts.size(), 0u);
+  for (std::size_t i = 0; i < attempts.size(); ++i) {
+    const auto cell = cells(attempts[i]);
+    EXPECT_EQ(doc["attempts"][i]["run_id"], std::stoll(cell[0]));
+    EXPECT_EQ(doc["attempts"][i]["attempt"], std::stoll(cell[1]));
+    EXPECT_EQ(doc["attempts"][i]["host"], cell[2]);
+    EXPECT_TRUE(doc["attempts"][i]["ended"].is_string());
+  }
+  ASSERT_EQ(doc["builds"].size(), 1u);
+  EXPECT_EQ(doc["builds"][0]["source"], cells(dump(db_, "select source from builds").at(0))[0]);
+  EXPECT_EQ(doc["builds"][0]["runs"], testing_support::count(db_, "select count(*) from runs"));
+  EXPECT_EQ(doc["spec"]["description"], kDescription);
+  EXPECT_EQ(c.Get("/api/provenance?study=9")->status, 404);
+}
+
+// The report's inlined answers: the JSON after "window.SHEARSTUDY_REPORT = " up to the end of its line.
+json report_answers(const std::string& html) {
+  const std::string mark = "window.SHEARSTUDY_REPORT = ";
+  const auto at = html.find(mark);
+  if (at == std::string::npos) return json();
+  const auto end = html.find(";\n", at);
+  return json::parse(html.substr(at + mark.size(), end - at - mark.size()));
+}
+
+TEST_F(WebServe, ReportIsOneFileWithTheServedAnswersAndNothingToFetch) {
+  const fs::path out = dir_ / "report.html";
+  const auto written = run_binary({"report", "--db", "web.sqlite", "--study", "tiny", "--out", "report.html"}, dir_);
+  ASSERT_EQ(written.status, 0) << written.err;
+  const std::string html = read_file(out);
+  // Debian's Chart.js, the page's script and style inlined; no element names a file to load.
+  EXPECT_NE(html.find(read_file("/usr/share/javascript/chart.js/chart.min.js")), std::string::npos);
+  for (const std::string fetched : {"src=\"", "href=\"/", "@import", "url("}) EXPECT_EQ(html.find(fetched), std::string::npos) << fetched;
+  // The description's markup stays text: the only </script> are the three that close the inlined scripts.
+  std::size_t closes = 0;
+  for (std::size_t at = html.find("</script>"); at != std::string::npos; at = html.find("</script>", at + 1)) ++closes;
+  EXPECT_EQ(closes, 3u);
+  const json report = report_answers(html);
+  ASSERT_TRUE(report.is_object());
+  EXPECT_EQ(report["study"], "tiny");
+  auto c = client();
+  const json& answers = report["answers"];
+  EXPECT_EQ(answers["/api/runs?study=1"]["body"], get_json(c, "/api/runs?study=1"));
+  EXPECT_EQ(answers["/api/transition?study=1&quantity=P"]["body"], get_json(c, "/api/transition?study=1&quantity=P"));
+  EXPECT_EQ(answers["/api/sensitivity?study=1"]["body"], get_json(c, "/api/sensitivity?study=1"));
+  EXPECT_EQ(answers["/api/study?study=1"]["body"]["studies"][0]["description"], kDescription);
+  for (const json& run : get_json(c, "/api/runs?study=1")["runs"]) {
+    const std::string path = fmt::format("/api/run?id={}", run["id"].get<std::int64_t>());
+    const json served = get_json(c, path);
+    ASSERT_TRUE(answers.contains(path)) << path;
+    EXPECT_EQ(answers[path]["body"]["run"], served["run"]) << path;
+    EXPECT_EQ(answers[path]["body"]["series"]["strain"].front(), served["series"]["strain"].front()) << path;
+    EXPECT_EQ(answers[path]["body"]["series"]["strain"].back(), served["series"]["strain"].back()) << path;
+  }
+  fs::remove(out);
+}
+
+TEST_F(WebServe, ReportNeverWritesOverAFileAndRefusesBadInput) {
+  const fs::path dir = fresh_directory("report_refuses");
+  fs::copy_file(db_, dir / "web.sqlite");
+  write_file(dir / "taken.html", "a file of the user's\n");
+  fs::create_symlink(dir / "elsewhere.html", dir / "dangling.html");
+  fs::create_directories(dir / "folder");
+  const auto before = testing_support::directory_state(dir);
+  const std::vector<std::vector<std::string>> refused = {
+      {"report", "--db", "web.sqlite", "--out", "taken.html"},
+      {"report", "--db", "web.sqlite", "--out", "dangling.html"},
+      {"report", "--db", "web.sqlite", "--out", "folder"},
+      {"report", "--db", "web.sqlite", "--out", "no/such/dir/r.html"},
+      {"report", "--db", "web.sqlite", "--study", "nope", "--out", "r.html"},
+      {"report", "--db", "missing.sqlite", "--out", "r.html"},
+      {"report", "--db", "taken.html", "--out", "r.html"},
+      {"report", "--db", "web.sqlite"},
+  };
+  for (const auto& args : refused) {
+    const auto result = run_binary(args, dir);
+    EXPECT_EQ(result.status, 2) << args.back() << ": " << result.err;
+    EXPECT_EQ(testing_support::lines_of(result.err).size(), 1u) << result.err;
+  }
+  EXPECT_TRUE(testing_support::changes(before, testing_support::directory_state(dir)).empty());
+  EXPECT_EQ(read_file(dir / "taken.html"), "a file of the user's\n");
+  EXPECT_FALSE(fs::exists(dir / "elsewhere.html"));
+  const auto fine = run_binary({"report", "--db", "web.sqlite", "--out", "r.html"}, dir);
+  EXPECT_EQ(fine.status, 0) << fine.err;
+  EXPECT_EQ(testing_support::changes(before, testing_support::directory_state(dir)).size(), 1u);
+  fs::remove_all(dir);
+}
+
 TEST(WebServeRefuses, FilesThatAreNotResultsStoresAndMissingOnes) {
   const fs::path dir = fresh_directory("refuse");
   write_file(dir / "notes.txt", "not a database\n");
@@ -447,21 +603,31 @@ TEST(WebRunServe, ShowsRunningRunsAndStopsOnlyWithThePrintedToken) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   ASSERT_FALSE(running.is_null()) << run.err();
-  // Its series so far come from its last checkpoint (every 0.5 s here), before any samples row exists.
-  json series;
+  // Its series so far come from the session's memory, up to the strain it has reached (within one steady-state
+  // check, every 0.25 of strain here), before any samples row exists.
+  json series, live;
   const std::string run_path = fmt::format("/api/run?id={}", running["id"].get<std::int64_t>());
   while (std::chrono::steady_clock::now() < until) {
-    series = get_json(c, run_path)["series"];
-    if (series["source"] == "checkpoint") break;
+    const json doc = get_json(c, run_path);
+    series = doc["series"];
+    live = doc["run"]["live"];
+    if (series["source"] == "live" && series["strain"].size() > 1) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  EXPECT_EQ(series["source"], "checkpoint") << series.dump().substr(0, 200);
-  EXPECT_GT(series["strain"].size(), 1u);
+  EXPECT_EQ(series["source"], "live") << series.dump().substr(0, 200);
+  ASSERT_GT(series["strain"].size(), 1u);
   EXPECT_EQ(series["values"]["P"].size(), series["strain"].size());
+  ASSERT_FALSE(live.is_null());
+  EXPECT_GE(series["strain"].back().get<double>(), live["strain"].get<double>() - 0.25 - 1e-9);
+
   const json study = get_json(c, "/api/study");
   EXPECT_EQ(study["live"]["threads"], 1);
   EXPECT_EQ(study["live"]["busy"], 1);
   EXPECT_GT(study["live"]["particle_steps_left"].get<double>(), 0);
+  // No run has finished: the expected work left takes every run to max_strain, as the bound does.
+  const json& work = study["studies"][0]["particle_steps"];
+  EXPECT_EQ(work["expected_from"]["finished_runs"], 0);
+  EXPECT_DOUBLE_EQ(work["expected_left"].get<double>(), work["left"].get<double>());
   for (const std::string& token : {std::string(), std::string("0123"), std::string(32, 'a')}) {
     const auto refused = c.Post("/api/stop", httplib::Headers{{"X-Stop-Token", token}}, "", "text/plain");
     ASSERT_TRUE(refused);
