@@ -43,8 +43,8 @@ requests = 0
 while True:
     started = time.monotonic()
     try:
-        for path in ["/", "/app.js", "/api/control", "/api/study?study=1", "/api/runs?study=1",
-                     "/api/transition?study=1&quantity=P", "/api/sensitivity?study=1"]:
+        for path in ["/", "/app.js", "/api/control", "/api/quantities", "/api/study?study=1", "/api/runs?study=1",
+                     "/api/provenance?study=1", "/api/transition?study=1&quantity=P", "/api/sensitivity?study=1"]:
             body = get(path)
             requests += 1
             if path.startswith("/api/runs"):

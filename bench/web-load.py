@@ -26,7 +26,7 @@ def endpoints(port):
     runs = json.loads(connection.getresponse().read())["runs"]
     run_id = next((r["id"] for r in runs if r["status"] in ("done", "not_converged")), runs[0]["id"])
     return ["/api/study", "/api/runs?study=1", f"/api/run?id={run_id}", "/api/transition?study=1&quantity=P",
-            "/api/sensitivity?study=1"]
+            "/api/sensitivity?study=1", "/api/quantities", "/api/provenance?study=1", "/api/runs?study=1&quantities=all"]
 
 
 def client(port, paths, rounds, times, errors, start):

@@ -667,11 +667,14 @@ def screenshots_of(url, directory, run_id):
         for view, ready, name in [("study", "#card-runs", "web-study.png"), ("runs", "#runs-table tbody tr", "web-runs.png"),
                                   (f"run={run_id}", "#run-charts canvas", "web-run.png"),
                                   ("transition?quantity=P", "#sensitivity table", "web-transition.png"),
-                                  ("explore?y=P&x=C&group=family", "#explore-chart", "web-explore.png"),
-                                  ("parallel?color=P", "#parallel-chart", "web-parallel.png"),
-                                  (f"overlay?sel={selected}&q=P", "#overlay-chart", "web-overlay.png")]:
+                                  ("explore?y=P&x=C&group=family", "chart:explore-chart", "web-explore.png"),
+                                  ("parallel?color=P", "chart:parallel-chart", "web-parallel.png"),
+                                  (f"overlay?sel={selected}&q=P", "chart:overlay-chart", "web-overlay.png")]:
             driver.get(f"{url}#{view}")
-            wait_for(driver, f"document.querySelector('{ready}')", what=view)
+            if ready.startswith("chart:"):
+                wait_for(driver, f"!!Chart.getChart('{ready[6:]}')", what=view)
+            else:
+                wait_for(driver, f"document.querySelector('{ready}')", what=view)
             time.sleep(1)
             screenshot(driver, directory, name, whole_page=view.startswith("transition"))
     finally:
