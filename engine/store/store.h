@@ -36,6 +36,7 @@ class StoreError : public std::runtime_error {
 class Database;  // engine/store/sqlite.h
 struct StoredRun;     // engine/store/web_reads.h
 struct StoredSeries;  // engine/store/web_reads.h
+struct RunAttemptRow;  // engine/store/web_reads.h
 
 // The time series kept per run: more samples are thinned by downsample() before they are stored.
 inline constexpr std::size_t kMaxSamplesPerRun = 1000;
@@ -210,6 +211,7 @@ class ResultsStore {
   friend std::optional<StoredRun> read_run(ResultsStore&, std::int64_t, std::span<const Quantity>);
   friend StoredSeries read_samples(ResultsStore&, std::int64_t, std::span<const Quantity>);
   friend std::int64_t data_version(ResultsStore&);
+  friend std::vector<RunAttemptRow> read_attempts(ResultsStore&, std::int64_t);
 
   void apply_schema();
   // The id of this_build() in builds, inserted if it is not there (inside the caller's transaction).
