@@ -1,11 +1,7 @@
-// The contact law (physics.md, "Contact law"; Babic, Shen, Jenkins & Shen 1990; the paper's Eqs. 1-4) and the
-// force loop over the Verlet list. The loop is one template; the effects a scene uses are compile-time flags of
-// LinearContact, so a mu = 0 scene carries no tangential history and no spins, and an e = 1 scene no dashpot.
-//
-// Sign conventions: n = r_ij / |r_ij| points from j to i; overlap x_n = r_i + r_j - |r_ij| > 0 in contact; the
-// normal force on i is F_n n with F_n = K_n x_n + C_n xdot_n (xdot_n = -v_n, the overlap rate). The dashpot
-// force is kept when it makes F_n attractive near the end of a contact: that is what gives a binary head-on
-// collision the restitution e exactly (clipping at zero would raise the effective e; tested).
+// The force loop over the Verlet list: prefetch, gather, the contact law of sim/contact_law.h for each touching
+// pair, scatter. The loop is one template; the effects a scene uses are compile-time flags of the law
+// (LinearContact), so a mu = 0 scene carries no tangential history and no spins, an e = 1 scene no dashpot, and a
+// mu_r = 0 scene no rolling spring. Signs and equations: sim/contact_law.h.
 #pragma once
 
 #include <cmath>
@@ -14,31 +10,12 @@
 #include <tuple>
 #include <utility>
 
+#include "sim/contact_law.h"
 #include "sim/lees_edwards.h"
 #include "sim/neighbor_list.h"
 #include "sim/particles.h"
 
 namespace shearstudy {
-
-template <bool Friction, bool Dashpot, bool ContactTime = false>
-struct LinearContact {
-  static constexpr bool needs_tangential_history = Friction;  // incremental spring x_s per pair
-  static constexpr bool needs_spin = Friction;                // torques and spins
-  static constexpr bool needs_dashpot = Dashpot;              // C_n per pair, predicted velocities
-  static constexpr bool needs_contact_time = ContactTime;     // start time per pair, durations of ended contacts
-  static constexpr bool needs_contact_flags = Friction || ContactTime;  // in_contact per pair
-};
-
-using GeneralContact = LinearContact<true, true>;
-
-// Material constants of the contact law, in kernel units.
-struct ContactConstants {
-  double kn = 0.0;            // K_n (= K* in kernel units)
-  double ks = 0.0;            // K_s = alpha K_n
-  double friction = 0.0;      // mu: |F_s| <= mu K_n x_n (elastic normal force only, as in the paper)
-  double zeta = 0.0;          // damping ratio, -ln e / sqrt(pi^2 + ln^2 e)
-  double dt = 0.0;            // time step
-};
 
 // What one force evaluation adds up. The ledger terms are summed every step; the rest only when sampling.
 struct ContactSums {
@@ -46,10 +23,12 @@ struct ContactSums {
   double power_contact = 0.0;           // -sum r_ij,y f_ij,x: contact part of V * W / gammadot
   double collision_dissipation_rate = 0.0;  // sum C_n xdot_n^2 at the force time
   double friction_dissipation = 0.0;    // sum mu F_n^e |slip| over this step (an energy, not a rate)
+  double rolling_dissipation = 0.0;     // sum mu_r F_n^e |rolling slip| over this step (an energy)
   // Sampling only.
   double stress[3][3] = {};             // sum r_a f_b over contacts (the virial, not yet divided by V)
   double normal_elastic_energy = 0.0;   // sum K_n x_n^2 / 2
   double tangential_elastic_energy = 0.0;  // sum K_s x_s^2 / 2
+  double rolling_elastic_energy = 0.0;  // sum K_r xi_r^2 / 2
   std::int64_t contacts = 0;
   std::int64_t sliding_contacts = 0;
   // Contact durations, when measured: contacts that ended at this evaluation and their summed durations.
@@ -109,6 +88,9 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   double* spring_x = list.tangential_spring_x.data();
   double* spring_y = list.tangential_spring_y.data();
   double* spring_z = list.tangential_spring_z.data();
+  double* rolling_x = list.rolling_spring_x.data();
+  double* rolling_y = list.rolling_spring_y.data();
+  double* rolling_z = list.rolling_spring_z.data();
   const double* pair_damping = list.damping.data();
 
   // Pass 1 over every listed pair: branch vector (minimum image across the sheared images) and whether the
@@ -172,6 +154,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
   // order (deterministic).
   constexpr std::size_t kBlock = kContactBlock;
   constexpr std::uint32_t kPairMask = 0x7fffffffu;  // below the "fresh" bit (size_scratch caps the list)
+  constexpr bool kHistory = Model::needs_tangential_history || Model::needs_rolling_history;
   std::size_t prefetched = reach;   // particles below this (from the reach on) were asked for
   std::size_t prefetched_pair = 0;  // pairs below this were asked for
   for (std::size_t block = 0; block < touching; block += kBlock) {
@@ -184,12 +167,16 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
         if constexpr (Model::needs_dashpot) prefetch_lines({predicted_ux, predicted_uy, predicted_uz}, prefetched);
         if constexpr (Model::needs_tangential_history)
           prefetch_lines({ux, uy, uz, wx, wy, wz, tx, ty, tz}, prefetched);
+        else if constexpr (Model::needs_spin)
+          prefetch_lines({wx, wy, wz, tx, ty, tz}, prefetched);
       }
-      if constexpr (Model::needs_tangential_history || Model::needs_dashpot) {
+      if constexpr (kHistory || Model::needs_dashpot) {
         const std::size_t last_pair = touching_pair[std::min(block + count + kBlock, touching) - 1] & kPairMask;
         for (; prefetched_pair < last_pair; prefetched_pair += kParticlesPerLine) {
           if constexpr (Model::needs_tangential_history)
             prefetch_lines({spring_x, spring_y, spring_z}, prefetched_pair);
+          if constexpr (Model::needs_rolling_history)
+            prefetch_lines({rolling_x, rolling_y, rolling_z}, prefetched_pair);
           if constexpr (Model::needs_dashpot) prefetch_lines({pair_damping}, prefetched_pair);
         }
       }
@@ -204,12 +191,17 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
     double relative_x[kBlock], relative_y[kBlock], relative_z[kBlock];               // friction
     double spin_x[kBlock], spin_y[kBlock], spin_z[kBlock];
     double spring_in_x[kBlock], spring_in_y[kBlock], spring_in_z[kBlock];
+    double relative_spin_x[kBlock], relative_spin_y[kBlock], relative_spin_z[kBlock];  // rolling
+    double rolling_in_x[kBlock], rolling_in_y[kBlock], rolling_in_z[kBlock];
     // Outputs.
     double force_x[kBlock], force_y[kBlock], force_z[kBlock];
     double torque_x[kBlock], torque_y[kBlock], torque_z[kBlock];  // per unit lever arm
     double spring_out_x[kBlock], spring_out_y[kBlock], spring_out_z[kBlock];
     double collision_rate[kBlock], slip_work[kBlock], sliding[kBlock];
     double normal_energy[kBlock], tangential_energy[kBlock];
+    double rolling_torque_x[kBlock], rolling_torque_y[kBlock], rolling_torque_z[kBlock];
+    double rolling_out_x[kBlock], rolling_out_y[kBlock], rolling_out_z[kBlock];
+    double rolling_work[kBlock], rolling_energy[kBlock];
 
     // The gather, in loops of few streams each: one loop over all of them runs out of registers and reloads its
     // base pointers from the stack at every contact.
@@ -257,87 +249,85 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
         spring_in_z[b] = fresh ? 0.0 : stored_z;
       }
     }
+    if constexpr (Model::needs_rolling_history) {
+      // Half-step spins, as for the tangential spring.
+      for (std::size_t b = 0; b < count; ++b) {
+        const std::uint32_t i = particle_i[b], j = particle_j[b];
+        relative_spin_x[b] = wx[i] - wx[j];
+        relative_spin_y[b] = wy[i] - wy[j];
+        relative_spin_z[b] = wz[i] - wz[j];
+      }
+      for (std::size_t b = 0; b < count; ++b) {
+        const std::uint32_t pair = pair_of[b];
+        const bool fresh = touching_pair[block + b] >> 31;
+        const double stored_x = rolling_x[pair], stored_y = rolling_y[pair], stored_z = rolling_z[pair];
+        rolling_in_x[b] = fresh ? 0.0 : stored_x;
+        rolling_in_y[b] = fresh ? 0.0 : stored_y;
+        rolling_in_z[b] = fresh ? 0.0 : stored_z;
+      }
+    }
 
+    // The law, one contact at a time from the gathered arrays (its structs live in registers once inlined).
     for (std::size_t b = 0; b < count; ++b) {
-      // |r_ij|^2 again rather than a fourth stored array: pass 1's stores are paid by every listed pair.
-      const double distance =
-          std::sqrt(block_rx[b] * block_rx[b] + block_ry[b] * block_ry[b] + block_rz[b] * block_rz[b]);
-      const double inv_distance = 1.0 / distance;
-      const double nx = block_rx[b] * inv_distance, ny = block_ry[b] * inv_distance, nz = block_rz[b] * inv_distance;
-      const double overlap = radius_i[b] + radius_j[b] - distance;
-
-      // Normal spring: F_n^e = K_n x_n.
-      const double elastic_normal_force = k.kn * overlap;
-      double normal_force = elastic_normal_force;
+      ContactInput c;
+      c.rx = block_rx[b];
+      c.ry = block_ry[b];
+      c.rz = block_rz[b];
+      c.radius_i = radius_i[b];
+      c.radius_j = radius_j[b];
       if constexpr (Model::needs_dashpot) {
-        // Dashpot: F_n^v = C_n xdot_n = -C_n v_n. Spins do not change the normal velocity.
-        const double vn = closing_x[b] * nx + closing_y[b] * ny + closing_z[b] * nz;
-        normal_force -= damping[b] * vn;
-        collision_rate[b] = damping[b] * vn * vn;
+        c.closing_x = closing_x[b];
+        c.closing_y = closing_y[b];
+        c.closing_z = closing_z[b];
+        c.damping = damping[b];
       }
-      double fx_b = normal_force * nx, fy_b = normal_force * ny, fz_b = normal_force * nz;
-
       if constexpr (Model::needs_tangential_history) {
-        // Relative velocity of i against j at the contact point: translation, mean flow, and spins with lever
-        // arms r_i, r_j along -n and +n; its tangential part.
-        double vx = relative_x[b] - (spin_y[b] * nz - spin_z[b] * ny);
-        double vy = relative_y[b] - (spin_z[b] * nx - spin_x[b] * nz);
-        double vz = relative_z[b] - (spin_x[b] * ny - spin_y[b] * nx);
-        const double vn = vx * nx + vy * ny + vz * nz;
-        vx -= vn * nx;
-        vy -= vn * ny;
-        vz -= vn * nz;
-
-        // Tangential spring: turn the stored x_s into the current tangent plane, keeping its length
-        // (1 / sqrt(1 - q), q = sn^2 / |x_s|^2 ~ (omega dt)^2, by its series to q^2: exact to ~q^3), then add
-        // the tangential displacement of this step.
-        double sx = spring_in_x[b], sy = spring_in_y[b], sz = spring_in_z[b];
-        const double length2 = sx * sx + sy * sy + sz * sz;
-        const double sn = sx * nx + sy * ny + sz * nz;
-        const double q = sn * sn / (length2 > 0.0 ? length2 : 1.0);
-        const double keep_length = 1.0 + q * (0.5 + 0.375 * q);
-        sx = (sx - sn * nx) * keep_length;
-        sy = (sy - sn * ny) * keep_length;
-        sz = (sz - sn * nz) * keep_length;
-        const double turned_x = sx, turned_y = sy, turned_z = sz;
-        sx += vx * k.dt;
-        sy += vy * k.dt;
-        sz += vz * k.dt;
-
-        // Coulomb cap on the elastic normal force (paper Eq. 4): beyond it the contact slides, the force is
-        // mu F_n^e along the trial force, and the spring shortens to |x_s| = mu F_n^e / K_s. The friction
-        // dissipation of the step is the slip times the mean of the old and new spring forces along it: the
-        // trapezoidal form of mu F_n^e |slip| that the Verlet work sum matches exactly. (Taking the new force
-        // alone leaves an error of first order in dt while F_n^e changes during a collision.)
-        const double trial_spring2 = sx * sx + sy * sy + sz * sz;
-        const double trial2 = k.ks * k.ks * trial_spring2;
-        const double coulomb_limit = k.friction * elastic_normal_force;
-        const bool slides = trial2 > coulomb_limit * coulomb_limit;
-        const double scale = slides ? coulomb_limit / std::sqrt(trial2) : 1.0;
-        slip_work[b] = slides ? 0.5 * k.ks * (1.0 - scale) *
-                                    (turned_x * sx + turned_y * sy + turned_z * sz + scale * trial_spring2)
-                              : 0.0;
-        sliding[b] = slides ? 1.0 : 0.0;
-        sx *= scale;
-        sy *= scale;
-        sz *= scale;
-        spring_out_x[b] = sx;
-        spring_out_y[b] = sy;
-        spring_out_z[b] = sz;
-        const double spring_force_x = -k.ks * sx, spring_force_y = -k.ks * sy, spring_force_z = -k.ks * sz;
-        fx_b += spring_force_x;
-        fy_b += spring_force_y;
-        fz_b += spring_force_z;
-        // Torque on i: (-r_i n) x F_s; on j: (r_j n) x (-F_s), the same direction scaled by r_j.
-        torque_x[b] = -(ny * spring_force_z - nz * spring_force_y);
-        torque_y[b] = -(nz * spring_force_x - nx * spring_force_z);
-        torque_z[b] = -(nx * spring_force_y - ny * spring_force_x);
-        if constexpr (Sample) tangential_energy[b] = 0.5 * k.ks * (sx * sx + sy * sy + sz * sz);
+        c.relative_x = relative_x[b];
+        c.relative_y = relative_y[b];
+        c.relative_z = relative_z[b];
+        c.spin_x = spin_x[b];
+        c.spin_y = spin_y[b];
+        c.spin_z = spin_z[b];
+        c.spring_x = spring_in_x[b];
+        c.spring_y = spring_in_y[b];
+        c.spring_z = spring_in_z[b];
       }
-      force_x[b] = fx_b;
-      force_y[b] = fy_b;
-      force_z[b] = fz_b;
-      if constexpr (Sample) normal_energy[b] = 0.5 * k.kn * overlap * overlap;
+      if constexpr (Model::needs_rolling_history) {
+        c.relative_spin_x = relative_spin_x[b];
+        c.relative_spin_y = relative_spin_y[b];
+        c.relative_spin_z = relative_spin_z[b];
+        c.rolling_x = rolling_in_x[b];
+        c.rolling_y = rolling_in_y[b];
+        c.rolling_z = rolling_in_z[b];
+      }
+      ContactOutput o;
+      Model::template evaluate<Sample>(k, c, o);
+      force_x[b] = o.fx;
+      force_y[b] = o.fy;
+      force_z[b] = o.fz;
+      if constexpr (Model::needs_dashpot) collision_rate[b] = o.collision_rate;
+      if constexpr (Model::needs_tangential_history) {
+        torque_x[b] = o.torque_x;
+        torque_y[b] = o.torque_y;
+        torque_z[b] = o.torque_z;
+        spring_out_x[b] = o.spring_x;
+        spring_out_y[b] = o.spring_y;
+        spring_out_z[b] = o.spring_z;
+        slip_work[b] = o.slip_work;
+        sliding[b] = o.sliding;
+        if constexpr (Sample) tangential_energy[b] = o.tangential_energy;
+      }
+      if constexpr (Model::needs_rolling_history) {
+        rolling_torque_x[b] = o.rolling_torque_x;
+        rolling_torque_y[b] = o.rolling_torque_y;
+        rolling_torque_z[b] = o.rolling_torque_z;
+        rolling_out_x[b] = o.rolling_x;
+        rolling_out_y[b] = o.rolling_y;
+        rolling_out_z[b] = o.rolling_z;
+        rolling_work[b] = o.rolling_slip_work;
+        if constexpr (Sample) rolling_energy[b] = o.rolling_energy;
+      }
+      if constexpr (Sample) normal_energy[b] = o.normal_energy;
     }
 
     // Scatter. Contacts come sorted by i, so i's share is summed in registers until i changes: no chain of
@@ -383,6 +373,19 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
         spring_z[pair] = spring_out_z[b];
         sums.friction_dissipation += slip_work[b];
       }
+      if constexpr (Model::needs_rolling_history) {
+        // A couple: +M_r on i, -M_r on j.
+        sum_tx += rolling_torque_x[b];
+        sum_ty += rolling_torque_y[b];
+        sum_tz += rolling_torque_z[b];
+        tx[j] -= rolling_torque_x[b];
+        ty[j] -= rolling_torque_y[b];
+        tz[j] -= rolling_torque_z[b];
+        rolling_x[pair] = rolling_out_x[b];
+        rolling_y[pair] = rolling_out_y[b];
+        rolling_z[pair] = rolling_out_z[b];
+        sums.rolling_dissipation += rolling_work[b];
+      }
       if constexpr (Sample) {
         const double r[3] = {block_rx[b], block_ry[b], block_rz[b]};
         const double f[3] = {force_x[b], force_y[b], force_z[b]};
@@ -393,6 +396,7 @@ ContactSums compute_contact_forces(Particles& p, NeighborList& list, const LeesE
           sums.tangential_elastic_energy += tangential_energy[b];
           sums.sliding_contacts += sliding[b] > 0.0;
         }
+        if constexpr (Model::needs_rolling_history) sums.rolling_elastic_energy += rolling_energy[b];
       }
     }
     flush();

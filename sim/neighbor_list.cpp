@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "sim/contact_law.h"
+
 namespace shearstudy {
 
 namespace {
@@ -66,8 +68,8 @@ CellGrid bin_particles(const Particles& p, const LeesEdwardsBox& box, double ran
 }  // namespace
 
 void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tangential_history, bool keep_damping,
-                         double kn, double zeta, bool keep_contact_start) {
-  const bool keep_contacts = keep_tangential_history || keep_contact_start;
+                         double kn, double zeta, bool keep_contact_start, bool keep_rolling_history) {
+  const bool keep_contacts = keep_tangential_history || keep_contact_start || keep_rolling_history;
   const std::size_t n = p.size();
   double largest_radius = 0.0;
   for (double r : p.radius) largest_radius = std::max(largest_radius, r);
@@ -80,16 +82,19 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     std::uint32_t first, second;
     double x, y, z;
     double start;
+    double rolling_x, rolling_y, rolling_z;
   };
   std::vector<History> history;
   if (keep_contacts && in_contact.size() == first.size()) {
     const bool had_springs = tangential_spring_x.size() == first.size();
     const bool had_starts = contact_start.size() == first.size();
+    const bool had_rolling = rolling_spring_x.size() == first.size();
     for (std::size_t k = 0; k < first.size(); ++k) {
       if (!in_contact[k]) continue;
       history.push_back({first[k], second[k], had_springs ? tangential_spring_x[k] : 0.0,
                          had_springs ? tangential_spring_y[k] : 0.0, had_springs ? tangential_spring_z[k] : 0.0,
-                         had_starts ? contact_start[k] : 0.0});
+                         had_starts ? contact_start[k] : 0.0, had_rolling ? rolling_spring_x[k] : 0.0,
+                         had_rolling ? rolling_spring_y[k] : 0.0, had_rolling ? rolling_spring_z[k] : 0.0});
     }
   }
 
@@ -101,12 +106,15 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
     for (History& h : history) {
       h.first = new_index[h.first];
       h.second = new_index[h.second];
-      // The spring is the displacement of first relative to second: it changes sign with the order.
+      // The springs are displacements of first relative to second: they change sign with the order.
       if (h.first > h.second) {
         std::swap(h.first, h.second);
         h.x = -h.x;
         h.y = -h.y;
         h.z = -h.z;
+        h.rolling_x = -h.rolling_x;
+        h.rolling_y = -h.rolling_y;
+        h.rolling_z = -h.rolling_z;
       }
     }
     for (std::size_t k = 0; k < n; ++k) grid.members[k] = static_cast<std::uint32_t>(k);
@@ -180,6 +188,9 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
   tangential_spring_x.assign(keep_tangential_history ? first.size() : 0, 0.0);
   tangential_spring_y.assign(keep_tangential_history ? first.size() : 0, 0.0);
   tangential_spring_z.assign(keep_tangential_history ? first.size() : 0, 0.0);
+  rolling_spring_x.assign(keep_rolling_history ? first.size() : 0, 0.0);
+  rolling_spring_y.assign(keep_rolling_history ? first.size() : 0, 0.0);
+  rolling_spring_z.assign(keep_rolling_history ? first.size() : 0, 0.0);
   in_contact.assign(keep_contacts ? first.size() : 0, 0);
   contact_start.assign(keep_contact_start ? first.size() : 0, 0.0);
   if (keep_contacts && !history.empty()) {
@@ -193,6 +204,11 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
           tangential_spring_y[k] = h.y;
           tangential_spring_z[k] = h.z;
         }
+        if (keep_rolling_history) {
+          rolling_spring_x[k] = h.rolling_x;
+          rolling_spring_y[k] = h.rolling_y;
+          rolling_spring_z[k] = h.rolling_z;
+        }
         if (keep_contact_start) contact_start[k] = h.start;
         in_contact[k] = 1;
         break;
@@ -202,11 +218,11 @@ void NeighborList::build(Particles& p, const LeesEdwardsBox& box, bool keep_tang
 
   damping.clear();
   if (keep_damping) {
+    ContactConstants law;
+    law.kn = kn;
+    law.zeta = zeta;
     damping.resize(first.size());
-    for (std::size_t k = 0; k < first.size(); ++k) {
-      const double mi = p.mass[first[k]], mj = p.mass[second[k]];
-      damping[k] = 2.0 * zeta * std::sqrt(kn * mi * mj / (mi + mj));
-    }
+    for (std::size_t k = 0; k < first.size(); ++k) damping[k] = dashpot_coefficient(law, p.mass[first[k]], p.mass[second[k]]);
   }
 
   size_scratch(n);

@@ -1,5 +1,5 @@
 // Verlet list of candidate contact pairs, built from a cell list that sees the Lees-Edwards images, and the
-// per-pair contact history (the tangential spring) carried across rebuilds.
+// per-pair contact history (the tangential and rolling springs) carried across rebuilds.
 // A pair (i, j), i < j, is listed while |r_ij| < r_i + r_j + skin. The list stays valid while no unlisted pair
 // can have come into contact: the two largest peculiar displacements plus the affine stretch of a pair,
 // gammadot * t * (largest contact distance + skin), stays below the skin. Lab-frame displacement is not the test:
@@ -32,8 +32,11 @@ struct NeighborList {
   // Tangential spring x_s of each pair (zero when the pair is not in contact); kept only when mu > 0.
   StaggeredVector<double> tangential_spring_x = pair_array<double>(2), tangential_spring_y = pair_array<double>(3),
                           tangential_spring_z = pair_array<double>(4);
+  // Rolling spring xi_r of each pair (zero when the pair is not in contact); kept only when mu_r > 0.
+  StaggeredVector<double> rolling_spring_x = pair_array<double>(10), rolling_spring_y = pair_array<double>(11),
+                          rolling_spring_z = pair_array<double>(15);
   // Whether each pair was in contact at the last force evaluation: a pair entering contact starts its spring
-  // at zero. Kept when mu > 0 or contact durations are measured.
+  // at zero. Kept when mu > 0, mu_r > 0 or contact durations are measured.
   StaggeredVector<std::uint8_t> in_contact = pair_array<std::uint8_t>(5);
   // When each pair's current contact began (simulation time); kept only when contact durations are measured.
   StaggeredVector<double> contact_start = pair_array<double>(6);
@@ -82,11 +85,12 @@ struct NeighborList {
     return pair_displacement_bound + affine_stretch >= skin;
   }
 
-  // Rebuilds the pair list from positions; keeps the tangential spring of every pair listed before and after.
+  // Rebuilds the pair list from positions; keeps the springs of every pair listed before and after.
   // With reorder_particles the particle arrays are permuted into cell order first (ids follow).
-  // With keep_damping, C_n = 2 zeta sqrt(m_eff kn) is stored for every pair. Resets the drift of every particle.
+  // With keep_damping, the contact law's C_n = 2 zeta sqrt(m_eff kn) is stored for every pair. Resets the drift of
+  // every particle.
   void build(Particles& particles, const LeesEdwardsBox& box, bool keep_tangential_history, bool keep_damping,
-             double kn, double zeta, bool keep_contact_start = false);
+             double kn, double zeta, bool keep_contact_start = false, bool keep_rolling_history = false);
 };
 
 }  // namespace shearstudy

@@ -40,16 +40,18 @@ namespace shearstudy {
   X(T, "kinetic energy per volume, T_t + T_r")                                                 \
   X(P_n, "normal elastic energy per volume, sum K_n x_n^2 / 2")                                \
   X(P_s, "tangential elastic energy per volume, sum K_s x_s^2 / 2")                            \
-  X(P, "elastic energy per volume, P_n + P_s")                                                 \
+  X(P, "elastic energy per volume, P_n + P_s + P_r")                                           \
   X(E, "total energy per volume, T + P")                                                       \
   X(Gamma_c, "dissipation rate per volume by the normal dashpot, sum C_n xdot_n^2")            \
   X(Gamma_f, "dissipation rate per volume by sliding friction, sum mu F_n^e |slip rate|")      \
-  X(Gamma, "dissipation rate per volume, Gamma_c + Gamma_f")                                   \
+  X(Gamma, "dissipation rate per volume, Gamma_c + Gamma_f + Gamma_r")                         \
   X(W, "power input per volume by the sheared images, gammadot sigma_yx")                      \
   X(coordination, "contacts per particle, Z = 2 N_c / N")                                      \
   X(sliding_fraction, "fraction of contacts at the Coulomb limit")                             \
   X(mu_eff, "effective friction coefficient sigma_xy / sigma_yy")                               \
-  X(contact_time_number, "mean duration of contacts that ended, over t_c (NaN unless measured)")
+  X(contact_time_number, "mean duration of contacts that ended, over t_c (NaN unless measured)") \
+  X(P_r, "rolling elastic energy per volume, sum K_r xi_r^2 / 2")                              \
+  X(Gamma_r, "dissipation rate per volume by rolling resistance, sum mu_r F_n^e |rolling slip rate|")
 
 enum class Quantity : std::size_t {
 #define SHEARSTUDY_ENUM(name, description) name,

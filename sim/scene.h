@@ -1,4 +1,4 @@
-// The parameters of one DEM scene: what physics.md calls C, K*, e, mu and the numerical settings.
+// The parameters of one DEM scene: what physics.md calls C, K*, e, mu, the rolling friction mu_r and the numerical settings.
 // Internal units: mean diameter D = 1, density rho = 1, shear rate gammadot = 1. Then K_n = K*, and every
 // stress, energy and rate the kernel computes is already the paper's dimensionless X*.
 #pragma once
@@ -14,6 +14,7 @@ struct SceneParams {
   double kstar = 1.0e4;           // K* = K_n / (rho D^3 gammadot^2)
   double restitution = 0.7;       // e, 0 < e <= 1; e = 1 means no dashpot
   double friction = 0.5;          // mu >= 0; mu = 0 means no tangential force and no spins
+  double rolling_friction = 0.0;  // mu_r >= 0: rolling torque |M_r| <= mu_r F_n^e R_eff; 0 means none
   double stiffness_ratio = 0.8;   // alpha = K_s / K_n
   std::array<double, 3> box{10.0, 10.0, 10.0};  // a x b x c in mean diameters (x flow, y gradient, z vorticity)
   double polydispersity = 0.2;    // diameters uniform in [1 - w/2, 1 + w/2] D; 0 is monodisperse
@@ -25,8 +26,8 @@ struct SceneParams {
 
   // Every field, in the order a checkpoint stores them: the one list that save_state and restore_state walk.
   auto fields() {
-    return std::tie(volume_fraction, kstar, restitution, friction, stiffness_ratio, box, polydispersity,
-                    steps_per_contact, seed, measure_contact_time);
+    return std::tie(volume_fraction, kstar, restitution, friction, rolling_friction, stiffness_ratio, box,
+                    polydispersity, steps_per_contact, seed, measure_contact_time);
   }
   auto fields() const { return const_cast<SceneParams&>(*this).fields(); }
 };

@@ -21,6 +21,8 @@ SceneConstants SceneConstants::of(const SceneParams& scene) {
   c.contact.kn = scene.kstar;
   c.contact.ks = scene.stiffness_ratio * scene.kstar;
   c.contact.friction = scene.friction;
+  c.contact.kr = c.contact.ks;
+  c.contact.rolling_friction = scene.rolling_friction;
   const double log_e = std::log(scene.restitution);
   c.contact.zeta = scene.restitution < 1.0 ? -log_e / std::sqrt(std::numbers::pi * std::numbers::pi + log_e * log_e)
                                            : 0.0;
@@ -67,7 +69,7 @@ Simulation::Simulation(const SceneParams& scene, Particles particles, double she
 
 void Simulation::rebuild_neighbors() {
   neighbors_.build(particles_, box_, effects_.friction, effects_.dashpot, constants_.contact.kn,
-                   constants_.contact.zeta, effects_.contact_time);
+                   constants_.contact.zeta, effects_.contact_time, effects_.rolling);
   largest_drift_ = 0.0;
   second_drift_ = 0.0;
 }
@@ -93,7 +95,7 @@ void Simulation::initialise_forces() {
 }
 
 void Simulation::use_general_kernel() {
-  effects_ = Effects{true, true};
+  effects_ = Effects{true, true, false, true};
   rebuild_neighbors();
   initialise_forces();
 }
@@ -232,6 +234,7 @@ void Simulation::close_step(const ContactSums& sums, double streaming) {
   ledger_.work_input += h * (last_power_ + power);
   ledger_.dissipated_collision += h * (last_collision_rate_ + collision_rate);
   ledger_.dissipated_friction += sums.friction_dissipation * inv_volume;
+  ledger_.dissipated_rolling += sums.rolling_dissipation * inv_volume;
   last_power_ = power;
   last_collision_rate_ = collision_rate;
   ++steps_;
@@ -295,12 +298,14 @@ Sample Simulation::make_sample(const ContactSums& sums) const {
   s[Q::T] = s[Q::T_t] + s[Q::T_r];
   s[Q::P_n] = sums.normal_elastic_energy * inv_volume;
   s[Q::P_s] = sums.tangential_elastic_energy * inv_volume;
-  s[Q::P] = s[Q::P_n] + s[Q::P_s];
+  s[Q::P_r] = sums.rolling_elastic_energy * inv_volume;
+  s[Q::P] = s[Q::P_n] + s[Q::P_s] + s[Q::P_r];
   s[Q::E] = s[Q::T] + s[Q::P];
   s[Q::Gamma_c] = sums.collision_dissipation_rate * inv_volume;
   const double dt = constants_.contact.dt;
   s[Q::Gamma_f] = dt > 0.0 ? sums.friction_dissipation * inv_volume / dt : 0.0;
-  s[Q::Gamma] = s[Q::Gamma_c] + s[Q::Gamma_f];
+  s[Q::Gamma_r] = dt > 0.0 ? sums.rolling_dissipation * inv_volume / dt : 0.0;
+  s[Q::Gamma] = s[Q::Gamma_c] + s[Q::Gamma_f] + s[Q::Gamma_r];
   s[Q::W] = box_.shear_rate * s[Q::sigma_yx];
   s[Q::coordination] = p.size() ? 2.0 * static_cast<double>(sums.contacts) / static_cast<double>(p.size()) : 0.0;
   s[Q::sliding_fraction] =
@@ -337,14 +342,13 @@ Sample Simulation::advance_with(std::int64_t steps, bool sample) {
   return s;
 }
 
-template Sample Simulation::advance_with<LinearContact<true, true>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<true, false>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<false, true>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<false, false>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<true, true, true>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<true, false, true>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<false, true, true>>(std::int64_t, bool);
-template Sample Simulation::advance_with<LinearContact<false, false, true>>(std::int64_t, bool);
+// Every instantiation of the kernel, generated from the list of effects: the dispatch reaches each of them and
+// tests call them by name. Kept (gnu::used) so that each is emitted out of line whatever the inliner decides.
+template <std::size_t... Index>
+constexpr auto every_advance_with(std::index_sequence<Index...>) {
+  return std::tuple{&Simulation::advance_with<ContactModelAt<Index>>...};
+}
+[[gnu::used]] const auto kEveryAdvanceWith = every_advance_with(std::make_index_sequence<kContactModelCount>{});
 
 void Simulation::advance(std::int64_t steps) {
   with_contact_model(effects_, [&](auto model) { advance_with<decltype(model)>(steps, false); });
@@ -378,6 +382,24 @@ namespace {
 
 constexpr char kStateMagic[8] = {'S', 'H', 'S', 'T', 'A', 'T', 'E', '1'};
 
+// What a restore checks of a field beyond its bytes (bools are always checked to be 0 or 1).
+enum class StateCheck {
+  none,        // checked by check_restored_state() itself, or any value is valid
+  finite,      // a finite double
+  count,       // a non-negative count
+  pair_array,  // a per-pair array, finite: as long as the list when its effect is on, else as long or empty
+};
+
+template <class T>
+struct StateField {
+  std::string_view name;
+  T* value;
+  StateCheck check = StateCheck::none;
+  bool used = true;  // for a per-pair array: whether the scene's effects use it
+};
+template <class T>
+StateField(std::string_view, T*, StateCheck = StateCheck::none, bool = true) -> StateField<T>;
+
 class Writer {
  public:
   template <class T>
@@ -386,9 +408,30 @@ class Writer {
     bytes_.append(reinterpret_cast<const char*>(&value), sizeof(T));
   }
   template <class T, class Allocator>
-  void put_vector(const std::vector<T, Allocator>& v) {
+  void put(const std::vector<T, Allocator>& v) {
     put<std::uint64_t>(v.size());
     bytes_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+  }
+  void put(const PackingReport& packing) {
+    // PackingReport has padding bytes (after `jammed`): write a copy whose padding is zero, so that a
+    // checkpoint's bytes depend only on the state.
+    PackingReport report;
+    std::memset(static_cast<void*>(&report), 0, sizeof report);
+    report.particles = packing.particles;
+    report.volume_fraction = packing.volume_fraction;
+    report.max_overlap = packing.max_overlap;
+    report.mean_overlap = packing.mean_overlap;
+    report.coordination = packing.coordination;
+    report.jammed = packing.jammed;
+    report.iterations = packing.iterations;
+    put<PackingReport>(report);
+  }
+  void put(const Particles& particles) {
+    for (const ParticleArray* v : const_cast<Particles&>(particles).arrays()) put(*v);
+  }
+  template <class T>
+  void put(const StateField<T>& field) {
+    put(*field.value);
   }
   std::string take() { return std::move(bytes_); }
 
@@ -400,27 +443,43 @@ class Reader {
  public:
   explicit Reader(const std::string& bytes) : bytes_(bytes) {}
   template <class T>
-  T get() {
+  void get(T& value) {
+    static_assert(std::is_trivially_copyable_v<T>);
     // A bool is one byte that must be 0 or 1: any other byte would make a bool with no valid value.
     if constexpr (std::is_same_v<T, bool>) {
-      const auto byte = get<std::uint8_t>();
+      std::uint8_t byte;
+      get(byte);
       if (byte > 1) throw std::runtime_error(fmt::format("checkpoint holds {} where a flag (0 or 1) belongs", byte));
-      return byte == 1;
+      value = byte == 1;
     } else {
-      T value;
       need(1, sizeof(T));
-      std::memcpy(&value, bytes_.data() + at_, sizeof(T));
+      std::memcpy(static_cast<void*>(&value), bytes_.data() + at_, sizeof(T));
       at_ += sizeof(T);
-      return value;
     }
   }
   template <class T, class Allocator>
-  void get_vector(std::vector<T, Allocator>& v) {
-    const auto n = get<std::uint64_t>();
+  void get(std::vector<T, Allocator>& v) {
+    std::uint64_t n;
+    get(n);
     need(n, sizeof(T));
     v.resize(n);
     if (n > 0) std::memcpy(v.data(), bytes_.data() + at_, n * sizeof(T));
     at_ += n * sizeof(T);
+  }
+  void get(PackingReport& packing) {
+    // Its `jammed` byte is checked before the bytes are used as a PackingReport (see get of a bool).
+    std::array<std::byte, sizeof(PackingReport)> report;
+    get(report);
+    if (std::to_integer<unsigned>(report[offsetof(PackingReport, jammed)]) > 1)
+      throw std::runtime_error("checkpoint holds a packing report whose jammed flag is neither 0 nor 1");
+    std::memcpy(static_cast<void*>(&packing), report.data(), sizeof(PackingReport));
+  }
+  void get(Particles& particles) {
+    for (ParticleArray* v : particles.arrays()) get(*v);
+  }
+  template <class T>
+  void get(StateField<T>& field) {
+    get(*field.value);
   }
   bool done() const { return at_ == bytes_.size(); }
 
@@ -435,90 +494,63 @@ class Reader {
 
 }  // namespace
 
+template <class Self>
+auto Simulation::state_fields(Self& self) {
+  auto& n = self.neighbors_;
+  const Effects e = self.effects_;
+  const bool keeps_contacts = e.friction || e.contact_time || e.rolling;
+  using enum StateCheck;
+  auto scene = std::apply([](auto&... field) { return std::tuple{StateField{"the scene", &field}...}; },
+                          self.scene_.fields());
+  return std::tuple_cat(
+      std::move(scene),
+      std::tuple{StateField{"the box", &self.box_}, StateField{"the energy ledger", &self.ledger_},
+                 StateField{"the packing report", &self.packing_}, StateField{"the step count", &self.steps_, count},
+                 StateField{"the last power", &self.last_power_, finite},
+                 StateField{"the last collision rate", &self.last_collision_rate_, finite},
+                 StateField{"the largest drift", &self.largest_drift_},
+                 StateField{"the second largest drift", &self.second_drift_}, StateField{"the skin", &n.skin},
+                 StateField{"the time since the list was built", &n.time_since_build},
+                 StateField{"the largest contact distance", &n.max_contact_distance},
+                 StateField{"the build count", &n.builds, count}, StateField{"first", &n.first},
+                 StateField{"second", &n.second},
+                 StateField{"tangential_spring_x", &n.tangential_spring_x, pair_array, e.friction},
+                 StateField{"tangential_spring_y", &n.tangential_spring_y, pair_array, e.friction},
+                 StateField{"tangential_spring_z", &n.tangential_spring_z, pair_array, e.friction},
+                 StateField{"in_contact", &n.in_contact, pair_array, keeps_contacts},
+                 StateField{"contact_start", &n.contact_start, pair_array, e.contact_time},
+                 StateField{"the ended contact count", &self.ended_contacts_, count},
+                 StateField{"the ended contacts' time", &self.ended_contact_time_, finite},
+                 StateField{"damping", &n.damping, pair_array, e.dashpot},
+                 StateField{"rolling_spring_x", &n.rolling_spring_x, pair_array, e.rolling},
+                 StateField{"rolling_spring_y", &n.rolling_spring_y, pair_array, e.rolling},
+                 StateField{"rolling_spring_z", &n.rolling_spring_z, pair_array, e.rolling}},
+      std::tuple{StateField{"the particle arrays", &self.particles_},
+                 StateField{"the particle ids", &self.particles_.id}});
+}
+
 std::string Simulation::save_state() const {
   Writer w;
   w.put(kStateMagic);
-  std::apply([&](const auto&... field) { (w.put(field), ...); }, scene_.fields());
-  w.put(box_);
-  w.put(ledger_);
-  {
-    // PackingReport has padding bytes (after `jammed`): write a copy whose padding is zero, so that a
-    // checkpoint's bytes depend only on the state (the layout, and so the format, are unchanged).
-    PackingReport report;
-    std::memset(static_cast<void*>(&report), 0, sizeof report);
-    report.particles = packing_.particles;
-    report.volume_fraction = packing_.volume_fraction;
-    report.max_overlap = packing_.max_overlap;
-    report.mean_overlap = packing_.mean_overlap;
-    report.coordination = packing_.coordination;
-    report.jammed = packing_.jammed;
-    report.iterations = packing_.iterations;
-    w.put(report);
-  }
-  w.put(steps_);
-  w.put(last_power_);
-  w.put(last_collision_rate_);
-  w.put(largest_drift_);
-  w.put(second_drift_);
-  w.put(neighbors_.skin);
-  w.put(neighbors_.time_since_build);
-  w.put(neighbors_.max_contact_distance);
-  w.put(neighbors_.builds);
-  w.put_vector(neighbors_.first);
-  w.put_vector(neighbors_.second);
-  w.put_vector(neighbors_.tangential_spring_x);
-  w.put_vector(neighbors_.tangential_spring_y);
-  w.put_vector(neighbors_.tangential_spring_z);
-  w.put_vector(neighbors_.in_contact);
-  w.put_vector(neighbors_.contact_start);
-  w.put(ended_contacts_);
-  w.put(ended_contact_time_);
-  w.put_vector(neighbors_.damping);
-  for (const ParticleArray* v : const_cast<Particles&>(particles_).arrays()) w.put_vector(*v);
-  w.put_vector(particles_.id);
+  std::apply([&](const auto&... field) { (w.put(field), ...); }, state_fields(*this));
   return w.take();
 }
 
 Simulation Simulation::restore_state(const std::string& bytes) {
   Reader r(bytes);
-  const auto magic = r.get<std::array<char, 8>>();
+  std::array<char, 8> magic;
+  r.get(magic);
   if (std::memcmp(magic.data(), kStateMagic, 8) != 0) throw std::runtime_error("not a shearstudy checkpoint");
   Simulation s;
-  // A fold over the comma operator reads the fields left to right, in the order save_state wrote them.
-  std::apply([&](auto&... field) { ((field = r.get<std::remove_cvref_t<decltype(field)>>()), ...); },
-             s.scene_.fields());
+  // The scene comes first: its effects decide which per-pair arrays the rest must hold.
+  std::apply([&](auto&... field) { (r.get(field), ...); }, s.scene_.fields());
   s.constants_ = SceneConstants::of(s.scene_);
   s.effects_ = Effects::of(s.scene_);
-  s.box_ = r.get<LeesEdwardsBox>();
-  s.ledger_ = r.get<EnergyLedger>();
-  {
-    // Its `jammed` byte is checked before the report is used as a PackingReport (see get<bool>).
-    const auto report = r.get<std::array<std::byte, sizeof(PackingReport)>>();
-    if (std::to_integer<unsigned>(report[offsetof(PackingReport, jammed)]) > 1)
-      throw std::runtime_error("checkpoint holds a packing report whose jammed flag is neither 0 nor 1");
-    std::memcpy(static_cast<void*>(&s.packing_), report.data(), sizeof(PackingReport));
-  }
-  s.steps_ = r.get<std::int64_t>();
-  s.last_power_ = r.get<double>();
-  s.last_collision_rate_ = r.get<double>();
-  s.largest_drift_ = r.get<double>();
-  s.second_drift_ = r.get<double>();
-  s.neighbors_.skin = r.get<double>();
-  s.neighbors_.time_since_build = r.get<double>();
-  s.neighbors_.max_contact_distance = r.get<double>();
-  s.neighbors_.builds = r.get<std::int64_t>();
-  r.get_vector(s.neighbors_.first);
-  r.get_vector(s.neighbors_.second);
-  r.get_vector(s.neighbors_.tangential_spring_x);
-  r.get_vector(s.neighbors_.tangential_spring_y);
-  r.get_vector(s.neighbors_.tangential_spring_z);
-  r.get_vector(s.neighbors_.in_contact);
-  r.get_vector(s.neighbors_.contact_start);
-  s.ended_contacts_ = r.get<std::int64_t>();
-  s.ended_contact_time_ = r.get<double>();
-  r.get_vector(s.neighbors_.damping);
-  for (ParticleArray* v : s.particles_.arrays()) r.get_vector(*v);
-  r.get_vector(s.particles_.id);
+  auto fields = state_fields(s);
+  constexpr std::size_t kSceneFields = std::tuple_size_v<decltype(s.scene_.fields())>;
+  [&]<std::size_t... I>(std::index_sequence<I...>) {
+    (r.get(std::get<kSceneFields + I>(fields)), ...);
+  }(std::make_index_sequence<std::tuple_size_v<decltype(fields)> - kSceneFields>{});
   if (!r.done()) throw std::runtime_error("checkpoint has trailing bytes");
   s.check_restored_state();
   s.neighbors_.size_scratch(s.particles_.size());
@@ -557,12 +589,11 @@ void Simulation::check_restored_state() const {
     fail(fmt::format("the Lees-Edwards offset {} is outside [0, {})", box_.offset, box_.a));
 
   for (double v : {ledger_.initial_energy, ledger_.work_input, ledger_.dissipated_collision,
-                   ledger_.dissipated_friction, last_power_, last_collision_rate_, ended_contact_time_})
+                   ledger_.dissipated_friction, ledger_.dissipated_rolling})
     if (!std::isfinite(v)) fail("an energy-ledger value is not finite");
   for (double v : {packing_.volume_fraction, packing_.max_overlap, packing_.mean_overlap, packing_.coordination})
     if (!std::isfinite(v)) fail("a packing-report value is not finite");
-  if (steps_ < 0 || neighbors_.builds < 0 || ended_contacts_ < 0 || packing_.iterations < 0)
-    fail("a step, build or contact count is negative");
+  if (packing_.iterations < 0) fail("the packing's iteration count is negative");
   finite_in(largest_drift_, 0.0, kHuge, "the largest drift");
   finite_in(second_drift_, 0.0, largest_drift_, "the second largest drift");
   finite_in(neighbors_.time_since_build, 0.0, kHuge, "the time since the list was built");
@@ -620,21 +651,32 @@ void Simulation::check_restored_state() const {
     if (k > 0 && std::pair(neighbors_.first[k - 1], neighbors_.second[k - 1]) >= std::pair(i, j))
       fail(fmt::format("pair {} is out of order", k));
   }
-  auto check_pair_array = [&](const auto& values, bool used, std::string_view name) {
-    if (values.size() != pairs && (used || !values.empty()))
-      fail(fmt::format("{} has {} values for {} pairs", name, values.size(), pairs));
-    for (std::size_t k = 0; k < values.size(); ++k) {
-      const double v = static_cast<double>(values[k]);
-      if (!std::isfinite(v)) fail(fmt::format("{} of pair {} is {}", name, k, v));
-    }
-  };
-  const bool keeps_contacts = effects_.friction || effects_.contact_time;
-  check_pair_array(neighbors_.tangential_spring_x, effects_.friction, "tangential_spring_x");
-  check_pair_array(neighbors_.tangential_spring_y, effects_.friction, "tangential_spring_y");
-  check_pair_array(neighbors_.tangential_spring_z, effects_.friction, "tangential_spring_z");
-  check_pair_array(neighbors_.in_contact, keeps_contacts, "in_contact");
-  check_pair_array(neighbors_.contact_start, effects_.contact_time, "contact_start");
-  check_pair_array(neighbors_.damping, effects_.dashpot, "damping");
+  // The generic checks of the state list: finite values, non-negative counts, per-pair arrays.
+  std::apply(
+      [&](const auto&... field) {
+        auto check = [&](const auto& f) {
+          using T = std::remove_cvref_t<decltype(*f.value)>;
+          if (f.check == StateCheck::finite) {
+            if constexpr (std::is_same_v<T, double>)
+              if (!std::isfinite(*f.value)) fail(fmt::format("{} is {}", f.name, *f.value));
+          } else if (f.check == StateCheck::count) {
+            if constexpr (std::is_same_v<T, std::int64_t>)
+              if (*f.value < 0) fail(fmt::format("{} is negative ({})", f.name, *f.value));
+          } else if (f.check == StateCheck::pair_array) {
+            if constexpr (requires { f.value->size(); (*f.value)[0]; }) {
+              const auto& values = *f.value;
+              if (values.size() != pairs && (f.used || !values.empty()))
+                fail(fmt::format("{} has {} values for {} pairs", f.name, values.size(), pairs));
+              for (std::size_t k = 0; k < values.size(); ++k) {
+                const double v = static_cast<double>(values[k]);
+                if (!std::isfinite(v)) fail(fmt::format("{} of pair {} is {}", f.name, k, v));
+              }
+            }
+          }
+        };
+        (check(field), ...);
+      },
+      state_fields(*this));
   for (std::uint8_t flag : neighbors_.in_contact)
     if (flag > 1) fail(fmt::format("an in_contact flag is {}", flag));
   for (double c : neighbors_.damping)

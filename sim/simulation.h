@@ -5,8 +5,11 @@
 #pragma once
 
 #include <cstddef>
+#include <array>
 #include <cstdint>
 #include <string>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "sim/contact.h"
@@ -19,13 +22,14 @@
 namespace shearstudy {
 
 // Energies per volume accumulated step by step (kernel units, i.e. dimensionless): E(t) - E(0) should equal
-// work_input - dissipated_collision - dissipated_friction up to the integration error.
+// work_input - dissipated() up to the integration error.
 struct EnergyLedger {
   double initial_energy = 0.0;        // E(0) = T + P per volume when shearing started
   double work_input = 0.0;            // integral of W dt (trapezoidal)
   double dissipated_collision = 0.0;  // integral of Gamma_c dt (trapezoidal)
   double dissipated_friction = 0.0;   // sum of mu F_n^e |slip| per step
-  double dissipated() const { return dissipated_collision + dissipated_friction; }
+  double dissipated_rolling = 0.0;    // sum of mu_r F_n^e |rolling slip| per step
+  double dissipated() const { return dissipated_collision + dissipated_friction + dissipated_rolling; }
 };
 
 // What the packing builder did before shear started.
@@ -39,30 +43,56 @@ struct PackingReport {
   std::int64_t iterations = 0;   // relaxation iterations
 };
 
-// Which contact-law instantiation a scene needs; decided once per run (see with_contact_model).
+// Which contact-law instantiation a scene needs; decided once per run (see with_contact_model). The effects in
+// the order of LinearContact's template parameters: adding one here (and to of() and flags()) adds it to the
+// dispatch and to the instantiations.
 struct Effects {
   bool friction = true;       // mu > 0: tangential history, torques, spins
   bool dashpot = true;        // e < 1: normal dashpot
   bool contact_time = false;  // the scene asks for contact durations
+  bool rolling = false;       // mu_r > 0: rolling history, torques, spins
+  static constexpr std::size_t count = 4;
   static Effects of(const SceneParams& scene) {
-    return {scene.friction > 0.0, scene.restitution < 1.0, scene.measure_contact_time};
+    return {scene.friction > 0.0, scene.restitution < 1.0, scene.measure_contact_time, scene.rolling_friction > 0.0};
+  }
+  std::array<bool, count> flags() const { return {friction, dashpot, contact_time, rolling}; }
+  // The instantiation's number: bit k is flag k.
+  std::size_t index() const {
+    std::size_t index = 0;
+    const auto f = flags();
+    for (std::size_t k = 0; k < count; ++k) index |= static_cast<std::size_t>(f[k]) << k;
+    return index;
   }
   bool operator==(const Effects&) const = default;
 };
 
-// The one dispatch from a scene's effects to the kernel instantiation: calls f(LinearContact<...>{}).
+// The instantiation of number Index (bit k of Index is LinearContact's k-th flag).
+template <std::size_t Index, class = std::make_index_sequence<Effects::count>>
+struct ContactModelAtOf;
+template <std::size_t Index, std::size_t... Flag>
+struct ContactModelAtOf<Index, std::index_sequence<Flag...>> {
+  using type = LinearContact<((Index >> Flag) & 1u) != 0 ...>;
+};
+template <std::size_t Index>
+using ContactModelAt = typename ContactModelAtOf<Index>::type;
+inline constexpr std::size_t kContactModelCount = std::size_t{1} << Effects::count;
+
+// The one dispatch from a scene's effects to the kernel instantiation: calls f(LinearContact<...>{}), a fold over
+// every instantiation's number.
+template <class F, std::size_t... Index>
+decltype(auto) with_contact_model_of(std::size_t index, F&& f, std::index_sequence<Index...>) {
+  using Result = decltype(f(ContactModelAt<0>{}));
+  if constexpr (std::is_void_v<Result>) {
+    ((index == Index ? (f(ContactModelAt<Index>{}), true) : false) || ...);
+  } else {
+    Result result{};
+    ((index == Index ? (result = f(ContactModelAt<Index>{}), true) : false) || ...);
+    return result;
+  }
+}
 template <class F>
 decltype(auto) with_contact_model(Effects effects, F&& f) {
-  if (effects.contact_time) {
-    if (effects.friction && effects.dashpot) return f(LinearContact<true, true, true>{});
-    if (effects.friction) return f(LinearContact<true, false, true>{});
-    if (effects.dashpot) return f(LinearContact<false, true, true>{});
-    return f(LinearContact<false, false, true>{});
-  }
-  if (effects.friction && effects.dashpot) return f(LinearContact<true, true>{});
-  if (effects.friction) return f(LinearContact<true, false>{});
-  if (effects.dashpot) return f(LinearContact<false, true>{});
-  return f(LinearContact<false, false>{});
+  return with_contact_model_of(effects.index(), std::forward<F>(f), std::make_index_sequence<kContactModelCount>{});
 }
 
 // Derived constants of a scene: the contact law and the time step.
@@ -121,6 +151,10 @@ class Simulation {
   Simulation() = default;
   void initialise_forces();
   void check_restored_state() const;
+  // The checkpoint's state list: every field the future of the run depends on, in the order it is stored, each
+  // with its name and what a restore checks of it (simulation.cpp). Self is Simulation or const Simulation.
+  template <class Self>
+  static auto state_fields(Self& self);
   void rebuild_neighbors();
   template <class Model, bool SampleNow, bool FinishPrevious>
   void step(ContactSums& sums);

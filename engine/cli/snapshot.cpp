@@ -54,13 +54,12 @@ std::vector<NetworkContact> contact_network(const Simulation& sim) {
     c.ry = ry;
     c.rz = rz;
     c.overlap = contact_distance - distance;
-    c.elastic_normal_force = k.kn * c.overlap;
-    // Dashpot (physics.md, "Contact law"): F_n^v = -C_n v_n with C_n = 2 zeta sqrt(m_eff K_n); v_n is the
-    // normal part of the lab-frame relative velocity, whose mean-flow part is gammadot r_y along x.
-    const double effective_mass = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]);
-    const double damping = 2.0 * k.zeta * std::sqrt(effective_mass * k.kn);
+    // The kernel's normal law (sim/contact_law.h) at the full-step velocities; v_n is the normal part of the
+    // lab-frame relative velocity, whose mean-flow part is gammadot r_y along x.
     const double vn = (p.ux[i] - p.ux[j] + gd * ry) * nx + (p.uy[i] - p.uy[j]) * ny + (p.uz[i] - p.uz[j]) * nz;
-    c.normal_force = c.elastic_normal_force - damping * vn;
+    const NormalForce f = normal_force<true>(k, c.overlap, dashpot_coefficient(k, p.mass[i], p.mass[j]), vn);
+    c.elastic_normal_force = f.elastic;
+    c.normal_force = f.total;
     contacts.push_back(c);
   }
   return contacts;

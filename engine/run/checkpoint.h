@@ -21,7 +21,8 @@ struct CheckpointError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-inline constexpr std::uint64_t kCheckpointFormat = 1;
+// Bumped whenever the simulation's state list (Simulation::state_fields) or the quantities of a sample change.
+inline constexpr std::uint64_t kCheckpointFormat = 2;
 
 // The state of a run in progress, enough to continue it bitwise: the simulation and its samples.
 struct RunCheckpoint {
