@@ -63,6 +63,7 @@ create table if not exists runs (
   kstar           real not null,     -- K* = K_n / (rho D^3 gammadot^2)
   restitution     real not null,     -- e, normal coefficient of restitution
   mu              real not null,     -- Coulomb friction coefficient
+  mu_r            real not null,     -- rolling friction coefficient (0: no rolling resistance)
   stiffness_ratio real not null,     -- alpha = K_s / K_n
   box_a           real not null,     -- box along x (flow), in mean diameters
   box_b           real not null,     -- box along y (gradient)
@@ -271,6 +272,8 @@ create table if not exists samples (
   sliding_fraction real,
   mu_eff real,
   contact_time_number real,
+  P_r real,
+  Gamma_r real,
   primary key (run_id, sample_index)
 ) without rowid;
 
@@ -278,16 +281,16 @@ drop view if exists summary;
 create view summary as
 select
   r.id as run_id, r.study_id as study_id, s.name as study,
-  r.C as C, r.kstar as kstar, r.restitution as restitution, r.mu as mu, r.stiffness_ratio as stiffness_ratio,
-  r.box_a as box_a, r.box_b as box_b, r.box_c as box_c, r.polydispersity as polydispersity, r.n_dt as n_dt,
-  r.seed as seed, r.replica as replica, r.sample_interval as sample_interval, r.target_error as target_error,
-  r.min_samples as min_samples, r.min_strain as min_strain, r.max_strain as max_strain,
-  r.check_interval as check_interval, r.density as density, r.diameter as diameter,
-  r.shear_rate as shear_rate, r.status as status, r.error as error, r.N as N, r.steps as steps,
-  r.total_strain as total_strain, r.steady_state_start_strain as steady_state_start_strain,
-  r.wall_packing_s as wall_packing_s, r.wall_shearing_s as wall_shearing_s,
-  r.energy_balance as energy_balance, r.energy_balance_err as energy_balance_err, r.started as started,
-  r.finished as finished,
+  r.C as C, r.kstar as kstar, r.restitution as restitution, r.mu as mu, r.mu_r as mu_r,
+  r.stiffness_ratio as stiffness_ratio, r.box_a as box_a, r.box_b as box_b, r.box_c as box_c,
+  r.polydispersity as polydispersity, r.n_dt as n_dt, r.seed as seed, r.replica as replica,
+  r.sample_interval as sample_interval, r.target_error as target_error, r.min_samples as min_samples,
+  r.min_strain as min_strain, r.max_strain as max_strain, r.check_interval as check_interval,
+  r.density as density, r.diameter as diameter, r.shear_rate as shear_rate, r.status as status,
+  r.error as error, r.N as N, r.steps as steps, r.total_strain as total_strain,
+  r.steady_state_start_strain as steady_state_start_strain, r.wall_packing_s as wall_packing_s,
+  r.wall_shearing_s as wall_shearing_s, r.energy_balance as energy_balance,
+  r.energy_balance_err as energy_balance_err, r.started as started, r.finished as finished,
   max(case when q.quantity = 'sigma_xx' then q.mean end) as sigma_xx,
   max(case when q.quantity = 'sigma_xx' then q.stderr end) as sigma_xx_err,
   max(case when q.quantity = 'sigma_yy' then q.mean end) as sigma_yy,
@@ -359,7 +362,11 @@ select
   max(case when q.quantity = 'mu_eff' then q.mean end) as mu_eff,
   max(case when q.quantity = 'mu_eff' then q.stderr end) as mu_eff_err,
   max(case when q.quantity = 'contact_time_number' then q.mean end) as contact_time_number,
-  max(case when q.quantity = 'contact_time_number' then q.stderr end) as contact_time_number_err
+  max(case when q.quantity = 'contact_time_number' then q.stderr end) as contact_time_number_err,
+  max(case when q.quantity = 'P_r' then q.mean end) as P_r,
+  max(case when q.quantity = 'P_r' then q.stderr end) as P_r_err,
+  max(case when q.quantity = 'Gamma_r' then q.mean end) as Gamma_r,
+  max(case when q.quantity = 'Gamma_r' then q.stderr end) as Gamma_r_err
 from runs r
 join studies s on s.id = r.study_id
 left join results q on q.run_id = r.id
@@ -370,7 +377,7 @@ create view summary_replicas as
 with finished as (
   select
     r.study_id as study_id, r.status as status,
-    r.C as C, r.kstar as kstar, r.restitution as restitution, r.mu as mu,
+    r.C as C, r.kstar as kstar, r.restitution as restitution, r.mu as mu, r.mu_r as mu_r,
     r.stiffness_ratio as stiffness_ratio, r.box_a as box_a, r.box_b as box_b, r.box_c as box_c,
     r.polydispersity as polydispersity, r.n_dt as n_dt, r.sample_interval as sample_interval,
     r.target_error as target_error, r.min_samples as min_samples, r.min_strain as min_strain,
@@ -381,14 +388,15 @@ with finished as (
   from runs r join results q on q.run_id = r.id
   where r.status in ('done', 'not_converged')
   window point as (partition by r.study_id,
-    r.C, r.kstar, r.restitution, r.mu, r.stiffness_ratio, r.box_a, r.box_b, r.box_c, r.polydispersity, r.n_dt,
-    r.sample_interval, r.target_error, r.min_samples, r.min_strain, r.max_strain, r.check_interval, r.density,
-    r.diameter, r.shear_rate, q.quantity)
+    r.C, r.kstar, r.restitution, r.mu, r.mu_r, r.stiffness_ratio, r.box_a, r.box_b, r.box_c, r.polydispersity,
+    r.n_dt, r.sample_interval, r.target_error, r.min_samples, r.min_strain, r.max_strain, r.check_interval,
+    r.density, r.diameter, r.shear_rate, q.quantity)
 ),
 combined as (
   select study_id,
-    C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, sample_interval,
-    target_error, min_samples, min_strain, max_strain, check_interval, density, diameter, shear_rate, quantity,
+    C, kstar, restitution, mu, mu_r, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt,
+    sample_interval, target_error, min_samples, min_strain, max_strain, check_interval, density, diameter,
+    shear_rate, quantity,
     count(*) as replicas, sum(status = 'not_converged') as not_converged, max(n) as n,
     max(point_mean) as mean,
     case when max(n) >= 2
@@ -396,8 +404,9 @@ combined as (
     max(case when run_mean is not null then run_stderr end) as single_stderr
   from finished
   group by study_id,
-    C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, sample_interval,
-    target_error, min_samples, min_strain, max_strain, check_interval, density, diameter, shear_rate, quantity
+    C, kstar, restitution, mu, mu_r, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt,
+    sample_interval, target_error, min_samples, min_strain, max_strain, check_interval, density, diameter,
+    shear_rate, quantity
 ),
 estimates as (
   select c.*,
@@ -409,11 +418,12 @@ estimates as (
 )
 select
   p.study_id as study_id, (select name from studies where id = p.study_id) as study,
-  p.C as C, p.kstar as kstar, p.restitution as restitution, p.mu as mu, p.stiffness_ratio as stiffness_ratio,
-  p.box_a as box_a, p.box_b as box_b, p.box_c as box_c, p.polydispersity as polydispersity, p.n_dt as n_dt,
-  p.sample_interval as sample_interval, p.target_error as target_error, p.min_samples as min_samples,
-  p.min_strain as min_strain, p.max_strain as max_strain, p.check_interval as check_interval,
-  p.density as density, p.diameter as diameter, p.shear_rate as shear_rate,
+  p.C as C, p.kstar as kstar, p.restitution as restitution, p.mu as mu, p.mu_r as mu_r,
+  p.stiffness_ratio as stiffness_ratio, p.box_a as box_a, p.box_b as box_b, p.box_c as box_c,
+  p.polydispersity as polydispersity, p.n_dt as n_dt, p.sample_interval as sample_interval,
+  p.target_error as target_error, p.min_samples as min_samples, p.min_strain as min_strain,
+  p.max_strain as max_strain, p.check_interval as check_interval, p.density as density,
+  p.diameter as diameter, p.shear_rate as shear_rate,
   max(p.replicas) as replicas, max(p.not_converged) as not_converged,
   max(case when p.quantity = 'sigma_xx' then p.mean end) as sigma_xx,
   max(case when p.quantity = 'sigma_xx' then p.err end) as sigma_xx_err,
@@ -486,12 +496,16 @@ select
   max(case when p.quantity = 'mu_eff' then p.mean end) as mu_eff,
   max(case when p.quantity = 'mu_eff' then p.err end) as mu_eff_err,
   max(case when p.quantity = 'contact_time_number' then p.mean end) as contact_time_number,
-  max(case when p.quantity = 'contact_time_number' then p.err end) as contact_time_number_err
+  max(case when p.quantity = 'contact_time_number' then p.err end) as contact_time_number_err,
+  max(case when p.quantity = 'P_r' then p.mean end) as P_r,
+  max(case when p.quantity = 'P_r' then p.err end) as P_r_err,
+  max(case when p.quantity = 'Gamma_r' then p.mean end) as Gamma_r,
+  max(case when p.quantity = 'Gamma_r' then p.err end) as Gamma_r_err
 from estimates p
 group by p.study_id,
-  p.C, p.kstar, p.restitution, p.mu, p.stiffness_ratio, p.box_a, p.box_b, p.box_c, p.polydispersity, p.n_dt,
-  p.sample_interval, p.target_error, p.min_samples, p.min_strain, p.max_strain, p.check_interval, p.density,
-  p.diameter, p.shear_rate;
+  p.C, p.kstar, p.restitution, p.mu, p.mu_r, p.stiffness_ratio, p.box_a, p.box_b, p.box_c, p.polydispersity,
+  p.n_dt, p.sample_interval, p.target_error, p.min_samples, p.min_strain, p.max_strain, p.check_interval,
+  p.density, p.diameter, p.shear_rate;
 -- END GENERATED
 
 -- What makes a file a shearstudy results store: the store refuses an SQLite file with another application_id
@@ -499,6 +513,8 @@ group by p.study_id,
 -- (application_id 0), by their tables. Version 4 added it and the table `parameters`, and renamed the runs column
 -- checkpoint_interval to checkpoint_interval_s. Version 5 added the tables shards, builds and run_attempts and the
 -- view run_builds (nothing else changed: a version 4 store is read as it is and migrated by its next write).
+-- Version 6 added the runs column mu_r (0 for the runs stored before it) and the samples columns P_r and
+-- Gamma_r (rolling resistance); an older store is read only after its next write has migrated it.
 pragma application_id = 1397248852;
 
-pragma user_version = 5;
+pragma user_version = 6;

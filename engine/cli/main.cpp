@@ -25,6 +25,7 @@
 #include "engine/run/mpi_transport.h"
 #endif
 #include "engine/study/study.h"
+#include "engine/study/value_rules.h"
 #include "engine/web/server.h"
 #include "sim/packing.h"
 
@@ -223,8 +224,8 @@ int simulate_command(SimulateOptions o) {
 
 // The parameter table as JSON (for tools/ scripts and the schema checks) or as a table for a person.
 int parameters_command(bool as_json) {
-  nlohmann::json defaults = run_spec_to_json(RunSpec{});
-  defaults["contact_time"] = false;
+  nlohmann::json defaults = nlohmann::json::object();
+  for (const RunParameter& p : run_parameters()) defaults[std::string(p.key)] = study_values::value_of(RunSpec{}, p);
   nlohmann::json rows = nlohmann::json::array();
   for (const RunParameter& p : run_parameters()) {
     auto bound = [](const std::optional<Bound>& b) -> nlohmann::json {

@@ -62,8 +62,6 @@ std::int64_t our_application_id() {
 // as one of this version; older stores carry application_id 0 and are told apart from other files by their
 // tables.
 constexpr int kApplicationIdVersion = 4;
-// The first schema version with the tables shards, builds and run_attempts.
-constexpr int kProvenanceVersion = 5;
 constexpr std::array<std::string_view, 5> kLegacyTables = {"studies", "quantities", "runs", "results", "samples"};
 
 std::int64_t pragma_value(Database& db, std::string_view name) {
@@ -353,12 +351,8 @@ Database open_store(const std::string& path, const StoreOptions& options, bool& 
     if (identity.kind == StoreIdentity::Kind::empty)
       throw StoreError(fmt::format("'{}' is an empty database, not a results store (`shearstudy run` makes one)", path));
     refuse_newer(identity);
-    // A store of the version before application_id has every table and view the readers use (version 4 renamed
-    // a runs column no reader reads and added the parameters table, which only the tools read); version 5 added
-    // only the shard and provenance tables, which the readers look for before they read them.
-    const bool current = identity.version == file_version ||
-                         (identity.kind == StoreIdentity::Kind::legacy && identity.version == kApplicationIdVersion - 1) ||
-                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kProvenanceVersion - 1);
+    // A store older than version 6 lacks the runs column mu_r that the readers select with every point.
+    const bool current = identity.version == file_version;
     if (!current)
       throw StoreError(fmt::format("results store '{}' has schema version {} of an older shearstudy, and reading "
                                    "does not migrate it: `shearstudy run` of any of its studies does, once",
@@ -436,7 +430,19 @@ void ResultsStore::apply_schema() {
         db_->exec("alter table runs rename column checkpoint_interval to checkpoint_interval_s");
     }
     // 4 -> 5: also the tables shards, builds and run_attempts and the view run_builds, all new: the schema makes them.
-    if (file_version > 5)
+    // 5 -> 6: the run parameter mu_r (its runs column, 0 for the runs stored before it: they had no rolling
+    // resistance) and the quantities P_r and Gamma_r (columns of samples, appended as in the schema).
+    if (db_version < 6) {
+      const auto add_column = [&](std::string_view table, std::string_view column, std::string_view declaration) {
+        auto has = db_->prepare(fmt::format("select count(*) from pragma_table_info('{}') where name = '{}'", table, column));
+        has.step();
+        if (has.column_int64(0) == 0) db_->exec(fmt::format("alter table {} add column {} {}", table, column, declaration));
+      };
+      add_column("runs", "mu_r", "real not null default 0");
+      add_column("samples", "P_r", "real");
+      add_column("samples", "Gamma_r", "real");
+    }
+    if (file_version > 6)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));

@@ -40,6 +40,10 @@ const std::array kParameters = {
     RunParameter{.key = "mu", .field = SHEARSTUDY_FIELD(scene.friction), .lower = Bound{0, true}, .units = "1",
                  .meaning = "Coulomb friction coefficient; 0 means no tangential force and no spins",
                  .aliases = {"friction"}},
+    RunParameter{.key = "mu_r", .field = SHEARSTUDY_FIELD(scene.rolling_friction), .lower = Bound{0, true},
+                 .units = "1",
+                 .meaning = "rolling friction coefficient: rolling torque |M_r| <= mu_r F_n^e R_eff; 0 means none",
+                 .aliases = {"rolling_friction"}, .in_spec_at_default = false},
     RunParameter{.key = "stiffness_ratio", .field = SHEARSTUDY_FIELD(scene.stiffness_ratio), .lower = kPositive,
                  .upper = Bound{1, true},
                  .high_hint = "a stiffer tangential spring would oscillate faster than n_dt resolves", .units = "1",
@@ -61,7 +65,8 @@ const std::array kParameters = {
     RunParameter{.key = "contact_time", .kind = ParameterKind::Boolean, .role = ParameterRole::SpecOnly,
                  .field = SHEARSTUDY_FIELD(scene.measure_contact_time), .gridded = false,
                  .not_gridded_reason = "it only adds a measurement (the contact time number); set it in base",
-                 .units = "", .meaning = "measure contact durations (the quantity contact_time_number)"},
+                 .units = "", .meaning = "measure contact durations (the quantity contact_time_number)",
+                 .in_spec_at_default = false},
     RunParameter{.key = "seed", .kind = ParameterKind::Seed, .role = ParameterRole::Replica,
                  .field = SHEARSTUDY_FIELD(scene.seed), .lower = Bound{0, true}, .gridded = false,
                  .not_gridded_reason = "replicas derive their seeds from it (see \"replicas\"); set it in base",
@@ -106,9 +111,9 @@ const std::array kParameters = {
 #undef SHEARSTUDY_FIELD
 
 // Every RunSpec field has a row: if RunSpec or SceneParams gains a field, this fires.
-static_assert(sizeof(SceneParams) == 96 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 184,
+static_assert(sizeof(SceneParams) == 104 && sizeof(SteadyStateSettings) == 40 && sizeof(RunSpec) == 192,
               "RunSpec changed: add the new field's row to kParameters");
-static_assert(kParameters.size() == 21);
+static_assert(kParameters.size() == 22);
 
 ParameterField field_of(const RunSpec& run, const RunParameter& p) {
   return p.field(const_cast<RunSpec&>(run));  // read only: every caller here reads through it

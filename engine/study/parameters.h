@@ -73,6 +73,9 @@ struct RunParameter {
   // views (SQL names are case-insensitive), so the restitution's column is `restitution`.
   std::string_view column_override{};
   std::array<std::string_view, 3> aliases{};  // other names a study file may use for the key
+  // False for a parameter added after runs were stored: at its default it is left out of the run's JSON (and a
+  // study's base), so that those runs and studies keep their canonical JSON and identity.
+  bool in_spec_at_default = true;
 
   bool in_scene() const;  // a field of SceneParams, which the kernel sees (and a checkpoint keeps)
   std::string_view column() const { return column_override.empty() ? key : column_override; }

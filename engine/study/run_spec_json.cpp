@@ -60,10 +60,11 @@ std::optional<std::string> run_spec_problem(const RunSpec& run, std::optional<do
 
 json run_spec_to_json(const RunSpec& run) {
   json out = json::object();
+  const RunSpec defaults;
   for (const RunParameter& rule : run_parameters()) {
-    // contact_time appears only when set, so that runs stored before it existed keep their canonical JSON.
-    if (rule.kind == ParameterKind::Boolean && !run.scene.measure_contact_time) continue;
-    out[std::string(rule.key)] = value_of(run, rule);
+    json value = value_of(run, rule);
+    if (!rule.in_spec_at_default && value == value_of(defaults, rule)) continue;
+    out[std::string(rule.key)] = std::move(value);
   }
   return out;
 }

@@ -9,6 +9,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/study/parameters.h"
+#include "engine/study/value_rules.h"
+
 namespace shearstudy {
 
 namespace {
@@ -67,9 +70,13 @@ std::string timestamp() {
 // A short name for each run of a study: the settings that vary among its runs ("C=0.6 kstar=1e4"), or the
 // full describe_run() line when nothing varies.
 std::vector<std::string> run_labels(const Study& study) {
+  // Every gridded key's value, also where the run's JSON leaves it out at its default.
   std::vector<json> specs;
   specs.reserve(study.runs.size());
-  for (const RunSpec& run : study.runs) specs.push_back(run_spec_to_json(run));
+  for (const RunSpec& run : study.runs) {
+    json& spec = specs.emplace_back(json::object());
+    for (const std::string& key : study_grid_keys()) spec[key] = study_values::value_of(run, run_parameter(key));
+  }
   std::vector<std::string> varying;
   for (const std::string& key : study_grid_keys())
     for (const json& spec : specs)
