@@ -1,8 +1,10 @@
 // Binary collisions against the contact law's own predictions: restitution, contact time, the Coulomb bound,
-// the dissipation ledger, sliding and sticking.
+// the dissipation ledger, sliding and sticking; rolling resistance on a compressed ring of spheres.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "sim/simulation.h"
@@ -202,6 +204,105 @@ TEST(ObliqueCollision, NearNormalCollisionSticks) {
   const CollisionOutcome out = collide(two_sphere_scene(0.7, 0.5, 50, 1.0, 0.05));
   EXPECT_LT(out.tangential_impulse, 0.8 * 0.5 * out.normal_impulse);
   EXPECT_LT(out.sliding_steps, out.touching_steps / 4);
+}
+
+// ---- Rolling resistance ----
+
+// Three unit spheres in a ring along x, periodic, each pressed into both neighbours by the overlap delta: the
+// normal forces balance and the ring stays at rest, so F_n^e = K_n delta is constant. Sphere 0 spins about z at
+// omega0; mu = 0, so only rolling torques act on the spins.
+struct RollingRing {
+  double delta = 0.01, omega0 = 20.0, mu_r = 0.1;
+  Simulation sim() const {
+    SceneParams scene;
+    scene.kstar = 1e4;
+    scene.restitution = 0.7;
+    scene.friction = 0.0;
+    scene.rolling_friction = mu_r;
+    const double spacing = 1.0 - delta;
+    scene.box = {3.0 * spacing, 3.0, 3.0};
+    Particles p;
+    p.resize(3);
+    p.radius = {0.5, 0.5, 0.5};
+    p.x = {0.5 * spacing, 1.5 * spacing, 2.5 * spacing};
+    p.y = {1.5, 1.5, 1.5};
+    p.z = {1.5, 1.5, 1.5};
+    p.wz = {omega0, 0.0, 0.0};
+    return Simulation(scene, std::move(p), 0.0);
+  }
+};
+
+double spin_z_of(const Simulation& sim, std::uint32_t id) {
+  const Particles& p = sim.particles();
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (p.id[i] == id) return p.wz[i];
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+TEST(RollingResistance, ARelativeSpinIsBroughtToRestAtTheRateMuRFnReff) {
+  // While the rolling springs slip, each contact's torque is the limit M = mu_r K_n delta R_eff (R_eff = 1/4)
+  // against the relative spin: sphere 0, with two contacts, decelerates at 2 M / I and its neighbours speed up at
+  // M / I each, so the relative spin w_0 - w_1 falls at 3 M / I and reaches zero at t* = I omega0 / (3 M).
+  const RollingRing ring;
+  Simulation sim = ring.sim();
+  const double inertia = 1.0 / sim.particles().inv_inertia[0];
+  const double torque_limit = ring.mu_r * 1e4 * ring.delta * 0.25;
+  const double stop_time = inertia * ring.omega0 / (3.0 * torque_limit);
+  const double dt = sim.dt();
+  ASSERT_GT(stop_time / dt, 100.0) << "too few steps to resolve the deceleration";
+
+  // The deceleration over the slipping part, well after the springs reached their limit and before the stop.
+  const auto early = static_cast<std::int64_t>(0.2 * stop_time / dt), late = static_cast<std::int64_t>(0.8 * stop_time / dt);
+  sim.advance(early);
+  const double w_early = spin_z_of(sim, 0);
+  sim.advance(late - early);
+  const double w_late = spin_z_of(sim, 0);
+  const double rate = (w_early - w_late) / (static_cast<double>(late - early) * dt);
+  EXPECT_NEAR(rate, 2.0 * torque_limit / inertia, 1e-6 * rate);
+
+  // The relative spin first reaches zero at t*, to within the few steps the springs took to load.
+  std::int64_t step = late;
+  while (spin_z_of(sim, 0) - spin_z_of(sim, 1) > 0.0 && step < 3 * late) {
+    sim.advance(1);
+    ++step;
+  }
+  EXPECT_NEAR(static_cast<double>(step) * dt, stop_time, 3.0 * dt);
+
+  // Then the ring rolls as one: the spins keep their sum (the torques are couples), and what is left of the
+  // relative motion is an elastic oscillation of the springs, bounded by the energy they can hold at the limit,
+  // 3 (mu_r F_n^e)^2 / (2 K_r).
+  const double energy_bound =
+      3.0 * std::pow(ring.mu_r * 1e4 * ring.delta, 2) / (2.0 * sim.constants().contact.kr);
+  double worst_relative_energy = 0.0;
+  for (int k = 0; k < 2000; ++k) {
+    sim.advance(1);
+    const double w[3] = {spin_z_of(sim, 0), spin_z_of(sim, 1), spin_z_of(sim, 2)};
+    const double mean = (w[0] + w[1] + w[2]) / 3.0;
+    EXPECT_NEAR(mean, ring.omega0 / 3.0, 1e-12 * ring.omega0);
+    double relative_energy = 0.0;
+    for (double wi : w) relative_energy += 0.5 * inertia * (wi - mean) * (wi - mean);
+    worst_relative_energy = std::max(worst_relative_energy, relative_energy);
+  }
+  EXPECT_LT(worst_relative_energy, energy_bound);
+  EXPECT_GT(worst_relative_energy, 0.0);
+
+  // The ledger: no work is done (no shear), so the energy lost is what the rolling sliders dissipated, up to the
+  // integrator's error (far below the 1% that the sheared scenes' ledgers are held to).
+  const Sample s = sim.measure();
+  const EnergyLedger& l = sim.ledger();
+  EXPECT_GT(l.dissipated_rolling, 0.0);
+  EXPECT_EQ(l.dissipated_friction, 0.0);
+  EXPECT_NEAR(s[Quantity::E] - l.initial_energy, -l.dissipated(), 1e-4 * l.dissipated());
+}
+
+TEST(RollingResistance, WithoutItTheSpinNeverChanges) {
+  RollingRing ring;
+  ring.mu_r = 0.0;
+  Simulation sim = ring.sim();
+  sim.advance(500);
+  EXPECT_EQ(spin_z_of(sim, 0), ring.omega0) << "mu = mu_r = 0: no torque acts, the spin keeps its value";
+  EXPECT_EQ(spin_z_of(sim, 1), 0.0);
+  EXPECT_TRUE(sim.neighbors().rolling_spring_x.empty());
 }
 
 }  // namespace

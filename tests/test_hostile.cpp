@@ -425,21 +425,20 @@ TEST_F(Hostile, ReaderLeavesAWalFileItDidNotMakeAsItWas) {
   EXPECT_EQ(read_file(db), bytes);
 }
 
-TEST_F(Hostile, StoreOfAnEarlierVersionIsReadAsItIsAndAdoptedOnceByARun) {
+TEST_F(Hostile, StoreOfAnEarlierVersionIsRefusedByReadersAndAdoptedOnceByARun) {
   const fs::path db = store();
   execute(db, "pragma application_id = 0");
   execute(db, "pragma user_version = 3");  // the last version before application_id
   const auto before = state();
-  const ProcessResult status = shearstudy({"status", "--db", "results.sqlite"});
-  EXPECT_EQ(status.status, 0) << status.err;
-  EXPECT_NE(status.out.find("tiny: 4 runs"), std::string::npos) << status.out;
+  // Its runs lack the column mu_r (version 6) that every reader selects: reading refuses it, and never migrates.
+  expect_refusal(shearstudy({"status", "--db", "results.sqlite"}), {"results.sqlite", "schema version 3"});
   EXPECT_UNCHANGED(before) << "reading never migrates";
 
   const ProcessResult run = shearstudy({"run", kTiny.string(), "--db", "results.sqlite", "--quiet"});
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_NE(run.out.find("nothing to run"), std::string::npos) << run.out;
   EXPECT_EQ(execute(db, "pragma application_id"), "1397248852");
-  EXPECT_EQ(execute(db, "pragma user_version"), "5");
+  EXPECT_EQ(execute(db, "pragma user_version"), "6");
   EXPECT_EQ(execute(db, "select count(*) from runs"), "4");
 }
 

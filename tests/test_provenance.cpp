@@ -110,23 +110,29 @@ TEST_F(Provenance, StatusWarnsOfRunsFromTwoBuildsAndStatusAndAnalysesFilterByBui
   }
 }
 
-TEST_F(Provenance, AStoreOfVersionFourIsReadAsItIsAndMigratedByItsNextRun) {
-  // What the binary of schema version 4 made: this schema less the tables and view version 5 added.
+TEST_F(Provenance, AStoreOfVersionFourIsRefusedByReadersAndMigratedByItsNextRun) {
+  // What the binary of schema version 4 made: this schema less the tables and view version 5 added and the
+  // runs column version 6 added (its samples columns are left: the migration adds only what is missing).
   ASSERT_EQ(run_into("old.sqlite").status, 0);
   ASSERT_EQ(run_into("new.sqlite").status, 0);
   execute(at("old.sqlite"),
-          "drop view run_builds; drop table run_attempts; drop table builds; drop table shards; pragma user_version = 4");
+          "drop view run_builds; drop table run_attempts; drop table builds; drop table shards; drop view summary; "
+          "drop view summary_replicas; alter table runs drop column mu_r; pragma user_version = 4");
   const std::string bytes = read_file(at("old.sqlite"));
-  const ProcessResult status = shearstudy({"status", "--db", "old.sqlite"});
-  EXPECT_EQ(status.status, 0) << status.err;
-  EXPECT_NE(status.out.find("tiny: 4 runs: 0 done, 4 not_converged"), std::string::npos) << status.out;
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"status", "--db", "old.sqlite"},
+        std::vector<std::string>{"analyze", "balance", "--db", "old.sqlite", "--json"}}) {
+    const ProcessResult refused = shearstudy(args);
+    EXPECT_EQ(refused.status, 2) << refused.out;
+    EXPECT_NE(refused.err.find("reading does not migrate it"), std::string::npos) << refused.err;
+  }
   EXPECT_TRUE(read_file(at("old.sqlite")) == bytes) << "reading never migrates";
-  EXPECT_EQ(shearstudy({"analyze", "balance", "--db", "old.sqlite", "--json"}).status, 0);
 
   const ProcessResult run = run_into("old.sqlite");
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_NE(run.out.find("nothing to run"), std::string::npos) << run.out;
-  EXPECT_EQ(execute(at("old.sqlite"), "pragma user_version"), "5");
+  EXPECT_EQ(execute(at("old.sqlite"), "pragma user_version"), "6");
+  EXPECT_EQ(execute(at("old.sqlite"), "select count(*) from runs where mu_r = 0"), "4");
   EXPECT_EQ(count(at("old.sqlite"), "select count(*) from sqlite_master where name in ('builds', 'run_attempts', "
                                     "'shards', 'run_builds')"),
             4);

@@ -61,12 +61,15 @@ struct LedgerCheck {
   double dissipated = 0.0;   // integral Gamma
 };
 
-LedgerCheck reference_ledger(int n_dt, double strain) {
+LedgerCheck reference_ledger(int n_dt, double strain, double rolling_friction = 0.0,
+                             double* rolling_share = nullptr) {
   SceneParams scene = small_reference_scene();
   scene.steps_per_contact = n_dt;
+  scene.rolling_friction = rolling_friction;
   Simulation sim(scene);
   const Sample s = sim.advance_and_sample(std::llround(strain * sim.steps_per_unit_strain()));
   const EnergyLedger& l = sim.ledger();
+  if (rolling_share) *rolling_share = l.dissipated_rolling / l.dissipated();
   return {std::abs(s[Quantity::E] - l.initial_energy - (l.work_input - l.dissipated())), l.dissipated()};
 }
 
@@ -75,6 +78,19 @@ TEST(EnergyLedger, ClosesForTheReferenceStateAndConvergesWithDt) {
   const LedgerCheck at_100 = reference_ledger(100, 5.0);
   std::printf("reference state, strain 5: ledger remainder / dissipated energy %.2e at n_dt = 50, %.2e at 100\n",
               at_50.remainder / at_50.dissipated, at_100.remainder / at_100.dissipated);
+  EXPECT_LT(at_50.remainder, 0.01 * at_50.dissipated);
+  EXPECT_LT(at_100.remainder / at_100.dissipated, at_50.remainder / at_50.dissipated);
+}
+
+TEST(EnergyLedger, ClosesWithRollingResistanceAndConvergesWithDt) {
+  // mu_r = 0.1 at the reference state: the rolling spring's energy is in E and its slip in the dissipation.
+  double share_50 = 0.0, share_100 = 0.0;
+  const LedgerCheck at_50 = reference_ledger(50, 5.0, 0.1, &share_50);
+  const LedgerCheck at_100 = reference_ledger(100, 5.0, 0.1, &share_100);
+  std::printf("reference state, mu_r = 0.1, strain 5: ledger remainder / dissipated energy %.2e at n_dt = 50, %.2e at "
+              "100; rolling share of the dissipation %.3f, %.3f\n",
+              at_50.remainder / at_50.dissipated, at_100.remainder / at_100.dissipated, share_50, share_100);
+  EXPECT_GT(share_50, 0.01) << "rolling resistance must dissipate a visible share for this test to mean anything";
   EXPECT_LT(at_50.remainder, 0.01 * at_50.dissipated);
   EXPECT_LT(at_100.remainder / at_100.dissipated, at_50.remainder / at_50.dissipated);
 }
@@ -320,6 +336,20 @@ TEST(Checkpoint, RestoredRunContinuesBitwiseIdentically) {
   EXPECT_EQ(uninterrupted.save_state(), resumed.save_state());
 }
 
+TEST(Checkpoint, RestoredRunWithRollingResistanceContinuesBitwiseIdentically) {
+  // The rolling springs are part of the state: a restore that lost them would start every contact's anew.
+  SceneParams scene = small_reference_scene(5.0);
+  scene.rolling_friction = 0.1;
+  Simulation uninterrupted(scene);
+  uninterrupted.advance(1500);
+  ASSERT_TRUE(std::any_of(uninterrupted.neighbors().rolling_spring_x.begin(),
+                          uninterrupted.neighbors().rolling_spring_x.end(), [](double x) { return x != 0.0; }));
+  Simulation resumed = Simulation::restore_state(uninterrupted.save_state());
+  const Sample a = uninterrupted.advance_and_sample(1500), b = resumed.advance_and_sample(1500);
+  EXPECT_EQ(std::memcmp(&a, &b, sizeof(Sample)), 0);
+  EXPECT_EQ(uninterrupted.save_state(), resumed.save_state());
+}
+
 TEST(Checkpoint, RejectsCorruptState) {
   Simulation sim(small_reference_scene(4.0));
   std::string state = sim.save_state();
@@ -334,21 +364,32 @@ template <class Model>
 class ContactModel : public testing::Test {};
 // A strain of 0.5: long enough for many collisions, short enough that chaos has not yet amplified round-off.
 std::int64_t sim_steps_for_comparison() { return 1500; }
-using Models = testing::Types<LinearContact<true, true>, LinearContact<true, false>, LinearContact<false, true>,
-                              LinearContact<false, false>>;
+// Every instantiation the dispatch can choose, from the same list of effects.
+template <class Indices>
+struct EveryContactModel;
+template <std::size_t... Index>
+struct EveryContactModel<std::index_sequence<Index...>> {
+  using type = testing::Types<ContactModelAt<Index>...>;
+};
+using Models = EveryContactModel<std::make_index_sequence<kContactModelCount>>::type;
 TYPED_TEST_SUITE(ContactModel, Models);
 
-SceneParams scene_for(bool friction, bool dashpot) {
+// The scene whose effects are exactly Model's.
+template <class Model>
+SceneParams scene_for() {
   SceneParams scene = small_reference_scene(5.0);
-  scene.friction = friction ? 0.5 : 0.0;
-  scene.restitution = dashpot ? 0.7 : 1.0;
+  scene.friction = Model::needs_tangential_history ? 0.5 : 0.0;
+  scene.restitution = Model::needs_dashpot ? 0.7 : 1.0;
+  scene.measure_contact_time = Model::needs_contact_time;
+  scene.rolling_friction = Model::needs_rolling_history ? 0.1 : 0.0;
   return scene;
 }
 
 TYPED_TEST(ContactModel, ShearsStablyWithClosedLedgerAndZeroMomentum) {
   using Model = TypeParam;
-  Simulation sim(scene_for(Model::needs_tangential_history, Model::needs_dashpot));
-  ASSERT_EQ(sim.effects(), (Effects{Model::needs_tangential_history, Model::needs_dashpot}));
+  Simulation sim(scene_for<Model>());
+  ASSERT_EQ(sim.effects(), (Effects{Model::needs_tangential_history, Model::needs_dashpot, Model::needs_contact_time,
+                                    Model::needs_rolling_history}));
   const Sample s = sim.advance_with<Model>(2 * sim.steps_per_unit_strain(), true);
   for (std::size_t q = 0; q < kQuantityCount; ++q) {
     if (static_cast<Quantity>(q) != Quantity::contact_time_number) {
@@ -363,9 +404,18 @@ TYPED_TEST(ContactModel, ShearsStablyWithClosedLedgerAndZeroMomentum) {
   EXPECT_LT(std::abs(px), 1e-9);
   EXPECT_EQ(s[Quantity::Gamma_c] > 0.0, Model::needs_dashpot);
   EXPECT_EQ(s[Quantity::Gamma_f] > 0.0 || s[Quantity::P_s] > 0.0, Model::needs_tangential_history);
-  if constexpr (!Model::needs_spin) {
+  // Rolling resistance acts only on spins, and without friction nothing makes a particle spin.
+  constexpr bool rolls = Model::needs_rolling_history && Model::needs_tangential_history;
+  EXPECT_EQ(s[Quantity::Gamma_r] > 0.0 || s[Quantity::P_r] > 0.0, rolls);
+  EXPECT_EQ(l.dissipated_rolling > 0.0, rolls);
+  if constexpr (!Model::needs_tangential_history) {
     for (double w : sim.particles().wx) ASSERT_EQ(w, 0.0);
+  }
+  if constexpr (!Model::needs_tangential_history) {
     EXPECT_TRUE(sim.neighbors().tangential_spring_x.empty());
+  }
+  if constexpr (!Model::needs_rolling_history) {
+    EXPECT_TRUE(sim.neighbors().rolling_spring_x.empty());
   }
 }
 
@@ -373,7 +423,7 @@ TYPED_TEST(ContactModel, MatchesTheGeneralKernelWhereTheyShouldAgree) {
   // On a scene without the effects this instantiation drops (mu = 0 for no friction, e = 1 for no dashpot),
   // the general kernel must follow the same trajectory up to round-off.
   using Model = TypeParam;
-  const SceneParams scene = scene_for(Model::needs_tangential_history, Model::needs_dashpot);
+  const SceneParams scene = scene_for<Model>();
   Simulation specialised(scene), general(scene);
   general.use_general_kernel();
   const std::int64_t steps = sim_steps_for_comparison();
@@ -393,7 +443,7 @@ TYPED_TEST(ContactModel, PrefetchingLeavesEveryForceBitwiseTheSame) {
   // The force loop prefetches only in large boxes; forced on in this small one, it must change nothing: the
   // loops that ask for memory must not skip, repeat or reorder a contact.
   using Model = TypeParam;
-  const SceneParams scene = scene_for(Model::needs_tangential_history, Model::needs_dashpot);
+  const SceneParams scene = scene_for<Model>();
   Simulation sim(scene);
   sim.advance_with<Model>(sim.steps_per_unit_strain() / 2, false);
   ASSERT_GT(2 * sim.neighbors().size(), 3 * kContactBlock) << "too few pairs for several blocks";

@@ -244,7 +244,7 @@ TEST_F(ResultsStoreTest, FinishedRunRoundTripsThroughSummaryView) {
 
 TEST_F(ResultsStoreTest, ColumnsOfRunSpecLandInTheirNamedColumns) {
   RunSpec spec;  // every field distinct from the others and from its default
-  spec.scene = {0.55, 2.0e5, 0.85, 0.3, 0.75, {11.0, 12.0, 13.0}, 0.15, 70, (1ull << 63) + 5};
+  spec.scene = {0.55, 2.0e5, 0.85, 0.3, 0.04, 0.75, {11.0, 12.0, 13.0}, 0.15, 70, (1ull << 63) + 5};
   spec.sample_interval_strain = 0.03;
   spec.checkpoint_interval_s = 45.0;
   spec.steady = {0.015, 35.0, 12.0, 150.0, 2.5};
@@ -257,23 +257,23 @@ TEST_F(ResultsStoreTest, ColumnsOfRunSpecLandInTheirNamedColumns) {
   const auto id = store.sync_runs(study, {"{\"r\": 1}"}, std::vector<RunSpec>{spec})[0].id;
   Database db(db_path(), std::chrono::milliseconds(0));
   auto row = db.prepare(
-      "select C, kstar, restitution, mu, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, seed, "
+      "select C, kstar, restitution, mu, mu_r, stiffness_ratio, box_a, box_b, box_c, polydispersity, n_dt, seed, "
       "replica, sample_interval, checkpoint_interval_s, target_error, min_samples, min_strain, max_strain, "
       "check_interval, density, diameter, shear_rate from runs where id = ?");
   row.bind(id);
   ASSERT_TRUE(row.step());
   const double expected[] = {spec.scene.volume_fraction, spec.scene.kstar, spec.scene.restitution,
-                             spec.scene.friction, spec.scene.stiffness_ratio, spec.scene.box[0], spec.scene.box[1],
-                             spec.scene.box[2], spec.scene.polydispersity};
-  for (int i = 0; i < 9; ++i) EXPECT_EQ(row.column_double(i), expected[i]) << row.column_name(i);
-  EXPECT_EQ(row.column_int64(9), spec.scene.steps_per_contact);
-  EXPECT_EQ(static_cast<std::uint64_t>(row.column_int64(10)), spec.scene.seed) << "seed bits survive";
-  EXPECT_EQ(row.column_int64(11), spec.replica);
+                             spec.scene.friction, spec.scene.rolling_friction, spec.scene.stiffness_ratio,
+                             spec.scene.box[0], spec.scene.box[1], spec.scene.box[2], spec.scene.polydispersity};
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(row.column_double(i), expected[i]) << row.column_name(i);
+  EXPECT_EQ(row.column_int64(10), spec.scene.steps_per_contact);
+  EXPECT_EQ(static_cast<std::uint64_t>(row.column_int64(11)), spec.scene.seed) << "seed bits survive";
+  EXPECT_EQ(row.column_int64(12), spec.replica);
   const double settings[] = {spec.sample_interval_strain, spec.checkpoint_interval_s,
                              spec.steady.target_relative_error, spec.steady.min_independent_samples,
                              spec.steady.min_strain, spec.steady.max_strain, spec.steady.check_interval_strain,
                              spec.density, spec.diameter, spec.shear_rate};
-  for (int i = 0; i < 10; ++i) EXPECT_EQ(row.column_double(12 + i), settings[i]) << row.column_name(12 + i);
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(row.column_double(13 + i), settings[i]) << row.column_name(13 + i);
 }
 
 // The relation's columns end with exactly the per-quantity columns in kQuantities order, and no column
@@ -687,6 +687,28 @@ TEST_F(ResultsStoreTest, MigratesAVersionOneStoreToTheCurrentSchema) {
   Database db(db_path(), std::chrono::milliseconds(0));
   EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
   EXPECT_EQ(count(db, "select count(*) from pragma_table_info('samples') where name = 'contact_time_number'"), 1);
+}
+
+TEST_F(ResultsStoreTest, MigratesAVersionFiveStoreToRollingResistance) {
+  // Version 5 had no runs column mu_r and no samples columns P_r and Gamma_r; its runs had no rolling resistance.
+  {
+    ResultsStore store(db_path());
+    const auto study = store.register_study("s", "{}", "{}");
+    store.sync_runs(study, {"{\"r\": 1}"}, std::vector<RunSpec>{RunSpec{}});
+  }
+  {
+    Database db(db_path(), std::chrono::milliseconds(0));
+    db.exec("drop view summary; drop view summary_replicas");
+    db.exec("alter table runs drop column mu_r; alter table samples drop column P_r; "
+            "alter table samples drop column Gamma_r");
+    db.exec("pragma user_version = 5");
+  }
+  { ResultsStore store(db_path()); }
+  Database db(db_path(), std::chrono::milliseconds(0));
+  EXPECT_EQ(count(db, "pragma user_version"), schema_file_version());
+  EXPECT_EQ(count(db, "select count(*) from runs where mu_r = 0"), 1);
+  EXPECT_EQ(count(db, "select count(*) from pragma_table_info('samples') where name in ('P_r', 'Gamma_r')"), 2);
+  EXPECT_EQ(count(db, "select count(*) from summary where mu_r = 0"), 1);
 }
 
 TEST_F(ResultsStoreTest, MigratesAVersionThreeStoreToParameterKeyedColumns) {

@@ -3,6 +3,7 @@
 // round trip, and the cost estimate against the numbers in physics.md.
 #include "engine/study/study.h"
 #include "engine/study/parameters.h"
+#include "engine/study/value_rules.h"
 
 #include <gtest/gtest.h>
 
@@ -155,18 +156,16 @@ TEST(StudyExpansion, MissingKeysTakeRunSpecDefaultsWhichAreThePapersReference) {
   EXPECT_EQ(run.scene.kstar, 1e4);
   EXPECT_EQ(run.scene.restitution, 0.7);
   EXPECT_EQ(run.scene.friction, 0.5);
+  EXPECT_EQ(run.scene.rolling_friction, 0.0);
   EXPECT_EQ(run.scene.stiffness_ratio, 0.8);
   EXPECT_EQ(run.scene.box, (std::array<double, 3>{10, 10, 10}));
   EXPECT_EQ(run.density, 1000.0);
   EXPECT_EQ(run.diameter, 0.01);
   EXPECT_EQ(run.shear_rate, 31.62);
-  // The filled-in base names every key, in study-file form; contact_time only when set (so that bases and run
-  // keys stored before it existed stay the same).
-  for (const std::string& key : study_base_keys()) {
-    if (key != "contact_time") {
-      EXPECT_TRUE(study.base.contains(key)) << key;
-    }
-  }
+  // The filled-in base names every key, in study-file form; contact_time and mu_r only when set (so that bases
+  // and run keys stored before they existed stay the same).
+  for (const std::string& key : study_base_keys())
+    EXPECT_EQ(study.base.contains(key), run_parameter(key).in_spec_at_default) << key;
   EXPECT_FALSE(study.base.contains("contact_time"));
   EXPECT_FALSE(run.scene.measure_contact_time);
   EXPECT_EQ(study.base["box"], json({10.0, 10.0, 10.0}));
@@ -474,12 +473,10 @@ TEST(StudySchema, DefaultsAreTheRunSpecDefaults) {
     const auto& stated = schema["$defs"][key]["default"];
     json value = json::parse(stated.dump());
     if (key == "box") value = json::array({value, value, value});
-    if (key == "contact_time") {  // written only when true
-      EXPECT_EQ(value, false);
-      EXPECT_FALSE(defaults.contains(key));
-      continue;
-    }
-    EXPECT_EQ(value, defaults[key]) << key;
+    const RunParameter& row = run_parameter(key);
+    EXPECT_EQ(value, study_values::value_of(RunSpec{}, row)) << key;
+    // A row that stays out of a run's JSON at its default (contact_time, mu_r) is written only when set.
+    EXPECT_EQ(defaults.contains(key), row.in_spec_at_default) << key;
   }
 }
 
@@ -488,7 +485,7 @@ TEST(StudySchema, DefaultsAreTheRunSpecDefaults) {
 
 RunSpec unusual_run() {
   RunSpec run;
-  run.scene = {0.55, 3.3e5, 0.95, 0.15, 0.7, {9, 10.5, 11}, 0.12, 33, 18446744073709551613ull};
+  run.scene = {0.55, 3.3e5, 0.95, 0.15, 0.035, 0.7, {9, 10.5, 11}, 0.12, 33, 18446744073709551613ull};
   run.sample_interval_strain = 0.015;
   run.checkpoint_interval_s = 45;
   run.steady = {0.011, 25.5, 12.5, 333, 1.5};
