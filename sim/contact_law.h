@@ -143,9 +143,12 @@ struct LinearContact {
     const double overlap = in.radius_i + in.radius_j - distance;
 
     // Spins do not change the normal velocity.
-    double closing_vn = 0.0;
-    if constexpr (Dashpot) closing_vn = in.closing_x * nx + in.closing_y * ny + in.closing_z * nz;
-    const NormalForce normal = normal_force<Dashpot>(k, overlap, in.damping, closing_vn);
+    double closing_vn = 0.0, damping = 0.0;
+    if constexpr (Dashpot) {
+      closing_vn = in.closing_x * nx + in.closing_y * ny + in.closing_z * nz;
+      damping = in.damping;
+    }
+    const NormalForce normal = normal_force<Dashpot>(k, overlap, damping, closing_vn);
     if constexpr (Dashpot) out.collision_rate = normal.dissipation_rate;
     double fx = normal.total * nx, fy = normal.total * ny, fz = normal.total * nz;
 
