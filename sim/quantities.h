@@ -41,16 +41,18 @@ namespace shearstudy {
   X(T, "rho D^2 gammadot^2", "kinetic energy per volume T* = T_t + T_r")                                              \
   X(P_n, "rho D^2 gammadot^2", "normal elastic energy per volume P_n*, sum K_n x_n^2 / 2")                            \
   X(P_s, "rho D^2 gammadot^2", "tangential elastic energy per volume P_s*, sum K_s x_s^2 / 2")                        \
-  X(P, "rho D^2 gammadot^2", "elastic energy per volume P* = P_n + P_s (the paper's P*; an energy, not a pressure)")  \
+  X(P, "rho D^2 gammadot^2", "elastic energy per volume P* = P_n + P_s + P_r (the paper's P*; an energy, not a pressure)")  \
   X(E, "rho D^2 gammadot^2", "total energy per volume E* = T + P")                                                    \
   X(Gamma_c, "rho D^2 gammadot^3", "dissipation rate per volume by the normal dashpot, sum C_n xdot_n^2")             \
   X(Gamma_f, "rho D^2 gammadot^3", "dissipation rate per volume by sliding friction, sum mu F_n^e |slip rate|")       \
-  X(Gamma, "rho D^2 gammadot^3", "dissipation rate per volume Gamma* = Gamma_c + Gamma_f")                            \
+  X(Gamma, "rho D^2 gammadot^3", "dissipation rate per volume Gamma* = Gamma_c + Gamma_f + Gamma_r")                            \
   X(W, "rho D^2 gammadot^3", "power input per volume by the sheared images W* = gammadot sigma_yx")                   \
   X(coordination, "1", "contacts per particle, Z = 2 N_c / N")                                                        \
   X(sliding_fraction, "1", "fraction of contacts at the Coulomb limit")                                               \
   X(mu_eff, "1", "effective friction coefficient mu_eff = sigma_xy / sigma_yy")                                       \
-  X(contact_time_number, "1", "mean duration of contacts that ended, over t_c (NaN unless measured)")
+  X(contact_time_number, "1", "mean duration of contacts that ended, over t_c (NaN unless measured)") \
+  X(P_r, "rho D^2 gammadot^2", "rolling elastic energy per volume P_r*, sum K_r xi_r^2 / 2")                         \
+  X(Gamma_r, "rho D^2 gammadot^3", "dissipation rate per volume by rolling resistance, sum mu_r F_n^e |rolling slip rate|")
 
 enum class Quantity : std::size_t {
 #define SHEARSTUDY_ENUM(name, unit, description) name,

@@ -34,6 +34,7 @@
 #include "engine/study/study.h"
 #include "engine/study/study_text.h"
 #include "engine/web/report.h"
+#include "engine/study/value_rules.h"
 #include "engine/web/server.h"
 #include "sim/packing.h"
 
@@ -239,8 +240,8 @@ int simulate_command(SimulateOptions o) {
 
 // The parameter table as JSON (for tools/ scripts and the schema checks) or as a table for a person.
 int parameters_command(bool as_json) {
-  nlohmann::json defaults = run_spec_to_json(RunSpec{});
-  defaults["contact_time"] = false;
+  nlohmann::json defaults = nlohmann::json::object();
+  for (const RunParameter& p : run_parameters()) defaults[std::string(p.key)] = study_values::value_of(RunSpec{}, p);
   nlohmann::json rows = nlohmann::json::array();
   for (const RunParameter& p : run_parameters()) {
     auto bound = [](const std::optional<Bound>& b) -> nlohmann::json {

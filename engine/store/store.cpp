@@ -66,6 +66,8 @@ constexpr int kApplicationIdVersion = 4;
 constexpr int kProvenanceVersion = 5;
 // The version that made every summary_replicas `_err` one standard error and added the analyses kind 'critical'.
 constexpr int kStandardErrorVersion = 6;
+// The version that added the run parameter mu_r and the quantities P_r and Gamma_r.
+constexpr int kRollingVersion = 7;
 constexpr std::array<std::string_view, 5> kLegacyTables = {"studies", "quantities", "runs", "results", "samples"};
 
 std::int64_t pragma_value(Database& db, std::string_view name) {
@@ -366,14 +368,8 @@ Database open_store(const std::string& path, const StoreOptions& options, bool& 
     if (identity.kind == StoreIdentity::Kind::empty)
       throw StoreError(fmt::format("'{}' is an empty database, not a results store (`shearstudy run` makes one)", path));
     refuse_newer(identity);
-    // A store of the version before application_id has every table and view the readers use (version 4 renamed
-    // a runs column no reader reads and added the parameters table, which only the tools read); version 5 added
-    // only the shard and provenance tables, which the readers look for before they read them; version 6 changed a
-    // view the engine does not read and a CHECK of analyses (a read-only open records nothing).
-    const bool current = identity.version == file_version ||
-                         (identity.kind == StoreIdentity::Kind::legacy && identity.version == kApplicationIdVersion - 1) ||
-                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kProvenanceVersion - 1) ||
-                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kStandardErrorVersion - 1);
+    // A store older than version 7 lacks the runs column mu_r that the readers select with every point.
+    const bool current = identity.version == file_version;
     if (!current)
       throw StoreError(fmt::format("results store '{}' has schema version {} of an older shearstudy, and reading "
                                    "does not migrate it: `shearstudy run` of any of its studies does, once",
@@ -453,7 +449,19 @@ void ResultsStore::apply_schema() {
     }
     // 4 -> 5: also the tables shards, builds and run_attempts and the view run_builds, all new: the schema makes them.
     // 5 -> 6: also the view summary_replicas, which the schema drops and makes anew.
-    if (file_version > kStandardErrorVersion)
+    // 6 -> 7: the run parameter mu_r (its runs column, 0 for the runs stored before it: they had no rolling
+    // resistance) and the quantities P_r and Gamma_r (columns of samples, appended as in the schema).
+    if (db_version < kRollingVersion) {
+      const auto add_column = [&](std::string_view table, std::string_view column, std::string_view declaration) {
+        auto has = db_->prepare(fmt::format("select count(*) from pragma_table_info('{}') where name = '{}'", table, column));
+        has.step();
+        if (has.column_int64(0) == 0) db_->exec(fmt::format("alter table {} add column {} {}", table, column, declaration));
+      };
+      add_column("runs", "mu_r", "real not null default 0");
+      add_column("samples", "P_r", "real");
+      add_column("samples", "Gamma_r", "real");
+    }
+    if (file_version > kRollingVersion)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));
