@@ -543,7 +543,13 @@ select
   max(case when p.quantity = 'mu_eff' then p.ci95 end) as mu_eff_ci95,
   max(case when p.quantity = 'contact_time_number' then p.mean end) as contact_time_number,
   max(case when p.quantity = 'contact_time_number' then p.err end) as contact_time_number_err,
-  max(case when p.quantity = 'contact_time_number' then p.ci95 end) as contact_time_number_ci95
+  max(case when p.quantity = 'contact_time_number' then p.ci95 end) as contact_time_number_ci95,
+  max(case when p.quantity = 'P_r' then p.mean end) as P_r,
+  max(case when p.quantity = 'P_r' then p.err end) as P_r_err,
+  max(case when p.quantity = 'P_r' then p.ci95 end) as P_r_ci95,
+  max(case when p.quantity = 'Gamma_r' then p.mean end) as Gamma_r,
+  max(case when p.quantity = 'Gamma_r' then p.err end) as Gamma_r_err,
+  max(case when p.quantity = 'Gamma_r' then p.ci95 end) as Gamma_r_ci95
 from intervals p
 group by p.study_id,
   p.C, p.kstar, p.restitution, p.mu, p.mu_r, p.stiffness_ratio, p.box_a, p.box_b, p.box_c, p.polydispersity,
