@@ -631,9 +631,11 @@ def main(argv=None):
         return 2
     os.makedirs(args.out, exist_ok=True)
     binary = shearstudy_binary(args.shearstudy)
-    marks = []
+    # The analyses run with no connection of ours open: each `analyze` is then the database's last connection when
+    # it closes, and takes its WAL and shared-memory files with it.
+    db.close()
+    analyses = {}
     for study_id, name, base in studies:
-        reference = reference_of(base)
         try:
             sensitivity = analyze_json(binary, args.db, "sensitivity", name)
             reference_fixed = {k: v for k, v in sensitivity["reference"].items() if k not in ("C", "kstar")}
@@ -642,6 +644,12 @@ def main(argv=None):
         except BadInput as error:
             print(error, file=sys.stderr)
             return 2
+        analyses[study_id] = (sensitivity, families)
+    db = sqlite3.connect(f"file:{urllib.parse.quote(os.path.abspath(args.db))}?mode=ro", uri=True)
+    marks = []
+    for study_id, name, base in studies:
+        reference = reference_of(base)
+        sensitivity, families = analyses[study_id]
         study_marks = []
         if families["P"]:
             marks.append({"study": name, "fixed": families["P"]["fixed"], "crossings": study_marks})
