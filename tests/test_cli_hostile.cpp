@@ -409,7 +409,7 @@ TEST_F(CliHostile, EveryFlagTheReadmeShowsIsAcceptedByItsCommand) {
   ASSERT_GE(commands.size(), 8u);
   std::size_t checked = 0;
   for (std::string command : commands) {
-    for (const std::string& cut : {" #", " | ", ";"})
+    for (const std::string_view cut : {" #", " | ", ";"})
       if (const auto at = command.find(cut); at != std::string::npos) command.resize(at);
     std::istringstream words(command);
     std::string program, name, sub;
