@@ -18,26 +18,35 @@
 -- Adding a measured quantity (append it to sim/quantities.h) adds a column to `samples` and two to each
 -- summary view: rerun the generator below, bump the version and migrate with
 -- `alter table samples add column <q> real`.
+--
+-- Stored values: every table is STRICT (a value of another type than its column's is refused, never kept as text
+-- or read as 0) and CHECK constraints say what a column means (no negative count, strain, time or error; JSON
+-- where JSON belongs; a finished run has its outcome). SQLite refuses a bad write, from shearstudy or from the
+-- sqlite3 shell, and the `pragma quick_check` of every open finds a row that got past them (pragma
+-- ignore_check_constraints); the code then names its table, row and column. What one row cannot say (a finished
+-- run's results complete and its samples from its first sample interval to its strain, no checkpoint beside it,
+-- an unfinished run without results, runs.spec a run spec whose values its columns hold) is checked by
+-- engine/store/stored_runs.cpp before the runs are trusted.
 
 -- One study file registered under one name. A study of that name may grow (more grid points, more replicas)
 -- but not change its base settings: those would make its runs incomparable.
 create table if not exists studies (
   id           integer primary key,
   name         text not null unique,
-  spec         text not null,  -- canonical JSON of the whole study file, as last registered
-  base         text not null,  -- canonical JSON of the base settings, compared at every registration
+  spec         text not null check (json_valid(spec)),  -- canonical JSON of the whole study file, as last registered
+  base         text not null check (json_valid(base)),  -- canonical JSON of the base settings, compared at every registration
   code_version text not null,  -- shearstudy version that created the study
   created      text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
   updated      text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
-);
+) strict;
 
 -- The measured quantities, filled by the code from kQuantities (sim/quantities.h) at every open, so that
 -- `results.quantity` can only name a known quantity and the descriptions travel with the data.
 create table if not exists quantities (
   name        text primary key,
-  position    integer not null,  -- index in kQuantities: the column order of `samples` and the summaries
+  position    integer not null check (position >= 0),  -- index in kQuantities: the column order of `samples` and the summaries
   description text not null
-);
+) strict;
 
 -- The run parameters, filled by the code from run_parameters() (engine/study/parameters.h) at every open: one row per
 -- column of `runs` that holds a parameter, so that scripts read the parameter columns from here, not from a copy.
@@ -50,14 +59,14 @@ create table if not exists parameters (
   default_value real not null,     -- the value a study file gets when it does not set the key
   units         text not null,     -- '1' for dimensionless in D = rho = gammadot = 1
   meaning       text not null
-);
+) strict;
 
 -- One run: one grid point and one replica. Every numerical setting of RunSpec / SceneParams is a column, so
 -- plain SQL can select and group by it; `spec` is the canonical JSON of the RunSpec and identifies the run.
 create table if not exists runs (
   id       integer primary key,
   study_id integer not null references studies(id) on delete cascade,
-  spec     text not null,
+  spec     text not null check (json_valid(spec) and json_type(spec) = 'object'),
   -- the scene (SceneParams)
   C               real not null,     -- volume fraction
   kstar           real not null,     -- K* = K_n / (rho D^3 gammadot^2)
@@ -86,20 +95,25 @@ create table if not exists runs (
   status text not null default 'pending'
     check (status in ('pending', 'running', 'interrupted', 'done', 'not_converged', 'failed')),
   error                     text,     -- why a run failed
-  N                         integer,  -- particle count
-  steps                     integer,  -- time steps done (while running: at the last checkpoint)
-  total_strain              real,     -- strain reached (while running: at the last checkpoint)
-  steady_state_start_strain real,     -- where the start-up transient was cut off
-  wall_packing_s            real,     -- wall-clock seconds spent building the packing
-  wall_shearing_s           real,     -- wall-clock seconds spent shearing
+  N                         integer check (N > 0),                        -- particle count
+  steps                     integer check (steps >= 0),                   -- time steps done (while running: at
+                                                                          -- the last checkpoint)
+  total_strain              real check (total_strain >= 0),               -- strain reached (while running: at
+                                                                          -- the last checkpoint)
+  steady_state_start_strain real check (steady_state_start_strain >= 0),  -- where the start-up transient was cut
+  wall_packing_s            real check (wall_packing_s >= 0),             -- wall-clock seconds spent packing
+  wall_shearing_s           real check (wall_shearing_s >= 0),            -- wall-clock seconds spent shearing
   energy_balance            real,     -- the run's energy-balance check as the engine reports it
-  energy_balance_err        real,     -- its standard error
+  energy_balance_err        real check (energy_balance_err >= 0),         -- its standard error
   code_version              text,     -- shearstudy version that finished the run
   created  text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
   started  text,  -- first time the run was started
   finished text,  -- when it was stored as done, not_converged or failed
-  unique (study_id, spec)
-);
+  unique (study_id, spec),
+  -- a finished run has its outcome: particles, steps and strain, and a transient cut within the strain reached
+  check (status not in ('done', 'not_converged') or
+         (N is not null and steps > 0 and total_strain > 0 and steady_state_start_strain <= total_strain))
+) strict;
 create index if not exists runs_by_status on runs(study_id, status);
 
 -- Steady-state statistics of one quantity of one finished run (engine/run/statistics.h). NaN is stored as NULL.
@@ -107,21 +121,21 @@ create table if not exists results (
   run_id   integer not null references runs(id) on delete cascade,
   quantity text not null references quantities(name),
   mean     real,
-  stderr   real,  -- standard error of the mean, from the autocorrelation of the samples
-  n_eff    real,  -- effectively independent samples behind the mean
-  stddev   real,  -- standard deviation of the samples
+  stderr   real check (stderr >= 0),  -- standard error of the mean, from the autocorrelation of the samples
+  n_eff    real check (n_eff >= 0),   -- effectively independent samples behind the mean
+  stddev   real check (stddev >= 0),  -- standard deviation of the samples
   primary key (run_id, quantity)
-) without rowid;
+) strict, without rowid;
 
 -- The full simulation state of a running run, replaced at every checkpoint and deleted when the run is
 -- stored as finished, so that a long run resumes mid-run.
 create table if not exists checkpoints (
   run_id  integer primary key references runs(id) on delete cascade,
-  strain  real not null,
-  steps   integer not null,
+  strain  real not null check (strain >= 0),
+  steps   integer not null check (steps >= 0),
   state   blob not null,
   updated text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
-);
+) strict;
 
 -- Results of `shearstudy analyze`: one row per command run and study. The headline numbers are columns; the
 -- whole result is the JSON that `--json` prints for that study.
@@ -131,11 +145,11 @@ create table if not exists analyses (
   study_id     integer not null references studies(id) on delete cascade,
   quantity     text references quantities(name),  -- transition: the quantity whose curves cross; else NULL
   C_t          real,  -- transition: the combined crossing concentration of the main family; else NULL
-  C_t_err      real,  -- its standard error from the joint resampling of every curve
-  result       text not null,  -- JSON: this study's part of what `shearstudy analyze <kind> --json` prints
+  C_t_err      real check (C_t_err >= 0),  -- its standard error from the joint resampling of every curve
+  result       text not null check (json_valid(result)),  -- JSON: this study's part of what `shearstudy analyze <kind> --json` prints
   code_version text not null,  -- shearstudy version that wrote the row
   created      text not null default (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
-);
+) strict;
 create index if not exists analyses_by_study on analyses(study_id, kind, id);
 
 -- Which shard of a study a database holds: `shearstudy run STUDY --shard I/N` runs slice I (1-based) of the N
@@ -146,7 +160,7 @@ create table if not exists shards (
   study_id    integer primary key references studies(id) on delete cascade,
   shard       integer not null check (shard >= 1),  -- I, 1-based
   shard_count integer not null check (shard_count >= shard)  -- N
-);
+) strict;
 
 -- Provenance: the builds of shearstudy that ran runs, and each run's attempts (its start, and one more per resume)
 -- with the build and host that ran them. Tables of their own, not columns of runs, results or samples: those are
@@ -161,19 +175,19 @@ create table if not exists builds (
   march      text not null,  -- SHEARSTUDY_ARCH, the -march level of every file ("none": the compiler's default)
   build_type text not null,  -- CMAKE_BUILD_TYPE
   unique (version, source, compiler, march, build_type)
-);
+) strict;
 
 -- One attempt of a run: from its start (or resume) by one process to its end. A process killed mid-run leaves
 -- ended NULL; the run's next start is the next attempt. Under MPI, host is rank 0's (the process that writes).
 create table if not exists run_attempts (
   run_id   integer not null references runs(id) on delete cascade,
-  attempt  integer not null,  -- 1 the first start, + 1 at every resume
+  attempt  integer not null check (attempt >= 1),  -- 1 the first start, + 1 at every resume
   build_id integer not null references builds(id),
   host     text not null,
   started  text not null,
   ended    text,              -- when it was stored as finished, failed or interrupted
   primary key (run_id, attempt)
-) without rowid;
+) strict, without rowid;
 
 -- The build of each run that was ever started: the build of its last attempt (the one that finished it).
 drop view if exists run_builds;
@@ -189,7 +203,7 @@ where a.attempt = (select max(b.attempt) from run_attempts b where b.run_id = a.
 create table if not exists t_quantiles (
   dof  integer primary key,  -- degrees of freedom: replicas - 1
   t975 real not null
-);
+) strict;
 insert or replace into t_quantiles (dof, t975) values
   (1, 12.7062), (2, 4.302653), (3, 3.182446), (4, 2.776445), (5, 2.570582), (6, 2.446912), (7, 2.364624),
   (8, 2.306004), (9, 2.262157), (10, 2.228139), (11, 2.200985), (12, 2.178813), (13, 2.160369),
@@ -233,8 +247,8 @@ insert or replace into t_quantiles (dof, t975) values
 -- BEGIN GENERATED
 create table if not exists samples (
   run_id       integer not null references runs(id) on delete cascade,
-  sample_index integer not null,  -- 0-based position in the downsampled series
-  strain       real not null,
+  sample_index integer not null check (sample_index >= 0),  -- 0-based position in the downsampled series
+  strain       real not null check (strain >= 0),
   sigma_xx real,
   sigma_yy real,
   sigma_zz real,
@@ -272,7 +286,7 @@ create table if not exists samples (
   mu_eff real,
   contact_time_number real,
   primary key (run_id, sample_index)
-) without rowid;
+) strict, without rowid;
 
 drop view if exists summary;
 create view summary as
@@ -499,6 +513,12 @@ group by p.study_id,
 -- (application_id 0), by their tables. Version 4 added it and the table `parameters`, and renamed the runs column
 -- checkpoint_interval to checkpoint_interval_s. Version 5 added the tables shards, builds and run_attempts and the
 -- view run_builds (nothing else changed: a version 4 store is read as it is and migrated by its next write).
+-- Version 6 made every table STRICT, with the CHECK constraints above. ALTER TABLE cannot add either, so the
+-- migration to 6 rebuilds every table in the one transaction of the migration: each row of the older table is
+-- inserted into this schema's table, and the first row SQLite refuses makes the store damaged (one line naming the
+-- table, the row's key and the column or constraint), with nothing changed. A read of an older store (status,
+-- analyze, serve) does not migrate it: its open judges every row in the same way, against an in-memory copy of
+-- this schema, before anything is read.
 pragma application_id = 1397248852;
 
-pragma user_version = 5;
+pragma user_version = 6;

@@ -33,10 +33,10 @@ def generated_block(names, point, params):
         return "\n".join(rows)
     out = ["create table if not exists samples (",
            "  run_id       integer not null references runs(id) on delete cascade,",
-           "  sample_index integer not null,  -- 0-based position in the downsampled series",
-           "  strain       real not null,"]
+           "  sample_index integer not null check (sample_index >= 0),  -- 0-based position in the downsampled series",
+           "  strain       real not null check (strain >= 0),"]
     out += [f"  {q} real," for q in names]
-    out += ["  primary key (run_id, sample_index)", ") without rowid;", "",
+    out += ["  primary key (run_id, sample_index)", ") strict, without rowid;", "",
             "drop view if exists summary;", "create view summary as", "select",
             "  r.id as run_id, r.study_id as study_id, s.name as study,"]
     out += [lines([f"r.{c} as {c}" for c in params + outcome]) + ","]

@@ -122,6 +122,14 @@ std::optional<std::string> unknown_build_problem(ResultsStore& store, std::optio
 }
 
 int status_command(const std::string& db_path, std::optional<std::int64_t> build) {
+  // An empty file is an empty database, which `run` and `merge` make the store in: a store with no studies yet.
+  std::error_code error;
+  if (!db_path.empty() && std::filesystem::is_regular_file(db_path, error) &&
+      std::filesystem::file_size(db_path, error) == 0 && !error) {
+    fmt::print("{}: no studies (an empty file: `shearstudy run` or `shearstudy merge` makes the results store in it)\n",
+               db_path);
+    return exit_status::ok;
+  }
   try {
     ResultsStore store(db_path, {.read_only = true});
     if (const auto problem = unknown_build_problem(store, build)) {

@@ -340,7 +340,7 @@ int refine_command(const RefineOptions& options, const StudyRunHooks& hooks) {
     for (json& grid : grids) grown["grids"].push_back(std::move(grid));
     try {
       // Under the writer lock: a refine that another `run` would refuse writes no study file either.
-      WriterLock lock(options.db_path);
+      WriterLock lock(options.db_path, "refine");
       write_atomically(study_out, grown.dump(2) + "\n");
     } catch (const std::exception& e) {
       fmt::print(stderr, "shearstudy refine: {}\n", e.what());

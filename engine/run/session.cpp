@@ -7,6 +7,7 @@
 #include <utility>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <oneapi/tbb/info.h>
 
 #include "engine/study/study_text.h"
@@ -52,6 +53,11 @@ std::optional<int> StudySession::prepare(ProgressMode mode, const std::string& e
         store_->register_study(study_.name, study_.spec.dump(), study_.base.dump(), study_.runs, options_.shard);
   } catch (const StoreError& error) {
     fmt::print(stderr, "shearstudy: {}\n", error.what());
+    return exit_status::usage;
+  } catch (const nlohmann::json::exception& error) {
+    // The store checks the JSON it holds before it reads it; one that still cannot be read is refused the same way.
+    fmt::print(stderr, "shearstudy: results store '{}' holds JSON that cannot be read ({}): nothing was run\n",
+               options_.db_path, error.what());
     return exit_status::usage;
   }
   try {
@@ -223,7 +229,13 @@ int StudySession::summarize(double wall_s, int threads, const std::string& execu
       ++shard_size;
     }
   std::string summary = fmt::format("{}: {} runs: {}\n", study_title(), runs_text(shard_size), counts.text());
-  if (jobs_.empty()) {
+  if (jobs_.empty() && shard_size == 0) {
+    summary += options_.shard ? fmt::format("nothing to run: shard {}/{} is an empty slice (the study has {} runs, "
+                                            "fewer than its {} slices)\n",
+                                            options_.shard->index, options_.shard->count, study_.runs.size(),
+                                            options_.shard->count)
+                              : std::string("nothing to run: the study has no runs\n");
+  } else if (jobs_.empty()) {
     summary += "nothing to run: every run had finished before\n";
   } else {
     const double efficiency = wall_s > 0 && threads > 0 ? run_seconds_ / (wall_s * threads) : 0.0;

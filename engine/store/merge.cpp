@@ -2,6 +2,7 @@
 // in store.h). Every shard is checked before the target is touched, and nothing stored in one is trusted: the
 // target is then changed in one transaction (an existing one) or built beside itself and renamed into place.
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -80,40 +81,10 @@ struct Shard {
   std::map<std::string, RunState> runs;  // by run identity
 };
 
-// Whether two doubles are the same bits (any NaN equals any NaN: SQLite stores NaN as NULL).
-bool same_value(double a, double b) {
-  if (std::isnan(a) || std::isnan(b)) return std::isnan(a) && std::isnan(b);
-  return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b);
-}
-
-// The first parameter column of a runs row (its columns from `first` on in run_columns() order) that does not hold
-// the value its spec gives, or nothing.
-std::optional<std::string> column_mismatch(const Statement& row, int first, const RunSpec& run) {
-  int column = first;
-  for (const RunParameter& p : run_parameters()) {
-    if (!p.has_column()) continue;
-    const std::vector<std::string> names = parameter_columns(p);
-    for (std::size_t side = 0; side < names.size(); ++side, ++column) {
-      const bool same = p.kind == ParameterKind::Number || p.kind == ParameterKind::Box
-                            ? same_value(row.column_double(column), parameter_value(run, p, side))
-                            : !row.column_is_null(column) && row.column_int64(column) == parameter_integer(run, p);
-      if (!same) return names[side];
-    }
-  }
-  return std::nullopt;
-}
-
-std::int64_t count_of(Database& db, std::string_view sql, std::int64_t run_id) {
-  auto statement = db.prepare(sql);
-  statement.bind(run_id);
-  statement.step();
-  return statement.column_int64(0);
-}
-
 // Everything merge relies on in one shard, never trusting what is stored: pragma integrity_check, the schema version
 // with the shard table, one study with its shard row and a valid definition, every run of that definition there
-// once with parameter columns that hold its spec's values, and a finished run's results and samples complete (an
-// unfinished one has none, and no finished one a checkpoint). Throws StoreError naming the file.
+// once, and every run what it says (check_stored_runs: its spec and columns, a finished run's results and samples
+// complete and its results the means of its samples). Throws StoreError naming the file.
 void check_shard(Shard& s, int schema_version) {
   Database& db = *s.db;
   const auto refuse = [&](const std::string& why) { return StoreError(fmt::format("shard '{}' {}", s.path, why)); };
@@ -166,6 +137,9 @@ void check_shard(Shard& s, int schema_version) {
     throw refuse(fmt::format("stores a study definition that is not JSON ({})", error.what()));
   }
 
+  // Every run what it says (its spec, its columns, its results and samples complete and the results theirs).
+  check_stored_runs(db, s.study_id, true);
+
   std::map<std::int64_t, std::int64_t> checkpoints;
   {
     auto select =
@@ -188,24 +162,8 @@ void check_shard(Shard& s, int schema_version) {
     }
     if (!defined.contains(identity))
       throw refuse(fmt::format("has run {} ({}) that its study's definition does not have", id, describe_run(run)));
-    if (const auto column = column_mismatch(rows, 3, run))
-      throw refuse(fmt::format("has run {} whose column {} does not hold its spec's value", id, *column));
     RunState state{id, rows.column_text(2), std::nullopt};
     if (const auto found = checkpoints.find(id); found != checkpoints.end()) state.checkpoint_steps = found->second;
-    const std::int64_t results = count_of(db, "select count(*) from results where run_id = ?", id);
-    const std::int64_t samples = count_of(db, "select count(*) from samples where run_id = ?", id);
-    if (is_finished(state.status)) {
-      const std::int64_t last =
-          count_of(db, "select coalesce(max(sample_index), -1) from samples where run_id = ?", id);
-      if (results != static_cast<std::int64_t>(kQuantityCount) ||
-          samples > static_cast<std::int64_t>(kMaxSamplesPerRun) || last != samples - 1)
-        throw refuse(fmt::format("has run {} stored as {} with {} results and {} samples: its rows are incomplete", id,
-                                 state.status, results, samples));
-      if (state.checkpoint_steps)
-        throw refuse(fmt::format("has run {} stored as {} and a checkpoint", id, state.status));
-    } else if (results + samples > 0) {
-      throw refuse(fmt::format("has run {} stored as {} with results or samples", id, state.status));
-    }
     if (!s.runs.emplace(identity, state).second) throw refuse(fmt::format("has run {} twice", id));
     s.order.push_back(identity);
   }
@@ -464,7 +422,24 @@ void remove_database_files(const std::string& path) {
 
 MergeReport merge_shards(const std::vector<std::string>& shard_paths, const std::string& target_path) {
   if (shard_paths.empty()) throw StoreError("merge: name at least one shard database");
-  const WriterLock lock(target_path);  // checks the target's path first
+  const WriterLock lock(target_path, "merge");  // checks the target's path first
+
+  // One file given twice, by any name (./x, a hard link, a symbolic link), would count its shard twice.
+  std::map<std::pair<dev_t, ino_t>, std::string> files;
+  struct stat target_file {};
+  const bool target_exists = ::stat(target_path.c_str(), &target_file) == 0;
+  for (const std::string& path : shard_paths) {
+    struct stat info {};
+    if (::stat(path.c_str(), &info) != 0) continue;  // the open below says why
+    if (target_exists && info.st_dev == target_file.st_dev && info.st_ino == target_file.st_ino)
+      throw StoreError(fmt::format("shard '{}' is the --into database '{}' itself: merge into a database of its own",
+                                   path, target_path));
+    const auto [same, added] = files.try_emplace({info.st_dev, info.st_ino}, path);
+    if (!added)
+      throw StoreError(fmt::format("shard '{}' is given twice (it is the file '{}' names): give each shard database "
+                                   "once",
+                                   path, same->second));
+  }
 
   std::vector<Shard> shards;
   for (const std::string& path : shard_paths) {

@@ -134,6 +134,8 @@ std::int64_t ResultsStore::register_study(const std::string& name, const std::st
   std::int64_t id = 0;
   if (find.step()) {
     id = find.column_int64(0);
+    // The stored runs are compared with the study file below only once they are known to be what they say.
+    check_stored_runs(*db_, id);
     const std::optional<StudyShard> stored_shard = shard_of_study(*db_, id);
     if (stored_shard && !shard)
       throw StoreError(fmt::format("results store '{}' holds shard {}/{} of study '{}': run it with --shard {}/{}, "

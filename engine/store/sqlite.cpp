@@ -13,6 +13,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <limits>
@@ -98,11 +99,18 @@ Database::Database(const std::string& path, std::chrono::milliseconds busy_timeo
     : path_(path), mode_(mode) {
   int rc = SQLITE_OK;
   if (mode == OpenMode::read_only) {
-    had_wal_ = file_exists(path + "-wal");
-    had_shm_ = file_exists(path + "-shm");
+    // SQLite names the -wal and -shm after the file's real path: through a symbolic link they are beside its target.
+    if (char* real = ::realpath(path.c_str(), nullptr)) {
+      side_files_ = real;
+      std::free(real);
+    } else {
+      side_files_ = path;
+    }
+    had_wal_ = file_exists(side_files_ + "-wal");
+    had_shm_ = file_exists(side_files_ + "-shm");
     // No -wal: no writer is at work and the file holds every commit. If SQLite could not make (or remove) the
     // -wal and -shm a reader of a WAL database needs, the file is read as immutable instead.
-    if (!had_wal_ && !writable_here(path))
+    if (!had_wal_ && !writable_here(side_files_))
       rc = sqlite3_open_v2(immutable_uri(path).c_str(), &db_, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr);
     else
       rc = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READONLY, nullptr);
@@ -151,12 +159,12 @@ void Database::close() {
   // A -wal that was there before is someone's (a writer at work, or one that died): left alone, and with it
   // a -shm this reader may have added.
   if (mode_ != OpenMode::read_only || had_wal_) return;
-  if (!file_exists(path_ + "-wal") && (had_shm_ || !file_exists(path_ + "-shm"))) return;
+  if (!file_exists(side_files_ + "-wal") && (had_shm_ || !file_exists(side_files_ + "-shm"))) return;
   // This reader made the -wal and -shm files and cannot remove them (a reader cannot checkpoint). The last
   // connection that can write removes them as it closes, and SQLite's locks tell it whether it is the last:
   // if a writer has started meanwhile, it keeps them.
   sqlite3* tidy = nullptr;
-  if (sqlite3_open_v2(path_.c_str(), &tidy, SQLITE_OPEN_READWRITE, nullptr) == SQLITE_OK &&
+  if (sqlite3_open_v2(side_files_.c_str(), &tidy, SQLITE_OPEN_READWRITE, nullptr) == SQLITE_OK &&
       sqlite3_db_readonly(tidy, "main") == 0)
     sqlite3_exec(tidy, "select count(*) from sqlite_master", nullptr, nullptr, nullptr);
   sqlite3_close_v2(tidy);
@@ -166,6 +174,7 @@ Database::~Database() { close(); }
 
 Database::Database(Database&& other) noexcept
     : path_(std::move(other.path_)),
+      side_files_(std::move(other.side_files_)),
       db_(std::exchange(other.db_, nullptr)),
       mode_(other.mode_),
       had_wal_(other.had_wal_),
@@ -175,6 +184,7 @@ Database& Database::operator=(Database&& other) noexcept {
   if (this != &other) {
     close();
     path_ = std::move(other.path_);
+    side_files_ = std::move(other.side_files_);
     db_ = std::exchange(other.db_, nullptr);
     mode_ = other.mode_;
     had_wal_ = other.had_wal_;
@@ -292,10 +302,54 @@ std::string Statement::column_name(int i) const { return sqlite3_column_name(stm
 
 bool Statement::column_is_null(int i) const { return sqlite3_column_type(stmt_, i) == SQLITE_NULL; }
 
-std::int64_t Statement::column_int64(int i) const { return sqlite3_column_int64(stmt_, i); }
+void Statement::refuse_value(int i, std::string_view expected) const {
+  // The table and column the value comes from (SQLITE_ENABLE_COLUMN_METADATA, on in Debian's build); an
+  // expression of a view has none, and is named by its column in the statement.
+  const char* table = sqlite3_column_table_name(stmt_, i);
+  const char* column = sqlite3_column_origin_name(stmt_, i);
+  const std::string where = table && column ? fmt::format("column {}.{}", table, column)
+                                            : fmt::format("column {} of the read", sqlite3_column_name(stmt_, i));
+  std::string held;
+  switch (sqlite3_column_type(stmt_, i)) {
+    case SQLITE_TEXT: {
+      std::string text = column_text(i);
+      if (text.size() > 40) {
+        text.resize(40);
+        text.append("...");
+      }
+      for (char& ch : text)
+        if (std::iscntrl(static_cast<unsigned char>(ch))) ch = '?';
+      held = fmt::format("the text '{}'", text);
+      break;
+    }
+    case SQLITE_BLOB: held = fmt::format("a blob of {} bytes", sqlite3_column_bytes(stmt_, i)); break;
+    default: held = fmt::format("the real {}", sqlite3_column_double(stmt_, i)); break;
+  }
+  throw StoreError(fmt::format("results store '{}' is damaged: {} holds {} where {} belongs (in: {})", db_->path(),
+                               where, held, expected, abbreviated(sqlite3_sql(stmt_))));
+}
+
+std::int64_t Statement::column_int64(int i) const {
+  switch (sqlite3_column_type(stmt_, i)) {
+    case SQLITE_NULL:
+    case SQLITE_INTEGER: return sqlite3_column_int64(stmt_, i);
+    case SQLITE_FLOAT: {
+      // An integer column of a store made before STRICT tables may hold a real: only a whole one is an integer.
+      const double value = sqlite3_column_double(stmt_, i);
+      if (value == std::trunc(value) && std::abs(value) < 9.007199254740992e15) return static_cast<std::int64_t>(value);
+      refuse_value(i, "an integer");
+    }
+    default: refuse_value(i, "an integer");
+  }
+}
 
 double Statement::column_double(int i) const {
-  return column_is_null(i) ? std::numeric_limits<double>::quiet_NaN() : sqlite3_column_double(stmt_, i);
+  switch (sqlite3_column_type(stmt_, i)) {
+    case SQLITE_NULL: return std::numeric_limits<double>::quiet_NaN();
+    case SQLITE_INTEGER:
+    case SQLITE_FLOAT: return sqlite3_column_double(stmt_, i);
+    default: refuse_value(i, "a number");  // SQLite would read text as 0
+  }
 }
 
 std::string Statement::column_text(int i) const {

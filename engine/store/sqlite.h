@@ -66,6 +66,7 @@ class Database {
   void close();
 
   std::string path_;
+  std::string side_files_;  // read_only: the real path, after which SQLite names the -wal and -shm files
   sqlite3* db_ = nullptr;
   OpenMode mode_ = OpenMode::read_write;
   bool had_wal_ = true;  // read_only: whether the -wal and -shm files were there before this connection
@@ -112,6 +113,8 @@ class Statement {
   int column_count() const;
   std::string column_name(int i) const;
   bool column_is_null(int i) const;
+  // The typed reads refuse a value of another type (text or a blob where a number belongs, a real with a
+  // fraction where an integer does) with a StoreError that names the column: never a silent 0.
   std::int64_t column_int64(int i) const;
   double column_double(int i) const;  // NaN for NULL
   std::string column_text(int i) const;
@@ -122,6 +125,7 @@ class Statement {
  private:
   Statement& bind_int64(std::int64_t value);
   int next_index();
+  [[noreturn]] void refuse_value(int i, std::string_view expected) const;
 
   Database* db_;
   sqlite3_stmt* stmt_ = nullptr;

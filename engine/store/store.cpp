@@ -12,6 +12,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <set>
 #include <sstream>
 #include <utility>
 
@@ -64,6 +65,8 @@ std::int64_t our_application_id() {
 constexpr int kApplicationIdVersion = 4;
 // The first schema version with the tables shards, builds and run_attempts.
 constexpr int kProvenanceVersion = 5;
+// The first schema version with STRICT tables and CHECK constraints on what each column means.
+constexpr int kStrictVersion = 6;
 constexpr std::array<std::string_view, 5> kLegacyTables = {"studies", "quantities", "runs", "results", "samples"};
 
 std::int64_t pragma_value(Database& db, std::string_view name) {
@@ -121,8 +124,11 @@ StoreIdentity identify(Database& db, bool was_empty = false) {
   return identity;
 }
 
-// pragma quick_check: the b-tree pages, their cells and records (not the indexes' agreement with the tables,
-// which integrity_check adds at many times the cost). A damaged store is refused, not read.
+void locate_refused_row(Database& db, const std::string& verdict);
+
+// pragma quick_check: the b-tree pages, their cells and records, and every row against its table's types, NOT NULL
+// and CHECK constraints (not the indexes' agreement with the tables, which integrity_check adds at many times the
+// cost). A damaged store is refused, not read; a row that breaks a constraint is named.
 void check_not_damaged(Database& db) {
   auto check = db.prepare("pragma quick_check(1)");
   if (!check.step()) db.fail("pragma quick_check returned nothing");
@@ -130,6 +136,7 @@ void check_not_damaged(Database& db) {
   // SQLite's report spans lines ("*** in database main ***\nOn tree page ..."): one line here.
   std::replace(verdict.begin(), verdict.end(), '\n', ' ');
   if (const auto header = verdict.find("*** in database main *** "); header == 0) verdict.erase(0, 25);
+  if (verdict != "ok") locate_refused_row(db, verdict);
   if (verdict != "ok")
     throw StoreError(fmt::format("results store '{}' is damaged (pragma quick_check: {}): nothing in it is trusted; "
                                  "restore it from a copy (sqlite3's .recover may save what is left)",
@@ -202,7 +209,9 @@ void check_readable_store(const std::string& path) {
     throw StoreError(fmt::format("cannot open results store '{}': the file is not readable ({})", path,
                                  std::strerror(errno)));
   if (info.st_size == 0)
-    throw StoreError(fmt::format("'{}' is an empty file, not a results store (`shearstudy run` makes one)", path));
+    throw StoreError(fmt::format("'{}' is an empty file: no results store yet, nothing to read (`shearstudy run` or "
+                                 "`shearstudy merge` makes the store in it)",
+                                 path));
 }
 
 }  // namespace
@@ -324,6 +333,155 @@ bool schema_is_applied(Database& db, const std::string& schema, int file_version
   return schema_state(db, filled) == schema_state(fresh, filled);
 }
 
+// A store made in memory from this schema, with foreign keys off: the judge of rows from other stores.
+Database schema_in_memory() {
+  Database fresh(":memory:", std::chrono::milliseconds(0));
+  fresh.exec("pragma foreign_keys = off");
+  fresh.exec(std::string(kResultsSchema));
+  return fresh;
+}
+
+// The tables of this schema whose rows the schema or the code fills at every apply (quantities, parameters,
+// t_quantiles): made anew, never copied from an older store.
+const std::set<std::string>& filled_tables() {
+  static const std::set<std::string> tables = [] {
+    Database fresh = schema_in_memory();
+    fill_quantities(fresh);
+    fill_parameters(fresh);
+    std::set<std::string> filled;
+    auto names = fresh.prepare("select name from sqlite_master where type = 'table' and name not like 'sqlite_%'");
+    while (names.step()) {
+      const std::string table = names.column_text(0);
+      auto rows = fresh.prepare(fmt::format("select exists (select 1 from \"{}\")", table));
+      rows.step();
+      if (rows.column_int64(0)) filled.insert(table);
+    }
+    return filled;
+  }();
+  return tables;
+}
+
+// The tables of this schema, in the order it makes them.
+const std::vector<std::string>& schema_tables() {
+  static const std::vector<std::string> tables = [] {
+    Database fresh = schema_in_memory();
+    std::vector<std::string> names;
+    auto select = fresh.prepare(
+        "select name from sqlite_master where type = 'table' and name not like 'sqlite_%' order by rowid");
+    while (select.step()) names.push_back(select.column_text(0));
+    return names;
+  }();
+  return tables;
+}
+
+std::vector<std::string> columns_of(Database& db, const std::string& table, bool keys_only = false) {
+  std::vector<std::string> columns;
+  auto select = db.prepare(keys_only ? "select name from pragma_table_info(?) where pk > 0 order by pk"
+                                     : "select name from pragma_table_info(?) order by cid");
+  select.bind(table);
+  while (select.step()) columns.push_back(select.column_text(0));
+  return columns;
+}
+
+std::string quoted_list(const std::vector<std::string>& names) {
+  std::string text;
+  for (const std::string& name : names) text += fmt::format("{}\"{}\"", text.empty() ? "" : ", ", name);
+  return text;
+}
+
+// A row's key as a message shows it: "id 7", "run_id 3, quantity 'P'".
+std::string row_key(const Statement& row, const std::vector<std::string>& keys) {
+  std::string text;
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    const int column = static_cast<int>(k);
+    std::string value = row.column_is_null(column) ? std::string("NULL") : row.column_text(column);
+    text += fmt::format("{}{} {}", k ? ", " : "", keys[k], value);
+  }
+  return text;
+}
+
+// Copies every row of table `source` of `from` into table `table` of `to`, one row at a time, over the columns
+// they share (the runs column checkpoint_interval of versions 1-3 into checkpoint_interval_s), so that the STRICT
+// types, NOT NULL and CHECK constraints of this schema's table judge each row. The first row refused is named:
+// StoreError "damaged" with the table, the row's key and SQLite's reason. `keep` false: only judged (the target,
+// an in-memory store, is emptied as it goes).
+void copy_judged(Database& from, const std::string& source, Database& to, const std::string& table, bool keep,
+                 const std::string& store_path) {
+  const std::vector<std::string> have = columns_of(from, source);
+  const auto has = [&](const std::string& name) { return std::find(have.begin(), have.end(), name) != have.end(); };
+  std::vector<std::string> targets, sources;
+  for (const std::string& column : columns_of(to, table)) {
+    if (has(column)) {
+      targets.push_back(column);
+      sources.push_back(column);
+    } else if (column == "checkpoint_interval_s" && has("checkpoint_interval")) {
+      targets.push_back(column);
+      sources.push_back("checkpoint_interval");
+    }
+  }
+  std::vector<std::string> keys;
+  for (const std::string& key : columns_of(to, table, true))
+    if (has(key)) keys.push_back(key);
+  if (keys.empty()) keys.push_back("rowid");
+  std::string selected = quoted_list(keys);
+  for (const std::string& column : sources) selected += ", \"" + column + "\"";
+  auto rows = from.prepare(fmt::format("select {} from \"{}\"", selected, source));
+  std::string marks;
+  for (std::size_t i = 0; i < targets.size(); ++i) marks += i ? ", ?" : "?";
+  auto insert = to.prepare(fmt::format("insert into \"{}\" ({}) values ({})", table, quoted_list(targets), marks));
+  std::size_t copied = 0;
+  const int first = static_cast<int>(keys.size());
+  while (rows.step()) {
+    insert.reset();
+    for (std::size_t c = 0; c < targets.size(); ++c) insert.bind_column(rows, first + static_cast<int>(c));
+    try {
+      insert.run();
+    } catch (const StoreError&) {
+      throw StoreError(fmt::format("results store '{}' is damaged: table {}, row {}: {}; nothing in it is trusted: "
+                                   "correct or delete that row (sqlite3 shell), or restore the store from a copy",
+                                   store_path, table, row_key(rows, keys), sqlite3_errmsg(to.handle())));
+    }
+    if (!keep && ++copied % 1000 == 0) to.exec(fmt::format("delete from \"{}\"", table));
+  }
+  if (!keep) to.exec(fmt::format("delete from \"{}\"", table));
+}
+
+// pragma foreign_key_check: a row that refers to a row that is not there (the sqlite3 shell does not enforce
+// foreign keys unless asked).
+void check_references(Database& db) {
+  auto check = db.prepare("pragma foreign_key_check");
+  if (check.step())
+    throw StoreError(fmt::format("results store '{}' is damaged: table {}, row {}, refers to a row of {} that does "
+                                 "not exist; nothing in it is trusted: restore the store from a copy",
+                                 db.path(), check.column_text(0),
+                                 check.column_is_null(1) ? std::string("(without rowid)") : check.column_text(1),
+                                 check.column_text(2)));
+}
+
+// The rows of a store of an older version (read as it is, not migrated) judged by this schema's tables, as the
+// migration would judge them: every table with rows of its own, and the references between them.
+// A quick_check verdict about one table's rows ("CHECK constraint failed in runs", "NULL value in runs.N", a STRICT
+// type): that table judged row by row, so that the refusal names the row. Returns if the verdict names no table.
+void locate_refused_row(Database& db, const std::string& verdict) {
+  const auto at = verdict.find(" in ");
+  if (at == std::string::npos ||
+      (verdict.find("constraint") == std::string::npos && verdict.find("value") == std::string::npos))
+    return;
+  std::string table = verdict.substr(at + 4);
+  table = table.substr(0, table.find_first_of(". "));
+  if (std::find(schema_tables().begin(), schema_tables().end(), table) == schema_tables().end() ||
+      filled_tables().contains(table))
+    return;
+  Database judge = schema_in_memory();
+  copy_judged(db, table, judge, table, false, db.path());
+}
+
+void judge_older_store(Database& db) {
+  Database judge = schema_in_memory();
+  for (const std::string& table : schema_tables())
+    if (!filled_tables().contains(table) && table_exists(db, table)) copy_judged(db, table, judge, table, false, db.path());
+  check_references(db);
+}
 
 }  // namespace
 
@@ -356,14 +514,17 @@ Database open_store(const std::string& path, const StoreOptions& options, bool& 
     // A store of the version before application_id has every table and view the readers use (version 4 renamed
     // a runs column no reader reads and added the parameters table, which only the tools read); version 5 added
     // only the shard and provenance tables, which the readers look for before they read them.
+    // version 6 made the tables STRICT, which a reader of an older store makes up for by judging its rows.
     const bool current = identity.version == file_version ||
                          (identity.kind == StoreIdentity::Kind::legacy && identity.version == kApplicationIdVersion - 1) ||
-                         (identity.kind == StoreIdentity::Kind::ours && identity.version == kProvenanceVersion - 1);
+                         (identity.kind == StoreIdentity::Kind::ours && identity.version >= kProvenanceVersion - 1 &&
+                          identity.version <= kStrictVersion - 1);
     if (!current)
       throw StoreError(fmt::format("results store '{}' has schema version {} of an older shearstudy, and reading "
                                    "does not migrate it: `shearstudy run` of any of its studies does, once",
                                    path, identity.version));
     check_not_damaged(db);
+    if (identity.version < kStrictVersion) judge_older_store(db);
     return db;
   }
   check_store_location(path);
@@ -386,6 +547,8 @@ ResultsStore::ResultsStore(const std::string& path, StoreOptions options)
     : db_(std::make_unique<Database>(open_store(path, options, created_))), busy_timeout_(options.busy_timeout) {
   try {
     if (!options.read_only) apply_schema();
+    // A reader trusts every run it may read; a writer checks the runs of the study it registers (register_study).
+    if (options.read_only) check_stored_runs(*db_, std::nullopt);
   } catch (...) {
     // A file this open made and could not fill is removed again, so that a failed creation leaves nothing.
     db_.reset();
@@ -411,6 +574,13 @@ void ResultsStore::apply_schema() {
   // Inside the write lock, so that two processes creating the same store do not both see it empty, and a
   // file that changed since open_store() looked at it is judged again.
   const bool was_empty = pragma_value(*db_, "page_count") == 0;
+  // A rebuild drops and renames tables that others refer to: foreign keys are off for it (a connection setting
+  // that a transaction cannot change) and checked as a whole before the commit (check_references).
+  db_->exec("pragma foreign_keys = off");
+  struct ForeignKeysOn {
+    Database& db;
+    ~ForeignKeysOn() { sqlite3_exec(db.handle(), "pragma foreign_keys = on", nullptr, nullptr, nullptr); }
+  } foreign_keys_on{*db_};
   Transaction transaction(*db_);
   const StoreIdentity identity = identify(*db_, was_empty);
   if (identity.kind == StoreIdentity::Kind::foreign) throw StoreError(identity.problem);
@@ -419,43 +589,52 @@ void ResultsStore::apply_schema() {
     throw StoreError(fmt::format("results store '{}' has schema version {}, newer than version {} of {}: use the "
                                  "shearstudy that wrote it, or another database",
                                  path(), db_version, file_version, kResultsSchemaName));
+  bool rebuilt = false;
   if (identity.kind != StoreIdentity::Kind::empty && db_version < file_version) {
-    // Migrations, one per version bump; the schema below then brings views, user_version and application_id
-    // up to date.
-    // 1 -> 2: the quantity contact_time_number (a column of samples; results rows need nothing).
-    if (db_version < 2) db_->exec("alter table samples add column contact_time_number real");
-    // 2 -> 3 and 4 -> 5: the analyses kinds 'accuracy' and 'rheology' in a CHECK constraint, which SQLite cannot
-    // alter: the table is renamed here, made anew by the schema below, refilled and dropped.
-    if (db_version < 5 && table_exists(*db_, "analyses")) db_->exec("alter table analyses rename to analyses_before_v5");
-    // 3 -> 4: application_id, set by the schema; the column checkpoint_interval takes its parameter's key; the
-    // table `parameters` is new (the schema makes it, apply_schema fills it).
-    if (db_version < 4) {
-      auto old_column = db_->prepare("select count(*) from pragma_table_info('runs') where name = 'checkpoint_interval'");
-      old_column.step();
-      if (old_column.column_int64(0) > 0)
-        db_->exec("alter table runs rename column checkpoint_interval to checkpoint_interval_s");
-    }
-    // 4 -> 5: also the tables shards, builds and run_attempts and the view run_builds, all new: the schema makes them.
-    if (file_version > 5)
+    // Every version before 6 migrates by one rebuild of every table into this schema's (see the end of
+    // schemas/results.sql), which also makes the changes of the versions before it: 1 -> 2 the samples column
+    // contact_time_number (NULL in older rows), 2 -> 3 and 4 -> 5 the analyses kinds 'accuracy' and 'rheology',
+    // 3 -> 4 application_id, the table `parameters` and the runs column checkpoint_interval renamed
+    // checkpoint_interval_s, 4 -> 5 the tables shards, builds and run_attempts, and 5 -> 6 STRICT tables with
+    // their CHECK constraints.
+    if (file_version > kStrictVersion)
       throw StoreError(fmt::format("results store '{}' has schema version {}, older than {}, and no migration "
                                    "exists",
                                    path(), db_version, file_version));
+    rebuild_tables();
+    rebuilt = true;
   }
   db_->exec(schema);
-  if (table_exists(*db_, "analyses_before_v5")) {
-    std::string columns;
-    {
-      auto names = db_->prepare("select name from pragma_table_info('analyses_before_v5')");
-      while (names.step()) columns += (columns.empty() ? "\"" : ", \"") + names.column_text(0) + "\"";
-    }  // finalized: a pending statement would lock the table against the drop
-    db_->exec(fmt::format("insert into analyses ({0}) select {0} from analyses_before_v5; drop table analyses_before_v5;",
-                         columns));
-    db_->exec(schema);  // the index went with the renamed table
-  }
   fill_quantities(*db_);
   fill_parameters(*db_);
+  if (rebuilt) check_references(*db_);
   transaction.commit();
   if (identity.kind == StoreIdentity::Kind::empty) db_->use_wal();
+}
+
+void ResultsStore::rebuild_tables() {
+  Database& db = *db_;
+  // Renamed tables keep the names they refer to (their foreign keys then name this schema's new tables, which is
+  // what the copies need); views and indexes are dropped first, so that no rename meets one, and the schema
+  // makes them anew.
+  db.exec("pragma legacy_alter_table = on");
+  std::vector<std::pair<std::string, std::string>> objects;
+  {
+    auto select = db.prepare("select type, name from sqlite_master where type in ('view', 'index', 'trigger') and sql is not null");
+    while (select.step()) objects.emplace_back(select.column_text(0), select.column_text(1));
+  }
+  for (const auto& [type, name] : objects) db.exec(fmt::format("drop {} if exists \"{}\"", type, name));
+  std::vector<std::string> renamed;
+  for (const std::string& table : schema_tables())
+    if (table_exists(db, table)) {
+      db.exec(fmt::format("alter table \"{0}\" rename to \"{0}_before_v6\"", table));
+      renamed.push_back(table);
+    }
+  db.exec(std::string(kResultsSchema));
+  for (const std::string& table : renamed)
+    if (!filled_tables().contains(table)) copy_judged(db, table + "_before_v6", db, table, true, path());
+  for (const std::string& table : renamed) db.exec(fmt::format("drop table \"{}_before_v6\"", table));
+  db.exec("pragma legacy_alter_table = off");
 }
 
 ResultsStore::~ResultsStore() = default;

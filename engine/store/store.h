@@ -235,6 +235,9 @@ class ResultsStore {
   friend std::int64_t data_version(ResultsStore&);
 
   void apply_schema();
+  // The migration of a store older than version 6: every table rebuilt as this schema's, each row judged by its
+  // STRICT types and CHECK constraints (inside apply_schema's transaction).
+  void rebuild_tables();
   // The id of this_build() in builds, inserted if it is not there (inside the caller's transaction).
   std::int64_t build_id();
   // Whether the store has the provenance and shard tables (version 5).

@@ -27,20 +27,33 @@ std::string content_of(int fd) {
   return std::string(buffer, n > 0 ? static_cast<std::size_t>(n) : 0);
 }
 
-std::string holder_of(int fd) {
-  std::string text = content_of(fd);
-  while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
-  return text;
+// A lock file is empty (its maker died before writing) or holds a pid, optionally a space and the command that
+// holds it (lower-case letters), and a newline.
+bool is_lock_text(const std::string& text) {
+  if (text.empty()) return true;
+  if (text.back() != '\n') return false;
+  const std::size_t digits = text.find_first_not_of("0123456789");
+  if (digits == 0) return false;
+  if (digits == text.size() - 1) return true;
+  if (text[digits] != ' ' || digits + 2 >= text.size()) return false;
+  return text.find_first_not_of("abcdefghijklmnopqrstuvwxyz", digits + 1) == text.size() - 1;
 }
 
-// A lock file is empty (its maker died before writing) or holds a pid and a newline.
 bool looks_like_lock_file(int fd) {
   struct stat info {};
   if (::fstat(fd, &info) != 0 || info.st_size > 32) return false;
+  return is_lock_text(content_of(fd));
+}
+
+// Who holds the lock, as the refusal names it: "another `shearstudy merge` (pid 12)", or without the command (a
+// lock file of a version that did not record it) "another shearstudy process (pid 12)".
+std::string holder_of(int fd) {
   const std::string text = content_of(fd);
-  if (text.empty()) return true;
-  if (text.back() != '\n') return false;
-  return text.find_first_not_of("0123456789") == text.size() - 1 && text.size() > 1;
+  if (!is_lock_text(text) || text.empty()) return "another shearstudy process";
+  const std::string line = text.substr(0, text.size() - 1);
+  const std::size_t space = line.find(' ');
+  if (space == std::string::npos) return fmt::format("another shearstudy process (pid {})", line);
+  return fmt::format("another `shearstudy {}` (pid {})", line.substr(space + 1), line.substr(0, space));
 }
 
 std::string resolved(const std::string& path) {
@@ -69,7 +82,7 @@ std::string writer_lock_path(const std::string& db_path) {
   return (fs::path(resolved(directory)) / file.filename()).string() + ".lock";
 }
 
-WriterLock::WriterLock(const std::string& db_path) {
+WriterLock::WriterLock(const std::string& db_path, std::string_view command) {
   check_store_location(db_path);
   path_ = writer_lock_path(db_path);
   for (;;) {
@@ -101,9 +114,9 @@ WriterLock::WriterLock(const std::string& db_path) {
       ::close(fd_);
       fd_ = -1;
       if (error == EWOULDBLOCK)
-        throw StoreError(fmt::format("results store '{}' is being written by another `shearstudy run`{}; wait for "
-                                     "it to finish (or stop it with Ctrl-C), or use another --db",
-                                     db_path, holder.empty() ? "" : fmt::format(" (pid {})", holder)));
+        throw StoreError(fmt::format("results store '{}' is being written by {}; wait for it to finish (or stop it "
+                                     "with Ctrl-C), or use another database",
+                                     db_path, holder));
       throw StoreError(fmt::format("cannot lock '{}' for results store '{}': {}", path_, db_path, std::strerror(error)));
     }
     struct stat locked {}, named {};
@@ -112,7 +125,9 @@ WriterLock::WriterLock(const std::string& db_path) {
       break;
     ::close(fd_);  // the holder before us removed the file after we opened it: lock the new one
   }
-  const std::string pid = std::to_string(::getpid()) + "\n";
+  std::string pid = std::to_string(::getpid());
+  if (!command.empty() && is_lock_text(pid + " " + std::string(command) + "\n")) pid += " " + std::string(command);
+  pid += "\n";
   if (::ftruncate(fd_, 0) == 0) {
     [[maybe_unused]] const ssize_t written = ::pwrite(fd_, pid.data(), pid.size(), 0);
   }
