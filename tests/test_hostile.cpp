@@ -439,14 +439,19 @@ TEST_F(Hostile, StoreOfAnEarlierVersionIsReadAsItIsAndAdoptedOnceByARun) {
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_NE(run.out.find("nothing to run"), std::string::npos) << run.out;
   EXPECT_EQ(execute(db, "pragma application_id"), "1397248852");
-  EXPECT_EQ(execute(db, "pragma user_version"), "5");
+  EXPECT_EQ(execute(db, "pragma user_version"), "6");
   EXPECT_EQ(execute(db, "select count(*) from runs"), "4");
 }
 
 TEST_F(Hostile, ReadCommandsNeverWriteIntoAnEmptyFile) {
   write_file(at("results.sqlite"), "");
   const auto before = state();
-  for (const Args& args : {Args{"status", "--db", "results.sqlite"}, Args{"analyze", "transition", "--db", "results.sqlite"},
+  // An empty file is an empty store (run and merge make the store in it): status has no studies to show.
+  const ProcessResult status = shearstudy({"status", "--db", "results.sqlite"});
+  EXPECT_EQ(status.status, 0) << status.err;
+  EXPECT_NE(status.out.find("no studies (an empty file"), std::string::npos) << status.out;
+  EXPECT_UNCHANGED(before);
+  for (const Args& args : {Args{"analyze", "transition", "--db", "results.sqlite"},
                            Args{"analyze", "accuracy", "--db", "results.sqlite"},
                            Args{"refine", "--db", "results.sqlite", "--study", "tiny"}}) {
     SCOPED_TRACE(args[0]);

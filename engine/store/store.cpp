@@ -129,10 +129,28 @@ void locate_refused_row(Database& db, const std::string& verdict);
 // pragma quick_check: the b-tree pages, their cells and records, and every row against its table's types, NOT NULL
 // and CHECK constraints (not the indexes' agreement with the tables, which integrity_check adds at many times the
 // cost). A damaged store is refused, not read; a row that breaks a constraint is named.
+// SQLite verifies the CHECK constraints only on a connection that may write, so the verdict of a read-only one is
+// completed by a read-write connection of its own, which reads and writes nothing else, when this process may
+// write the file (one that cannot is read as it is: its rows' types and NOT NULL are still verified).
 void check_not_damaged(Database& db) {
-  auto check = db.prepare("pragma quick_check(1)");
-  if (!check.step()) db.fail("pragma quick_check returned nothing");
-  std::string verdict = check.column_text(0);
+  std::string verdict;
+  {
+    auto check = db.prepare("pragma quick_check(1)");
+    if (!check.step()) db.fail("pragma quick_check returned nothing");
+    verdict = check.column_text(0);
+  }
+  if (verdict == "ok" && db.read_only() && ::access(db.path().c_str(), W_OK) == 0) {
+    sqlite3* writer = nullptr;
+    if (sqlite3_open_v2(db.path().c_str(), &writer, SQLITE_OPEN_READWRITE, nullptr) == SQLITE_OK) {
+      sqlite3_busy_timeout(writer, 10000);
+      sqlite3_stmt* check = nullptr;
+      if (sqlite3_prepare_v2(writer, "pragma quick_check(1)", -1, &check, nullptr) == SQLITE_OK &&
+          sqlite3_step(check) == SQLITE_ROW)
+        if (const auto* text = reinterpret_cast<const char*>(sqlite3_column_text(check, 0))) verdict = text;
+      sqlite3_finalize(check);
+    }
+    sqlite3_close_v2(writer);
+  }
   // SQLite's report spans lines ("*** in database main ***\nOn tree page ..."): one line here.
   std::replace(verdict.begin(), verdict.end(), '\n', ' ');
   if (const auto header = verdict.find("*** in database main *** "); header == 0) verdict.erase(0, 25);
@@ -538,7 +556,10 @@ Database open_store(const std::string& path, const StoreOptions& options, bool& 
     refuse_newer(identity);
     check_not_damaged(probe);
   }
-  return Database(path, options.busy_timeout, OpenMode::read_write);
+  Database db(path, options.busy_timeout, OpenMode::read_write);
+  // The probe could not verify the CHECK constraints (a read-only connection does not): this one does.
+  if (!created && info.st_size > 0) check_not_damaged(db);
+  return db;
 }
 
 }  // namespace

@@ -24,9 +24,10 @@ namespace {
 constexpr double kStrainTolerance = 1e-9;
 
 [[noreturn]] void damaged(const Database& db, std::string_view table, std::int64_t run_id, std::string_view what) {
-  throw StoreError(fmt::format("results store '{}' is damaged: table {}, run {}: {}; nothing of that run is "
-                               "trusted: correct or delete its rows (sqlite3 shell), or restore the store from a copy",
-                               db.path(), table, run_id, what));
+  const std::string rows = table == "runs" ? fmt::format("row id {}", run_id) : fmt::format("the rows of run {}", run_id);
+  throw StoreError(fmt::format("results store '{}' is damaged: table {}, {}: {}; nothing of that run is trusted: "
+                               "correct or delete its rows (sqlite3 shell), or restore the store from a copy",
+                               db.path(), table, rows, what));
 }
 
 bool is_finished(std::string_view status) { return status == run_status::done || status == run_status::not_converged; }

@@ -1,0 +1,356 @@
+// Stored values under hostile edits, through the real binary: a value that is not what its column means (text in
+// a REAL column, a negative strain, a checkpoint beside a finished run, a finished run's samples cut, a runs.spec
+// that is not JSON or not a run spec) is a damaged store, refused by status, analyze, serve, run and merge with
+// exit status 2 and one line naming the table, the row and the column, never read as 0; merge proves a finished
+// run complete and takes no input twice; read paths through a symbolic link leave no -wal or -shm behind.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/store/sqlite.h"
+#include "engine/store/writer_lock.h"
+#include "tests/test_support.h"
+
+namespace shearstudy {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace testing_support;
+using Args = std::vector<std::string>;
+
+const fs::path kTiny = fs::path(SHEARSTUDY_TEST_DATA) / "cli_corpus" / "studies" / "tiny_ok.json";
+
+class StoreHostile : public ::testing::Test {
+ protected:
+  // The tiny study (four runs of 40 samples each, well under a second) in one store and in two shards.
+  static void SetUpTestSuite() {
+    root_.emplace("store_hostile");
+    const fs::path made = root_->fresh("made");
+    for (const Args& args : {Args{"run", kTiny.string(), "--db", "results.sqlite", "--quiet"},
+                             Args{"run", kTiny.string(), "--shard", "1/2", "--db", "shard-1.sqlite", "--quiet"},
+                             Args{"run", kTiny.string(), "--shard", "2/2", "--db", "shard-2.sqlite", "--quiet"}}) {
+      const ProcessResult result = run_binary(args, made);
+      if (result.status != 0) made_error_ += fmt::format("{} failed: {}", args[3], result.err);
+    }
+  }
+  static void TearDownTestSuite() { root_.reset(); }
+
+  void SetUp() override {
+    ASSERT_EQ(made_error_, "");
+    dir_ = root_->fresh(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    for (const std::string file : {"results.sqlite", "shard-1.sqlite", "shard-2.sqlite"})
+      fs::copy_file(root_->path() / "made" / file, dir_ / file);
+  }
+
+  fs::path at(const std::string& name) const { return dir_ / name; }
+  ProcessResult shearstudy(const Args& args) const { return run_binary(args, dir_); }
+  std::map<std::string, std::string> state() const { return directory_state(dir_); }
+
+  // status, analyze, serve and run (which would migrate the store) all refuse results.sqlite, naming `names`, and
+  // change nothing.
+  void expect_every_command_refuses(const std::vector<std::string>& names) const;
+
+  // The store as a version 5 store was: the same tables without STRICT (SQLite then keeps text in a REAL column).
+  fs::path older_store(const std::string& name = "results.sqlite") const {
+    execute(at(name),
+            "pragma writable_schema = 1; update sqlite_master set sql = replace(sql, ') strict', ')') where type = "
+            "'table'; pragma writable_schema = 0; pragma user_version = 5");
+    EXPECT_EQ(execute(at(name), "select strict from pragma_table_list where name = 'results'"), "0");
+    return at(name);
+  }
+
+  // A finished run of the store with its 40 samples.
+  std::string finished_run(const std::string& name = "results.sqlite") const {
+    return execute(at(name),
+                   "select min(id) from runs r where status in ('done', 'not_converged') and "
+                   "(select count(*) from samples s where s.run_id = r.id) = 40");
+  }
+
+  static inline std::optional<TemporaryDirectory> root_;
+  static inline std::string made_error_;
+  fs::path dir_;
+};
+
+// A refused command: status 2, nothing on stdout, one line on stderr that holds every one of `names`.
+void expect_refusal(const ProcessResult& result, const std::vector<std::string>& names) {
+  EXPECT_EQ(result.status, 2) << "stderr: " << result.err << "stdout: " << result.out;
+  EXPECT_EQ(result.out, "") << "a refused command prints nothing on stdout";
+  EXPECT_EQ(lines_of(result.err).size(), 1u) << result.err;
+  for (const std::string& name : names) EXPECT_NE(result.err.find(name), std::string::npos) << "no " << name << " in: " << result.err;
+}
+
+#define EXPECT_UNCHANGED(before) \
+  EXPECT_EQ(changes((before), state()), std::vector<std::string>{}) << "the command changed its directory"
+
+void StoreHostile::expect_every_command_refuses(const std::vector<std::string>& names) const {
+  const auto before = state();
+  for (const Args& args : {Args{"status", "--db", "results.sqlite"}, Args{"analyze", "transition", "--db", "results.sqlite"},
+                           Args{"analyze", "balance", "--db", "results.sqlite"},
+                           Args{"serve", "--db", "results.sqlite", "--port", "0"},
+                           Args{"run", kTiny.string(), "--db", "results.sqlite", "--quiet"}}) {
+    SCOPED_TRACE(args[0] + " " + args[1]);
+    expect_refusal(shearstudy(args), names);
+    EXPECT_UNCHANGED(before);
+  }
+}
+
+#define EXPECT_EVERY_COMMAND_REFUSES(...) expect_every_command_refuses(__VA_ARGS__)
+
+// ---------------------------------------------------------------------------------------------------------
+// Values that are not what their column means
+
+TEST_F(StoreHostile, StrictTablesRefuseTextWhereANumberBelongsAndChecksRefuseANegativeStrain) {
+  const std::string run = finished_run();
+  EXPECT_THROW(execute(at("results.sqlite"), "update results set mean = 'abc' where run_id = " + run + " and quantity = 'P'"),
+               std::runtime_error);
+  EXPECT_THROW(execute(at("results.sqlite"), "update runs set kstar = 'x' where id = " + run), std::runtime_error);
+  EXPECT_THROW(execute(at("results.sqlite"), "update runs set total_strain = -1 where id = " + run), std::runtime_error);
+  EXPECT_THROW(execute(at("results.sqlite"), "update runs set spec = '{' where id = " + run), std::runtime_error);
+  EXPECT_THROW(execute(at("results.sqlite"), "update samples set strain = -0.5 where run_id = " + run), std::runtime_error);
+  EXPECT_EQ(execute(at("results.sqlite"), "pragma user_version"), "6");
+}
+
+TEST_F(StoreHostile, TextInARealColumnOfAnOlderStoreIsADamagedStoreNeverZero) {
+  const fs::path db = older_store();
+  const std::string run = finished_run();
+  execute(db, "update results set mean = 'abc' where run_id = " + run + " and quantity = 'P'");
+  EXPECT_EVERY_COMMAND_REFUSES({"results.sqlite", "damaged", "table results", "run_id " + run, "quantity P", "results.mean"});
+}
+
+TEST_F(StoreHostile, TextInAParameterColumnOfAnOlderStoreIsADamagedStore) {
+  const fs::path db = older_store();
+  execute(db, "update runs set kstar = 'x' where id = 2");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table runs", "id 2", "runs.kstar"});
+}
+
+TEST_F(StoreHostile, ANegativeTotalStrainPastTheCheckConstraintIsADamagedStore) {
+  // pragma ignore_check_constraints writes what the constraint refuses; every open finds it (pragma quick_check).
+  execute(at("results.sqlite"), "pragma ignore_check_constraints = 1; update runs set total_strain = -1 where id = 2");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table runs", "id 2", "total_strain"});
+}
+
+TEST_F(StoreHostile, ANegativeTotalStrainInAnOlderStoreIsADamagedStore) {
+  const fs::path db = older_store();
+  execute(db, "pragma ignore_check_constraints = 1; update runs set total_strain = -1 where id = 3");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table runs", "id 3", "total_strain"});
+}
+
+TEST_F(StoreHostile, ACheckpointBesideAFinishedRunIsADamagedStore) {
+  const std::string run = finished_run();
+  execute(at("results.sqlite"), "insert into checkpoints (run_id, strain, steps, state) values (" + run + ", 0.5, 5, x'01')");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table checkpoints", "run " + run, "checkpoint beside"});
+}
+
+TEST_F(StoreHostile, AFinishedRunWhoseSamplesWereCutIsADamagedStore) {
+  const std::string run = finished_run();
+  const std::vector<std::string> cuts = {
+      "delete from samples where run_id = " + run + " and sample_index >= 21",  // the trailing samples
+      "delete from samples where run_id = " + run,                              // all of them
+      "delete from samples where run_id = " + run + " and sample_index = 39",   // the last one
+  };
+  for (const std::string& cut : cuts) {
+    SCOPED_TRACE(cut);
+    fs::remove(at("results.sqlite"));
+    fs::copy_file(root_->path() / "made" / "results.sqlite", at("results.sqlite"));
+    execute(at("results.sqlite"), cut);
+    EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table samples", "run " + run, "incomplete"});
+  }
+  // The first sample cut and the others renumbered: they no longer start one sample interval in.
+  fs::remove(at("results.sqlite"));
+  fs::copy_file(root_->path() / "made" / "results.sqlite", at("results.sqlite"));
+  execute(at("results.sqlite"), "pragma ignore_check_constraints = 1; "
+                                "delete from samples where run_id = " + run + " and sample_index = 0; "
+                                "update samples set sample_index = -sample_index where run_id = " + run + "; "
+                                "update samples set sample_index = -sample_index - 1 where run_id = " + run);
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table samples", "run " + run, "first sample"});
+}
+
+TEST_F(StoreHostile, ResultsOfAnUnfinishedRunAreADamagedStore) {
+  const std::string run = finished_run();
+  execute(at("results.sqlite"), "update runs set status = 'interrupted' where id = " + run);
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table results", "run " + run, "interrupted"});
+}
+
+TEST_F(StoreHostile, ARunSpecThatIsNotJsonIsARefusalNotAnAbortAndTheLockIsReleased) {
+  execute(at("results.sqlite"), "pragma ignore_check_constraints = 1; update runs set spec = '{\"C\": 0.4,' where id = 3");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table runs", "id 3", "spec"});
+  EXPECT_FALSE(fs::exists(at("results.sqlite.lock")));
+  // The same in a store of the version before, where no constraint kept it out.
+  fs::remove(at("results.sqlite"));
+  fs::copy_file(root_->path() / "made" / "results.sqlite", at("results.sqlite"));
+  older_store();
+  execute(at("results.sqlite"), "pragma ignore_check_constraints = 1; update runs set spec = 'not json' where id = 3");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table runs", "id 3", "spec"});
+  EXPECT_FALSE(fs::exists(at("results.sqlite.lock")));
+}
+
+TEST_F(StoreHostile, AnEmptyRunSpecIsBlamedOnTheStoreNotOnTheStudyFile) {
+  execute(at("results.sqlite"), "update runs set spec = '{}' where id = 3");
+  EXPECT_EVERY_COMMAND_REFUSES({"results.sqlite", "damaged", "table runs", "id 3", "column spec"});
+  const ProcessResult run = shearstudy({"run", kTiny.string(), "--db", "results.sqlite"});
+  EXPECT_EQ(run.err.find("study file"), std::string::npos) << run.err;
+}
+
+TEST_F(StoreHostile, ARunSpecWhoseValuesItsColumnsDoNotHoldIsADamagedStore) {
+  execute(at("results.sqlite"), "update runs set spec = json_set(spec, '$.mu', 0.25) where id = 2");
+  EXPECT_EVERY_COMMAND_REFUSES({"damaged", "table runs", "id 2", "column mu does not hold its spec's value"});
+}
+
+TEST_F(StoreHostile, TheTypedReadsRefuseTextWhereANumberBelongs) {
+  // The last guard, below every check: the SQLite layer never reads text as 0.
+  Database db(":memory:", std::chrono::milliseconds(0));
+  db.exec("create table t (x real, n integer); insert into t values ('abc', 'seven')");
+  auto row = db.prepare("select x, n from t");
+  ASSERT_TRUE(row.step());
+  try {
+    (void)row.column_double(0);
+    ADD_FAILURE() << "text read as a number";
+  } catch (const StoreError& error) {
+    EXPECT_NE(std::string(error.what()).find("t.x holds the text 'abc'"), std::string::npos) << error.what();
+  }
+  EXPECT_THROW((void)row.column_int64(1), StoreError);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// The migration from version 5
+
+TEST_F(StoreHostile, AStoreOfVersionFiveIsRebuiltAsStrictTablesWithEveryRowKept) {
+  const fs::path db = older_store();
+  const std::vector<std::string> before = stored_results(db);
+  const ProcessResult run = shearstudy({"run", kTiny.string(), "--db", "results.sqlite", "--quiet"});
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_EQ(execute(db, "pragma user_version"), "6");
+  EXPECT_EQ(execute(db, "select count(*) from pragma_table_list where schema = 'main' and type = 'table' and strict = 0 "
+                        "and name not like 'sqlite_%'"),
+            "0");
+  EXPECT_EQ(execute(db, "pragma integrity_check"), "ok");
+  EXPECT_EQ(execute(db, "pragma foreign_key_check"), "");
+  EXPECT_TRUE(same_rows(stored_results(db), before));
+  EXPECT_EQ(execute(db, "select count(*) from sqlite_master where type = 'index' and name = 'runs_by_status'"), "1");
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Merge
+
+TEST_F(StoreHostile, MergeRefusesAShardWhoseFinishedRunLostItsLastSamples) {
+  const std::string run = finished_run("shard-1.sqlite");
+  ASSERT_NE(run, "");
+  for (const std::string& cut : Args{"delete from samples where run_id = " + run + " and sample_index >= 21",
+                                 "delete from samples where run_id = " + run}) {
+    SCOPED_TRACE(cut);
+    fs::remove(at("cut.sqlite"));
+    fs::copy_file(at("shard-1.sqlite"), at("cut.sqlite"));
+    execute(at("cut.sqlite"), cut);
+    const auto before = state();
+    expect_refusal(shearstudy({"merge", "cut.sqlite", "shard-2.sqlite", "--into", "merged.sqlite"}),
+                   {"cut.sqlite", "table samples", "run " + run, "incomplete"});
+    EXPECT_UNCHANGED(before);
+  }
+}
+
+TEST_F(StoreHostile, MergeRefusesAShardWhoseResultsAreNotItsSamples) {
+  const std::string run = finished_run("shard-1.sqlite");
+  execute(at("shard-1.sqlite"), "update results set mean = mean * 1.001 where run_id = " + run + " and quantity = 'P'");
+  const auto before = state();
+  expect_refusal(shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", "--into", "merged.sqlite"}),
+                 {"shard-1.sqlite", "table results", "run " + run, "mean of P"});
+  EXPECT_UNCHANGED(before);
+}
+
+TEST_F(StoreHostile, MergeRefusesAShardGivenTwiceByAnyName) {
+  fs::create_directory(at("sub"));
+  fs::create_hard_link(at("shard-1.sqlite"), at("hard.sqlite"));
+  fs::create_symlink("shard-1.sqlite", at("soft.sqlite"));
+  fs::create_symlink("../shard-1.sqlite", at("sub/up.sqlite"));
+  const auto before = state();
+  for (const std::string& twice : Args{"shard-1.sqlite", "./shard-1.sqlite", "hard.sqlite", "soft.sqlite",
+                                   fs::absolute(at("shard-1.sqlite")).string(), "sub/../shard-1.sqlite",
+                                   "sub/up.sqlite"}) {
+    SCOPED_TRACE(twice);
+    expect_refusal(shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", twice, "--into", "merged.sqlite"}),
+                   {twice, "given twice", "'shard-1.sqlite'"});
+    EXPECT_UNCHANGED(before);
+  }
+  ASSERT_EQ(shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", "--into", "merged.sqlite"}).status, 0);
+  const auto merged = state();
+  expect_refusal(shearstudy({"merge", "shard-1.sqlite", "merged.sqlite", "--into", "merged.sqlite"}),
+                 {"merged.sqlite", "itself"});
+  EXPECT_UNCHANGED(merged);
+}
+
+TEST_F(StoreHostile, AMergeThatHoldsTheLockIsNamedAsAMerge) {
+  const WriterLock merging(at("results.sqlite").string(), "merge");
+  EXPECT_EQ(read_file(at("results.sqlite.lock")), fmt::format("{} merge\n", ::getpid()));
+  const auto before = state();
+  expect_refusal(shearstudy({"run", kTiny.string(), "--db", "results.sqlite"}),
+                 {"being written by another `shearstudy merge`", fmt::format("pid {}", ::getpid())});
+  EXPECT_UNCHANGED(before);
+}
+
+TEST_F(StoreHostile, ARunThatHoldsTheLockIsNamedAsARunToAMerge) {
+  const WriterLock running(at("merged.sqlite").string());
+  const ProcessResult merge = shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", "--into", "merged.sqlite"});
+  expect_refusal(merge, {"being written by another `shearstudy run`"});
+  // A lock file of a version that recorded only the pid is still a lock file.
+  fs::remove(at("other.sqlite.lock"));
+  write_file(at("other.sqlite.lock"), "4242\n");
+  EXPECT_EQ(shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", "--into", "other.sqlite"}).status, 0);
+}
+
+TEST_F(StoreHostile, AnEmptyShardSliceSaysSo) {
+  const ProcessResult run = shearstudy({"run", kTiny.string(), "--shard", "6/8", "--db", "empty-slice.sqlite", "--quiet"});
+  EXPECT_EQ(run.status, 0) << run.err;
+  EXPECT_NE(run.out.find("shard 6/8 is an empty slice"), std::string::npos) << run.out;
+  EXPECT_EQ(run.out.find("every run had finished before"), std::string::npos) << run.out;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Side files and empty files
+
+TEST_F(StoreHostile, ReadsThroughASymbolicLinkLeaveNoSideFilesAndAnalysesReachTheFile) {
+  fs::create_directory(at("real"));
+  for (const std::string file : {"results.sqlite", "shard-1.sqlite", "shard-2.sqlite"}) fs::rename(at(file), at("real") / file);
+  for (const std::string file : {"results.sqlite", "shard-1.sqlite", "shard-2.sqlite"})
+    fs::create_symlink(fs::path("real") / file, at(file));
+  const auto before = state();
+  EXPECT_EQ(shearstudy({"status", "--db", "results.sqlite"}).status, 0);
+  EXPECT_UNCHANGED(before);
+  const ProcessResult analysed = shearstudy({"analyze", "balance", "--db", "results.sqlite"});
+  EXPECT_EQ(analysed.status, 0) << analysed.err;
+  for (const std::string side : {"-wal", "-shm"}) {
+    EXPECT_FALSE(fs::exists(at("real/results.sqlite" + side))) << side;
+    EXPECT_FALSE(fs::exists(at("results.sqlite" + side))) << side;
+  }
+  // The analyses row is in the database file itself, read here without its WAL.
+  EXPECT_EQ(count(at("real/results.sqlite"), "select count(*) from analyses"), 1);
+  const ProcessResult merged = shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", "--into", "merged.sqlite"});
+  EXPECT_EQ(merged.status, 0) << merged.err;
+  for (const std::string shard : {"shard-1.sqlite", "shard-2.sqlite"})
+    for (const std::string side : {"-wal", "-shm"}) EXPECT_FALSE(fs::exists(at("real") / (shard + side))) << shard << side;
+  for (const std::string side : {"-wal", "-shm"}) EXPECT_FALSE(fs::exists(at("merged.sqlite" + side))) << side;
+}
+
+TEST_F(StoreHostile, AnEmptyFileIsAnEmptyStoreToRunMergeAndStatusAlike) {
+  write_file(at("empty.sqlite"), "");
+  const auto before = state();
+  const ProcessResult status = shearstudy({"status", "--db", "empty.sqlite"});
+  EXPECT_EQ(status.status, 0) << status.err;
+  EXPECT_NE(status.out.find("empty.sqlite: no studies (an empty file"), std::string::npos) << status.out;
+  expect_refusal(shearstudy({"analyze", "transition", "--db", "empty.sqlite"}), {"empty.sqlite", "an empty file"});
+  EXPECT_UNCHANGED(before);
+  write_file(at("merged.sqlite"), "");
+  EXPECT_EQ(shearstudy({"merge", "shard-1.sqlite", "shard-2.sqlite", "--into", "merged.sqlite"}).status, 0);
+  EXPECT_EQ(count(at("merged.sqlite"), "select count(*) from runs"), 4);
+  EXPECT_EQ(shearstudy({"run", kTiny.string(), "--db", "empty.sqlite", "--quiet"}).status, 0);
+  EXPECT_EQ(count(at("empty.sqlite"), "select count(*) from runs where status in ('done', 'not_converged')"), 4);
+}
+
+}  // namespace
+}  // namespace shearstudy
