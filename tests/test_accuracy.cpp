@@ -203,6 +203,7 @@ class AccuracyDatabase : public ::testing::Test {
       f.particle_count = 3000 + static_cast<std::int64_t>(i);
       f.energy_balance = 0.0;
       f.energy_balance_err = 0.01;
+      testing_support::complete_finished_run(f, specs[i]);
       store.store_finished_run(f);
     }
   }

@@ -549,6 +549,7 @@ class AnalysisDatabase : public ::testing::Test {
         }
         f.steady_state_start_strain = 2.0;
       }
+      testing_support::complete_finished_run(f, runs[i]);
       store.store_finished_run(f);
     }
     store.store_failed_run(rows.back().id, "synthetic failure", 10, 0.1);

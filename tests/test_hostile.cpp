@@ -57,7 +57,7 @@ RunOutcome stand_in(const RunSpec& spec, bool crossing) {
       mean[q] = 0.1 * std::pow(K, 0.5 * (1.0 + std::tanh((C - 0.573) / 0.02)));
     err[q] = 1e-4 * mean[q];
   }
-  return converged_outcome(2.0, mean, err);
+  return converged_outcome(spec, 2.0, mean, err);
 }
 
 class Hostile : public ::testing::Test {

@@ -126,7 +126,7 @@ TEST_F(Provenance, AStoreOfVersionFourIsReadAsItIsAndMigratedByItsNextRun) {
   const ProcessResult run = run_into("old.sqlite");
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_NE(run.out.find("nothing to run"), std::string::npos) << run.out;
-  EXPECT_EQ(execute(at("old.sqlite"), "pragma user_version"), "5");
+  EXPECT_EQ(execute(at("old.sqlite"), "pragma user_version"), "6");
   EXPECT_EQ(count(at("old.sqlite"), "select count(*) from sqlite_master where name in ('builds', 'run_attempts', "
                                     "'shards', 'run_builds')"),
             4);

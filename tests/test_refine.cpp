@@ -194,7 +194,7 @@ struct StandIn {
         mean[q] = 0.1 * std::pow(K, 0.5 * (1.0 + std::tanh((C - C_t) / 0.02)));
       err[q] = 1e-4 * mean[q];
     }
-    return testing_support::converged_outcome(10.0, mean, err);
+    return testing_support::converged_outcome(spec, 10.0, mean, err);
   }
 };
 

@@ -263,7 +263,7 @@ StudyRunHooks stand_in_runs() {
   StudyRunHooks hooks;
   hooks.simulate = [](const RunSpec& spec, const RunControl&) {
     const GridPoint g = stand_in_point(spec.scene.volume_fraction, spec.scene.kstar);
-    return testing_support::converged_outcome(10.0, g.mean, g.err);
+    return testing_support::converged_outcome(spec, 10.0, g.mean, g.err);
   };
   return hooks;
 }

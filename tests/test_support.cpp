@@ -370,13 +370,49 @@ StudyRunHooks stop_past_strain(std::atomic<bool>& stop, double strain) {
   return hooks;
 }
 
-RunOutcome converged_outcome(double strain, const std::array<double, kQuantityCount>& mean,
+void complete_finished_run(FinishedRun& run, const RunSpec& spec) {
+  const double interval = spec.sample_interval_strain;
+  if (run.particle_count <= 0) run.particle_count = 100;
+  if (!(run.total_strain > 0)) run.total_strain = 10.0;
+  if (run.steps <= 0) run.steps = std::max<std::int64_t>(1, std::llround(10.0 * run.total_strain / interval));
+  const double h = run.total_strain / static_cast<double>(run.steps);
+  const std::int64_t per = std::max<std::int64_t>(1, std::llround(interval / h));
+  const std::int64_t taken = (run.steps + per - 1) / per;
+  const auto count = std::min<std::int64_t>(taken, static_cast<std::int64_t>(kMaxSamplesPerRun));
+  const std::vector<Sample> given = run.samples;
+  run.samples.clear();
+  for (std::int64_t i = 0; i < count; ++i) {
+    const std::int64_t index = count == taken ? i : i * (taken - 1) / (count - 1);
+    Sample& s = run.samples.emplace_back();
+    if (!given.empty()) {
+      s = given[static_cast<std::size_t>(i) % given.size()];
+    } else {
+      for (std::size_t q = 0; q < kQuantityCount; ++q) s.values[q] = run.quantities[q].mean;
+    }
+    s.strain = i + 1 == count ? run.total_strain
+                              : static_cast<double>(std::min((index + 1) * per, run.steps)) * h;
+  }
+  if (run.steady_state_start_strain > run.total_strain) run.steady_state_start_strain = run.samples.front().strain;
+}
+
+RunOutcome converged_outcome(const RunSpec& spec, double strain, const std::array<double, kQuantityCount>& mean,
                              const std::array<double, kQuantityCount>& err) {
   RunOutcome out;
   out.end = RunEnd::converged;
   out.particles = 100;
-  out.steps = 1000;
-  out.strain = strain;
+  // A sample every 10 steps of strain sample_interval / 10, as run_simulation takes them, each at the means.
+  constexpr std::int64_t kStepsPerSample = 10;
+  const double step_strain = spec.sample_interval_strain / static_cast<double>(kStepsPerSample);
+  const auto samples = std::max<std::int64_t>(1, std::llround(strain / spec.sample_interval_strain));
+  out.steps = samples * kStepsPerSample;
+  for (std::int64_t k = 1; k <= samples; ++k) {
+    Sample& s = out.samples.emplace_back();
+    s.strain = static_cast<double>(k * kStepsPerSample) * step_strain;
+    s.values = mean;
+  }
+  out.strain = out.samples.back().strain;
+  out.assessment.cut = 0;
+  out.assessment.cut_strain = out.samples.front().strain;
   out.assessment.converged = true;
   out.assessment.estimates.resize(kQuantityCount);
   for (std::size_t q = 0; q < kQuantityCount; ++q) {

@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/cli/commands.h"
+#include "engine/store/store.h"
 #include "sim/particles.h"
 #include "sim/scene.h"
 #include "sim/simulation.h"
@@ -164,9 +165,16 @@ nlohmann::json tiny_study(const std::string& name, const nlohmann::json& C_value
 // progress, and every running run then checkpoints.
 StudyRunHooks stop_past_strain(std::atomic<bool>& stop, double strain);
 
-// What a stand-in simulation returns: a converged run of 100 particles and 1000 steps to `strain`, every quantity q
-// at mean[q] +- err[q] (n_eff 100, so stddev 10 err[q], over 1000 samples), the energy balance 0 +- 1e-3.
-RunOutcome converged_outcome(double strain, const std::array<double, kQuantityCount>& mean,
+// A FinishedRun made up by a test, made whole as the store checks a finished run: particles, steps and strain
+// where it has none (100 particles, strain 10, 10 steps per sample interval of `spec`), and its samples as many as
+// its steps make at the sample interval of `spec`, from one interval in to its strain (thinned to 1000 as
+// store_finished_run would), each with the values of the test's own samples in turn, or the run's means.
+void complete_finished_run(FinishedRun& run, const RunSpec& spec);
+
+// What a stand-in simulation returns: a converged run of `spec` of 100 particles to `strain` (rounded to whole
+// sample intervals of 10 steps each), every quantity q at mean[q] +- err[q] (n_eff 100, so stddev 10 err[q]; every
+// sample at the means, so that the stored run is whole), the energy balance 0 +- 1e-3.
+RunOutcome converged_outcome(const RunSpec& spec, double strain, const std::array<double, kQuantityCount>& mean,
                              const std::array<double, kQuantityCount>& err);
 
 }  // namespace shearstudy::testing_support

@@ -58,6 +58,8 @@ class Database {
   const std::string& path() const { return path_; }
   sqlite3* handle() { return db_; }
   bool read_only() const { return mode_ == OpenMode::read_only; }
+  // read_only: whether a -wal was beside the file before this connection (a writer at work, or one that died).
+  bool found_wal() const { return had_wal_; }
 
   // Throws StoreError naming the file, with SQLite's message for the last error and `context`.
   [[noreturn]] void fail(std::string_view context) const;

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <set>
@@ -133,13 +134,16 @@ void locate_refused_row(Database& db, const std::string& verdict);
 // completed by a read-write connection of its own, which reads and writes nothing else, when this process may
 // write the file (one that cannot is read as it is: its rows' types and NOT NULL are still verified).
 void check_not_damaged(Database& db) {
-  std::string verdict;
-  {
-    auto check = db.prepare("pragma quick_check(1)");
-    if (!check.step()) db.fail("pragma quick_check returned nothing");
-    verdict = check.column_text(0);
+  std::optional<std::string> verdict;
+  // Not beside a -wal or -journal (a writer at work, or one that died): the last connection to close would fold it
+  // into the file.
+  std::string real = db.path();
+  if (char* resolved = ::realpath(db.path().c_str(), nullptr)) {
+    real = resolved;
+    std::free(resolved);
   }
-  if (verdict == "ok" && db.read_only() && ::access(db.path().c_str(), W_OK) == 0) {
+  real.append("-journal");
+  if (db.read_only() && ::access(db.path().c_str(), W_OK) == 0 && !db.found_wal() && !file_exists(real)) {
     sqlite3* writer = nullptr;
     if (sqlite3_open_v2(db.path().c_str(), &writer, SQLITE_OPEN_READWRITE, nullptr) == SQLITE_OK) {
       sqlite3_busy_timeout(writer, 10000);
@@ -151,14 +155,20 @@ void check_not_damaged(Database& db) {
     }
     sqlite3_close_v2(writer);
   }
+  if (!verdict) {
+    auto check = db.prepare("pragma quick_check(1)");
+    if (!check.step()) db.fail("pragma quick_check returned nothing");
+    verdict = check.column_text(0);
+  }
   // SQLite's report spans lines ("*** in database main ***\nOn tree page ..."): one line here.
-  std::replace(verdict.begin(), verdict.end(), '\n', ' ');
-  if (const auto header = verdict.find("*** in database main *** "); header == 0) verdict.erase(0, 25);
-  if (verdict != "ok") locate_refused_row(db, verdict);
-  if (verdict != "ok")
+  std::string& text = *verdict;
+  std::replace(text.begin(), text.end(), '\n', ' ');
+  if (const auto header = text.find("*** in database main *** "); header == 0) text.erase(0, 25);
+  if (text != "ok") locate_refused_row(db, text);
+  if (text != "ok")
     throw StoreError(fmt::format("results store '{}' is damaged (pragma quick_check: {}): nothing in it is trusted; "
                                  "restore it from a copy (sqlite3's .recover may save what is left)",
-                                 db.path(), verdict.substr(0, 160)));
+                                 db.path(), text.substr(0, 160)));
 }
 
 // Names SQLite reads as something else than a file of that name.

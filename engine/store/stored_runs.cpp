@@ -47,6 +47,9 @@ std::string sample_problem(std::int64_t steps, double total_strain, double sampl
   if (!(sample_interval > 0)) return fmt::format("sample_interval {} is not a strain between samples", sample_interval);
   const double h = total_strain / static_cast<double>(steps);  // strain per step
   const double interval_steps = std::max(1.0, sample_interval / h);
+  // Counts a run can reach (and that llround and the sums below hold).
+  if (!(interval_steps < 1e15) || steps > (std::int64_t{1} << 53) || !(first_strain / h < 1e15))
+    return fmt::format("{} steps to strain {} at sample_interval {} are no run's", steps, total_strain, sample_interval);
   const auto expected_steps = static_cast<std::int64_t>(std::llround(interval_steps));
   std::int64_t per_sample = 0;
   if (steps <= expected_steps) {
