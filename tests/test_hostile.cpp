@@ -57,7 +57,7 @@ RunOutcome stand_in(const RunSpec& spec, bool crossing) {
       mean[q] = 0.1 * std::pow(K, 0.5 * (1.0 + std::tanh((C - 0.573) / 0.02)));
     err[q] = 1e-4 * mean[q];
   }
-  return converged_outcome(2.0, mean, err);
+  return converged_outcome(spec, 2.0, mean, err);
 }
 
 class Hostile : public ::testing::Test {
@@ -438,14 +438,19 @@ TEST_F(Hostile, StoreOfAnEarlierVersionIsRefusedByReadersAndAdoptedOnceByARun) {
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_NE(run.out.find("nothing to run"), std::string::npos) << run.out;
   EXPECT_EQ(execute(db, "pragma application_id"), "1397248852");
-  EXPECT_EQ(execute(db, "pragma user_version"), "7");
+  EXPECT_EQ(execute(db, "pragma user_version"), "8");
   EXPECT_EQ(execute(db, "select count(*) from runs"), "4");
 }
 
 TEST_F(Hostile, ReadCommandsNeverWriteIntoAnEmptyFile) {
   write_file(at("results.sqlite"), "");
   const auto before = state();
-  for (const Args& args : {Args{"status", "--db", "results.sqlite"}, Args{"analyze", "transition", "--db", "results.sqlite"},
+  // An empty file is an empty store (run and merge make the store in it): status has no studies to show.
+  const ProcessResult status = shearstudy({"status", "--db", "results.sqlite"});
+  EXPECT_EQ(status.status, 0) << status.err;
+  EXPECT_NE(status.out.find("no studies (an empty file"), std::string::npos) << status.out;
+  EXPECT_UNCHANGED(before);
+  for (const Args& args : {Args{"analyze", "transition", "--db", "results.sqlite"},
                            Args{"analyze", "accuracy", "--db", "results.sqlite"},
                            Args{"refine", "--db", "results.sqlite", "--study", "tiny"}}) {
     SCOPED_TRACE(args[0]);

@@ -500,12 +500,19 @@ def check_unknown_run(driver, url):
     driver.get(url + "#study")
 
 
+def fail_run(connection, run_id, reason):
+    """Run `run_id` stored as a failed run is: its status and reason, and no results or samples."""
+    connection.execute("delete from results where run_id = ?", (run_id,))
+    connection.execute("delete from samples where run_id = ?", (run_id,))
+    connection.execute("update runs set status = 'failed', error = ? where id = ?", (reason, run_id))
+
+
 def check_failure_alert(args, work, driver):
     """A run that fails shows an alert at once: one failed when the page opens, and one that fails while it is open."""
     db = os.path.join(work, "failing.sqlite")
     shutil.copy(os.path.join(work, "tiny.sqlite"), db)
     with sqlite3.connect(db) as c:
-        c.execute("update runs set status = 'failed', error = 'unstable: a test reason' where id = 2")
+        fail_run(c, 2, "unstable: a test reason")
     server, port, _ = start(args.binary, ["serve", "--db", "failing.sqlite", "--port", "0"], work)
     try:
         driver.get(f"http://127.0.0.1:{port}/#study")
@@ -514,7 +521,7 @@ def check_failure_alert(args, work, driver):
         check(text and "run 2" in text and "a test reason" in text, f"failure alert {text!r}")
         driver.find_element(By.ID, "alert-close").click()
         with sqlite3.connect(db) as c:
-            c.execute("update runs set status = 'failed', error = 'unstable: another reason' where id = 3")
+            fail_run(c, 3, "unstable: another reason")
         text = wait_for(driver, "!document.getElementById('alert').hidden && document.getElementById('alert-text').textContent",
                         what="the alert of a run failing while the page is open")
         check(text and "run 3" in text and "another reason" in text, f"new failure alert {text!r}")
