@@ -133,6 +133,25 @@ void check_spec(Database& db, std::int64_t id, const std::string& text, const St
   if (const auto problem = column_problem(row, first, columns, run)) damaged(db, "runs", id, *problem);
 }
 
+// A run stored before a quantity existed (P_r and Gamma_r came with schema 7) has no result for it and a NULL
+// in its samples column: true when every quantity without a result of run `id` is such an unmeasured one.
+bool lacks_only_unmeasured(Database& db, std::int64_t id) {
+  std::map<std::string, int, std::less<>> have;
+  {
+    auto results = db.prepare("select quantity from results where run_id = ?");
+    results.bind(id);
+    while (results.step()) have[results.column_text(0)] = 1;
+  }
+  for (const QuantityInfo& q : kQuantities) {
+    if (have.contains(q.name)) continue;
+    auto measured = db.prepare(fmt::format("select count(*) from samples where run_id = ? and \"{}\" is not null", q.name));
+    measured.bind(id);
+    measured.step();
+    if (measured.column_int64(0) > 0) return false;
+  }
+  return true;
+}
+
 // Merge's proof that a finished run's results are its samples': where the samples were not thinned, every mean is
 // the mean of the samples from the transient cut on (a sample's strain), and n_eff at most their number.
 void check_results_against_samples(Database& db, std::int64_t id, double cut_strain) {
@@ -211,10 +230,10 @@ void check_stored_runs(Database& db, std::optional<std::int64_t> study_id, bool 
     }
     if (has_checkpoint)
       damaged(db, "checkpoints", id, fmt::format("a checkpoint beside a run stored as {} (a finished run has none)", status));
-    if (results != quantities || known_results != quantities)
+    if (results != known_results || (known_results != quantities && !lacks_only_unmeasured(db, id)))
       damaged(db, "results", id,
               fmt::format("its results are incomplete: {} rows ({} of known quantities) of a run stored as {}, which has "
-                          "one per quantity ({})",
+                          "one per quantity it measured ({})",
                           results, known_results, status, quantities));
     if (samples > 0 && (rows.column_int64(10) != 0 || rows.column_int64(11) != samples - 1))
       damaged(db, "samples", id,
