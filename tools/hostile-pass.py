@@ -332,7 +332,8 @@ def damaged_files(p):
     def sql(statement):
         def setup(c):
             connection = sqlite3.connect(os.path.join(c, "results.sqlite"))
-            connection.executescript(statement)
+            # The damage a hand or another program could leave: the store's own CHECK constraints would refuse it.
+            connection.executescript("pragma ignore_check_constraints = 1;" + statement)
             connection.commit()
             connection.close()
         return setup
